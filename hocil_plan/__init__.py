@@ -1,0 +1,1 @@
+"""Planning: world files, robot models, collision checking, BI²RRT*, IK and TOPPRA."""

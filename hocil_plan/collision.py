@@ -1,0 +1,334 @@
+"""Collision checking: Pinocchio geometry with coal, through the broadphase manager.
+
+:class:`CollisionChecker` answers the planner's questions (is this
+configuration valid? this batch?), reports the colliding pairs and the minimum
+clearance, and certifies whole motions by conservative advancement.
+
+Conservative advancement (:meth:`CollisionChecker.certify_motion`): along a
+straight joint-space segment from ``q_a`` to ``q_b``, no point of a body that
+hangs below joints ``J`` can move further than
+``delta = sum_{j in J} R_j |q_b[j] - q_a[j]|``, where ``R_j`` bounds the
+distance from joint j to any point of that body (1 for a prismatic joint).
+``R_j`` comes from the kinematic tree alone (sums of link offsets plus the
+geometry's bounding radius), so the bound holds for every configuration. If
+the clearance of every pair at ``q_a`` exceeds the pair's ``delta`` the whole
+segment is free; otherwise the segment is bisected. This is a certificate,
+not a sampled check: unlike checking at a resolution, it cannot miss a thin
+obstacle between samples.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from hocil_plan.robot import RobotModel
+from hocil_plan.world import Obstacle
+
+
+def obstacle_geometry(obstacle: Obstacle) -> coal.CollisionGeometry:
+    """Coal geometry of an obstacle; meshes are loaded with trimesh."""
+    if obstacle.kind == "box":
+        assert obstacle.size is not None
+        return coal.Box(*map(float, obstacle.size))
+    if obstacle.kind == "sphere":
+        return coal.Sphere(float(obstacle.radius))  # type: ignore[arg-type]
+    if obstacle.kind == "cylinder":
+        return coal.Cylinder(float(obstacle.radius), float(obstacle.length))  # type: ignore[arg-type]
+    if obstacle.kind == "capsule":
+        return coal.Capsule(float(obstacle.radius), float(obstacle.length))  # type: ignore[arg-type]
+    if obstacle.kind == "mesh":
+        import trimesh
+
+        mesh = trimesh.load(str(obstacle.mesh_file), force="mesh")
+        vertices = np.asarray(mesh.vertices, dtype=float) * obstacle.scale
+        bvh = coal.BVHModelOBBRSS()
+        bvh.beginModel(len(mesh.faces), len(vertices))
+        bvh.addVertices(vertices)
+        bvh.addTriangles(np.asarray(mesh.faces, dtype=np.int64))
+        bvh.endModel()
+        return bvh
+    raise ValueError(f"unknown obstacle kind {obstacle.kind!r}")
+
+
+def obstacle_placement(obstacle: Obstacle) -> pin.SE3:
+    """World placement of an obstacle."""
+    return pin.SE3(obstacle.rotation(), np.asarray(obstacle.position, dtype=float))
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """Minimum distance between any checked pair, m, and the pair that attains it."""
+
+    distance: float
+    pair: tuple[str, str]
+
+
+class CollisionChecker:
+    """Self- and environment-collision checker of one robot in one world.
+
+    Parameters
+    ----------
+    robot : RobotModel
+        The robot; its allowed-collision set is respected.
+    obstacles : sequence of Obstacle
+        Static obstacles, attached to the world.
+    num_threads : int
+        Threads for :meth:`check_batch`.
+
+    Attributes
+    ----------
+    calls : int
+        Number of configurations checked (single and batch), reset with
+        :meth:`reset_counter`.
+    """
+
+    def __init__(
+        self, robot: RobotModel, obstacles: Sequence[Obstacle], num_threads: int = 1
+    ) -> None:
+        self.robot = robot
+        self.obstacles = list(obstacles)
+        self.model = robot.model
+        self.data = self.model.createData()
+        gm = pin.GeometryModel()
+        for geom in robot.collision_model.geometryObjects:
+            gm.addGeometryObject(pin.GeometryObject(geom))
+        self.n_robot_geoms = len(robot.collision_model.geometryObjects)
+        for ob in self.obstacles:
+            gm.addGeometryObject(
+                pin.GeometryObject(
+                    f"obstacle:{ob.name}", 0, 0, obstacle_placement(ob), obstacle_geometry(ob)
+                )
+            )
+        names = [g.name for g in gm.geometryObjects]
+        self.geometry_names = names
+        pairs: list[tuple[int, int]] = []
+        for i in range(self.n_robot_geoms):
+            for j in range(i + 1, self.n_robot_geoms):
+                if (min(names[i], names[j]), max(names[i], names[j])) not in robot.allowed_pairs:
+                    pairs.append((i, j))
+        self.n_self_pairs = len(pairs)
+        for i in range(self.n_robot_geoms):
+            for j in range(self.n_robot_geoms, len(names)):
+                pairs.append((i, j))
+        for i, j in pairs:
+            gm.addCollisionPair(pin.CollisionPair(i, j))
+        self.pairs = pairs
+        self.geom_model = gm
+        self.geom_data = pin.GeometryData(gm)
+        self._broadphase = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
+            self.model, gm, self.geom_data
+        )
+        self.num_threads = max(1, int(num_threads))
+        self._pool: pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager | None = None
+        self._lower = robot.limits.lower
+        self._upper = robot.limits.upper
+        self._displacement_bounds = self._motion_bound_matrix()
+        self.calls = 0
+
+    # ---------------------------------------------------------------- checks
+    def reset_counter(self) -> None:
+        """Set :attr:`calls` to zero."""
+        self.calls = 0
+
+    def in_bounds(self, q: np.ndarray) -> bool:
+        """True if ``q`` is within the position limits."""
+        return bool(np.all(q >= self._lower) and np.all(q <= self._upper))
+
+    def is_valid(self, q: np.ndarray) -> bool:
+        """True if ``q`` (shape (n,)) is within limits and collision-free."""
+        self.calls += 1
+        if not self.in_bounds(q):
+            return False
+        return not pin.computeCollisions(self.model, self.data, self._broadphase, q, True)
+
+    def check_batch(self, qs: np.ndarray) -> np.ndarray:
+        """Validity of many configurations.
+
+        Parameters
+        ----------
+        qs : ndarray, shape (N, n)
+
+        Returns
+        -------
+        ndarray of bool, shape (N,)
+            True where the configuration is within limits and collision-free.
+        """
+        qs = np.asarray(qs, dtype=float)
+        self.calls += len(qs)
+        if len(qs) == 0:
+            return np.zeros(0, dtype=bool)
+        ok = np.all((qs >= self._lower) & (qs <= self._upper), axis=1)
+        if self._pool is None:
+            self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
+                self.model, self.geom_model, self.num_threads
+            )
+        hits = pin.computeCollisionsInParallel(
+            self.num_threads, self._pool, np.asfortranarray(qs.T), True, False
+        )
+        return ok & ~np.asarray(hits, dtype=bool)
+
+    def colliding_pairs(self, q: np.ndarray) -> list[tuple[str, str]]:
+        """Every colliding pair at ``q``, as geometry names (obstacles as ``obstacle:NAME``)."""
+        pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, q, False)
+        out = []
+        for k, (i, j) in enumerate(self.pairs):
+            if self.geom_data.collisionResults[k].isCollision():
+                out.append((self.geometry_names[i], self.geometry_names[j]))
+        return out
+
+    def pair_distances(self, q: np.ndarray) -> np.ndarray:
+        """Signed distance of every checked pair at ``q``, shape (n_pairs,), m."""
+        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
+        return np.array([r.min_distance for r in self.geom_data.distanceResults])
+
+    def min_clearance(self, q: np.ndarray) -> Clearance:
+        """Minimum distance over all checked pairs at ``q`` (negative: penetration)."""
+        d = self.pair_distances(q)
+        k = int(np.argmin(d))
+        i, j = self.pairs[k]
+        return Clearance(float(d[k]), (self.geometry_names[i], self.geometry_names[j]))
+
+    # --------------------------------------------------- motion certificate
+    def _motion_bound_matrix(self) -> np.ndarray:
+        """A[g, j] bounds the displacement of robot geometry g per unit of joint j motion."""
+        model = self.model
+        n = model.nq
+        A = np.zeros((self.n_robot_geoms, n))
+        for g, geom in enumerate(self.geom_model.geometryObjects[: self.n_robot_geoms]):
+            geom.geometry.computeLocalAABB()
+            # aabb_radius is the half-diagonal about the AABB centre, not the origin.
+            reach = (
+                float(np.linalg.norm(geom.placement.translation))
+                + float(np.linalg.norm(geom.geometry.aabb_center))
+                + float(geom.geometry.aabb_radius)
+            )
+            joint = geom.parentJoint
+            while joint > 0:
+                # Here ``reach`` bounds the distance from this joint's origin to any point of g.
+                idx = model.joints[joint].idx_q
+                shortname = model.joints[joint].shortname()
+                lever = float(np.linalg.norm(model.jointPlacements[joint].translation))
+                if "Prismatic" in shortname or shortname.startswith("JointModelP"):
+                    A[g, idx] = 1.0
+                    # The joint's travel moves everything below it away from its parent.
+                    lever += max(abs(self._lower[idx]), abs(self._upper[idx]))
+                else:
+                    A[g, idx] = reach
+                reach += lever
+                joint = model.parents[joint]
+        return A
+
+    def certify_motion(
+        self, q_a: np.ndarray, q_b: np.ndarray, min_step: float = 1e-5, tolerance: float = 0.0
+    ) -> bool:
+        """Certify that the straight segment ``q_a -> q_b`` is collision-free.
+
+        Conservative advancement with bisection (see the module docstring).
+
+        Parameters
+        ----------
+        q_a, q_b : ndarray, shape (n,)
+        min_step : float
+            Segments shorter than this (max-norm, rad or m) whose clearance is
+            still not above ``tolerance`` are reported as colliding.
+        tolerance : float
+            Required clearance, m.
+
+        Returns
+        -------
+        bool
+            True if the whole segment is certified free and within limits.
+        """
+        q_a = np.asarray(q_a, dtype=float)
+        q_b = np.asarray(q_b, dtype=float)
+        if not (self.in_bounds(q_a) and self.in_bounds(q_b)):
+            return False
+        stack = [(q_a, q_b)]
+        self_rows = np.array([i for i, _ in self.pairs[: self.n_self_pairs]], dtype=int)
+        self_cols = np.array([j for _, j in self.pairs[: self.n_self_pairs]], dtype=int)
+        env_rows = np.array([i for i, _ in self.pairs[self.n_self_pairs :]], dtype=int)
+        while stack:
+            a, b = stack.pop()
+            self.calls += 1
+            d = self.pair_distances(a)
+            if np.any(d <= tolerance):
+                return False
+            delta_g = self._displacement_bounds @ np.abs(b - a)
+            need = np.concatenate(
+                [delta_g[self_rows] + delta_g[self_cols], delta_g[env_rows]]
+            )
+            if np.all(d - tolerance > need):
+                continue
+            if float(np.max(np.abs(b - a))) < min_step:
+                return False
+            m = 0.5 * (a + b)
+            stack.append((m, b))
+            stack.append((a, m))
+        return self.pair_distances(q_b).min() > tolerance
+
+    def certify_path(self, waypoints: np.ndarray, tolerance: float = 0.0) -> tuple[bool, int]:
+        """Certify a piecewise-linear path, shape (N, n).
+
+        Returns
+        -------
+        ok : bool
+            True if every segment is certified free.
+        first_bad : int
+            Index of the first segment that could not be certified, or -1.
+        """
+        for k in range(len(waypoints) - 1):
+            if not self.certify_motion(waypoints[k], waypoints[k + 1], tolerance=tolerance):
+                return False, k
+        return True, -1
+
+
+def pairwise_is_valid(checker: CollisionChecker, q: np.ndarray) -> bool:
+    """Reference check without the broadphase: every pair through ``coal.collide``.
+
+    Used by the tests and by the independent fine-resolution path check.
+    """
+    if not checker.in_bounds(q):
+        return False
+    model, data = checker.model, checker.data
+    pin.forwardKinematics(model, data, q)
+    pin.updateGeometryPlacements(model, data, checker.geom_model, checker.geom_data)
+    req = coal.CollisionRequest()
+    objs = checker.geom_model.geometryObjects
+    for i, j in checker.pairs:
+        res = coal.CollisionResult()
+        if coal.collide(
+            objs[i].geometry, checker.geom_data.oMg[i], objs[j].geometry, checker.geom_data.oMg[j], req, res
+        ):
+            return False
+    return True
+
+
+def fine_check_path(
+    checker: CollisionChecker, waypoints: np.ndarray, resolution: float = 0.005
+) -> tuple[bool, int]:
+    """Independent check of a piecewise-linear path at a fine resolution.
+
+    Every segment is sampled so that no coordinate moves more than
+    ``resolution`` (m or rad) between samples, and each sample is checked with
+    :func:`pairwise_is_valid` (no broadphase), so it shares no code path with
+    the planner's checker beyond coal itself.
+
+    Returns
+    -------
+    ok : bool
+    first_bad : int
+        Index of the first colliding segment, or -1.
+    """
+    waypoints = np.asarray(waypoints, dtype=float)
+    for k in range(len(waypoints) - 1):
+        a, b = waypoints[k], waypoints[k + 1]
+        steps = max(1, int(np.ceil(np.max(np.abs(b - a)) / resolution)))
+        for t in np.linspace(0.0, 1.0, steps + 1):
+            if not pairwise_is_valid(checker, a + t * (b - a)):
+                return False, k
+    return True, -1

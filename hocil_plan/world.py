@@ -1,0 +1,549 @@
+"""World files: YAML descriptions of a robot, its obstacles, a query and settings.
+
+The schema is documented in ``worlds/README.md``. Validation is strict: an
+unknown key, a missing key, a wrong type, a negative size, an unknown planner,
+a missing mesh file or a configuration outside the joint limits raises
+:class:`~hocil_plan.errors.WorldFileError` naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from hocil_plan.errors import RobotModelError, WorldFileError
+from hocil_plan.robot import BASE_TYPES, BUILTIN_ROBOTS, RobotModel, RobotSpec, example_robot_data_dir
+
+OBSTACLE_TYPES = ("box", "cylinder", "sphere", "capsule", "mesh")
+#: Planner names accepted in world files and on the command line.
+PLANNER_NAMES = ("bi2rrtstar", "rrtconnect", "rrtstar", "informedrrtstar", "bitstar", "aorrtc")
+
+
+def quaternion_from_rpy(rpy: Sequence[float]) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of fixed-axis roll, pitch, yaw (rad), R = Rz Ry Rx."""
+    r, p, y = (0.5 * float(a) for a in rpy)
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """One static obstacle.
+
+    Attributes
+    ----------
+    name : str
+        Unique name, used in collision reports.
+    kind : str
+        One of :data:`OBSTACLE_TYPES`.
+    position : ndarray, shape (3,)
+        Position of the shape's centre in the world frame, m.
+    quaternion : ndarray, shape (4,)
+        Orientation (w, x, y, z).
+    size : ndarray, shape (3,) or None
+        Box full extents, m.
+    radius, length : float or None
+        Cylinder/sphere/capsule radius and the length along local z, m
+        (for a capsule, the length of its cylindrical part).
+    mesh_file : Path or None
+        STL/OBJ file of a mesh obstacle.
+    scale : ndarray, shape (3,)
+        Mesh scale factors.
+    """
+
+    name: str
+    kind: str
+    position: np.ndarray
+    quaternion: np.ndarray
+    size: np.ndarray | None = None
+    radius: float | None = None
+    length: float | None = None
+    mesh_file: Path | None = None
+    scale: np.ndarray = field(default_factory=lambda: np.ones(3))
+
+    def rotation(self) -> np.ndarray:
+        """Rotation matrix, shape (3, 3)."""
+        w, x, y, z = self.quaternion
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+
+
+@dataclass(frozen=True)
+class EndEffectorTarget:
+    """An end-effector goal: a position (m, world frame) and an optional orientation."""
+
+    position: np.ndarray
+    quaternion: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Query:
+    """A start or goal: either a configuration, shape (n,), or an end-effector target."""
+
+    configuration: np.ndarray | None = None
+    target: EndEffectorTarget | None = None
+    label: str = ""
+
+
+@dataclass
+class PlannerSettings:
+    """Planner settings (``planner`` section).
+
+    Attributes
+    ----------
+    name : str
+        One of :data:`PLANNER_NAMES`.
+    time_limit : float
+        Planning time budget, s.
+    seed : int
+        Seed of every random draw of the planner and the IK.
+    range : float or None
+        Maximal edge length u of NewNode (Algorithm 1), in configuration units;
+        None lets the planner choose (a fifth of the space's extent, as OMPL).
+    goal_bias : float
+        Probability of sampling the other tree's root.
+    rewire_factor : float
+        Scales the asymptotically optimal rewiring radius (>= 1 keeps the guarantee).
+    motion_resolution : float
+        Edge-check resolution, in configuration units (m or rad) per check.
+    simplify : bool
+        Shortcut the path before time parameterisation.
+    """
+
+    name: str = "bi2rrtstar"
+    time_limit: float = 5.0
+    seed: int = 0
+    range: float | None = None
+    goal_bias: float = 0.05
+    rewire_factor: float = 1.1
+    motion_resolution: float = 0.02
+    simplify: bool = True
+
+
+@dataclass
+class TimingSettings:
+    """Time-parameterisation settings (``time_parameterization`` section).
+
+    Attributes
+    ----------
+    velocity_scale, acceleration_scale : float
+        Fractions (0, 1] of the robot's limits used by TOPPRA.
+    base_linear_velocity, base_angular_velocity : float
+        Planar base speed limits, m/s and rad/s (``|v_xy|`` is bounded as a norm).
+    base_linear_acceleration, base_angular_acceleration : float
+        Planar base acceleration limits per axis, m/s^2 and rad/s^2.
+    joint_acceleration : float or None
+        Acceleration limit of every non-base joint, rad/s^2 (None: the model's).
+    gridpoints : int
+        TOPPRA gridpoints (limits hold exactly only at gridpoints, see NOTES).
+    """
+
+    velocity_scale: float = 1.0
+    acceleration_scale: float = 1.0
+    base_linear_velocity: float | None = None
+    base_angular_velocity: float | None = None
+    base_linear_acceleration: float | None = None
+    base_angular_acceleration: float | None = None
+    joint_acceleration: float | None = None
+    gridpoints: int = 600
+
+
+@dataclass
+class World:
+    """A loaded, validated world file."""
+
+    path: Path
+    name: str
+    description: str
+    robot: RobotModel
+    obstacles: list[Obstacle]
+    start: Query
+    goal: Query
+    planner: PlannerSettings
+    timing: TimingSettings
+    base_bounds: tuple[tuple[float, float], tuple[float, float]] | None
+
+
+class _Reader:
+    """Field access with dotted paths, so that every error names the field."""
+
+    def __init__(self, file: Path) -> None:
+        self.file = str(file)
+
+    def fail(self, path: str, reason: str) -> WorldFileError:
+        return WorldFileError(self.file, path, reason)
+
+    def mapping(self, value: Any, path: str, allowed: Sequence[str]) -> Mapping[str, Any]:
+        if not isinstance(value, Mapping):
+            raise self.fail(path, f"expected a mapping, got {type(value).__name__}")
+        unknown = [k for k in value if k not in allowed]
+        if unknown:
+            raise self.fail(
+                f"{path}.{unknown[0]}" if path else str(unknown[0]),
+                f"unknown key; allowed keys: {', '.join(allowed)}",
+            )
+        return value
+
+    def require(self, m: Mapping[str, Any], key: str, path: str) -> Any:
+        if key not in m:
+            raise self.fail(_join(path, key), "missing required key")
+        return m[key]
+
+    def number(self, value: Any, path: str, positive: bool = False, nonneg: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(path, f"expected a number, got {value!r}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise self.fail(path, f"must be finite, got {value!r}")
+        if positive and v <= 0:
+            raise self.fail(path, f"must be positive, got {value!r}")
+        if nonneg and v < 0:
+            raise self.fail(path, f"must be non-negative, got {value!r}")
+        return v
+
+    def integer(self, value: Any, path: str, minimum: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(path, f"expected an integer, got {value!r}")
+        if minimum is not None and value < minimum:
+            raise self.fail(path, f"must be >= {minimum}, got {value}")
+        return int(value)
+
+    def vector(self, value: Any, path: str, length: int, positive: bool = False) -> np.ndarray:
+        if not isinstance(value, (list, tuple)) or len(value) != length:
+            raise self.fail(path, f"expected a list of {length} numbers, got {value!r}")
+        return np.array(
+            [self.number(v, f"{path}[{i}]", positive=positive) for i, v in enumerate(value)]
+        )
+
+    def string(self, value: Any, path: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.fail(path, f"expected a non-empty string, got {value!r}")
+        return value
+
+    def boolean(self, value: Any, path: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(path, f"expected true or false, got {value!r}")
+        return value
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def load_world(path: str | Path) -> World:
+    """Load and validate a world file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file.
+
+    Returns
+    -------
+    World
+        The validated world, with its robot model built and its base bounded.
+
+    Raises
+    ------
+    WorldFileError
+        If the file is missing, not YAML, or any field is invalid.
+    """
+    path = Path(path)
+    rd = _Reader(path)
+    if not path.is_file():
+        raise WorldFileError(str(path), "", "file not found")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise WorldFileError(str(path), "", f"not valid YAML: {exc}") from exc
+    top = rd.mapping(
+        raw,
+        "",
+        (
+            "name",
+            "description",
+            "robot",
+            "bounds",
+            "configurations",
+            "obstacles",
+            "start",
+            "goal",
+            "planner",
+            "time_parameterization",
+        ),
+    )
+    name = rd.string(top.get("name", path.stem), "name")
+    description = str(top.get("description", ""))
+    robot = _parse_robot(rd, rd.require(top, "robot", ""), path.parent)
+
+    bounds = None
+    if robot.is_planar:
+        b = rd.mapping(rd.require(top, "bounds", ""), "bounds", ("x", "y"))
+        bx = rd.vector(rd.require(b, "x", "bounds"), "bounds.x", 2)
+        by = rd.vector(rd.require(b, "y", "bounds"), "bounds.y", 2)
+        for key, v in (("x", bx), ("y", by)):
+            if not v[0] < v[1]:
+                raise rd.fail(f"bounds.{key}", f"lower bound must be below upper, got {list(v)}")
+        bounds = ((float(bx[0]), float(bx[1])), (float(by[0]), float(by[1])))
+        robot.set_base_bounds(bounds[0], bounds[1])
+    elif "bounds" in top:
+        raise rd.fail("bounds", "only a planar base takes bounds")
+
+    named = dict(robot.named_configurations)
+    for cname, cval in (top.get("configurations") or {}).items():
+        named[str(cname)] = _parse_configuration(rd, cval, f"configurations.{cname}", robot)
+
+    obstacles_raw = top.get("obstacles", [])
+    if not isinstance(obstacles_raw, list):
+        raise rd.fail("obstacles", "expected a list")
+    obstacles = [
+        _parse_obstacle(rd, o, f"obstacles[{i}]", path.parent) for i, o in enumerate(obstacles_raw)
+    ]
+    seen: set[str] = set()
+    for i, o in enumerate(obstacles):
+        if o.name in seen:
+            raise rd.fail(f"obstacles[{i}].name", f"duplicate obstacle name '{o.name}'")
+        seen.add(o.name)
+
+    start = _parse_query(rd, rd.require(top, "start", ""), "start", robot, named)
+    goal = _parse_query(rd, rd.require(top, "goal", ""), "goal", robot, named)
+    planner = _parse_planner(rd, top.get("planner", {}) or {})
+    timing = _parse_timing(rd, top.get("time_parameterization", {}) or {})
+    return World(path, name, description, robot, obstacles, start, goal, planner, timing, bounds)
+
+
+def _parse_robot(rd: _Reader, value: Any, folder: Path) -> RobotModel:
+    if isinstance(value, str):
+        value = {"builtin": value}
+    m = rd.mapping(value, "robot", ("builtin", "urdf", "srdf", "base", "ee_frame", "package_dirs"))
+    if ("builtin" in m) == ("urdf" in m):
+        raise rd.fail("robot", "give exactly one of 'builtin' or 'urdf'")
+    spec = RobotSpec()
+    if "builtin" in m:
+        spec.builtin = rd.string(m["builtin"], "robot.builtin")
+        if spec.builtin not in BUILTIN_ROBOTS:
+            raise rd.fail("robot.builtin", f"unknown robot '{spec.builtin}'; known: {', '.join(BUILTIN_ROBOTS)}")
+        if "srdf" in m or "base" in m:
+            raise rd.fail("robot", "a built-in robot takes no srdf or base")
+    else:
+        spec.urdf = _resolve_file(rd, m["urdf"], "robot.urdf", folder)
+        if "srdf" in m:
+            spec.srdf = _resolve_file(rd, m["srdf"], "robot.srdf", folder)
+        spec.base = rd.string(m.get("base", "fixed"), "robot.base")
+        if spec.base not in BASE_TYPES:
+            raise rd.fail("robot.base", f"unknown base type '{spec.base}'; use {' or '.join(BASE_TYPES)}")
+        dirs = m.get("package_dirs", [])
+        if not isinstance(dirs, list):
+            raise rd.fail("robot.package_dirs", "expected a list of folders")
+        spec.package_dirs = [Path(_expand(str(d), folder)) for d in dirs]
+        erd = example_robot_data_dir()
+        if erd is not None:
+            spec.package_dirs.append(erd.parent.parent)
+    if "ee_frame" in m:
+        spec.ee_frame = rd.string(m["ee_frame"], "robot.ee_frame")
+    try:
+        return RobotModel(spec)
+    except RobotModelError as exc:
+        raise rd.fail("robot", str(exc)) from exc
+
+
+def _expand(text: str, folder: Path) -> str:
+    """Expand ``$EXAMPLE_ROBOT_DATA`` and make relative paths relative to the world file."""
+    if "$EXAMPLE_ROBOT_DATA" in text:
+        erd = example_robot_data_dir()
+        if erd is None:
+            return text
+        text = text.replace("$EXAMPLE_ROBOT_DATA", str(erd))
+    p = Path(text)
+    return str(p if p.is_absolute() else (folder / p))
+
+
+def _resolve_file(rd: _Reader, value: Any, path: str, folder: Path) -> Path:
+    text = rd.string(value, path)
+    if "$EXAMPLE_ROBOT_DATA" in text and example_robot_data_dir() is None:
+        raise rd.fail(path, "uses $EXAMPLE_ROBOT_DATA but the example-robot-data package is not installed")
+    p = Path(_expand(text, folder))
+    if not p.is_file():
+        raise rd.fail(path, f"file does not exist: {p}")
+    return p
+
+
+def _parse_orientation(rd: _Reader, value: Any, path: str) -> np.ndarray:
+    m = rd.mapping(value, path, ("rpy", "quaternion"))
+    if len(m) != 1:
+        raise rd.fail(path, "give exactly one of 'rpy' (rad) or 'quaternion' (w, x, y, z)")
+    if "rpy" in m:
+        return quaternion_from_rpy(rd.vector(m["rpy"], f"{path}.rpy", 3))
+    q = rd.vector(m["quaternion"], f"{path}.quaternion", 4)
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > 1e-3:
+        raise rd.fail(f"{path}.quaternion", f"must have unit norm, has norm {norm:.6g}")
+    return q / norm
+
+
+def _parse_obstacle(rd: _Reader, value: Any, path: str, folder: Path) -> Obstacle:
+    m = rd.mapping(
+        value,
+        path,
+        ("name", "type", "size", "radius", "length", "file", "scale", "position", "orientation"),
+    )
+    name = rd.string(rd.require(m, "name", path), f"{path}.name")
+    kind = rd.string(rd.require(m, "type", path), f"{path}.type")
+    if kind not in OBSTACLE_TYPES:
+        raise rd.fail(f"{path}.type", f"unknown obstacle type '{kind}'; use one of {', '.join(OBSTACLE_TYPES)}")
+    needed = {
+        "box": ("size",),
+        "cylinder": ("radius", "length"),
+        "capsule": ("radius", "length"),
+        "sphere": ("radius",),
+        "mesh": ("file",),
+    }[kind]
+    optional = ("scale",) if kind == "mesh" else ()
+    for key in ("size", "radius", "length", "file", "scale"):
+        if key in m and key not in needed + optional:
+            raise rd.fail(f"{path}.{key}", f"not a property of a {kind}")
+    position = rd.vector(rd.require(m, "position", path), f"{path}.position", 3)
+    quat = (
+        _parse_orientation(rd, m["orientation"], f"{path}.orientation")
+        if "orientation" in m
+        else np.array([1.0, 0.0, 0.0, 0.0])
+    )
+    kwargs: dict[str, Any] = {}
+    if kind == "box":
+        kwargs["size"] = rd.vector(rd.require(m, "size", path), f"{path}.size", 3, positive=True)
+    if kind in ("cylinder", "capsule", "sphere"):
+        kwargs["radius"] = rd.number(rd.require(m, "radius", path), f"{path}.radius", positive=True)
+    if kind in ("cylinder", "capsule"):
+        kwargs["length"] = rd.number(rd.require(m, "length", path), f"{path}.length", positive=True)
+    if kind == "mesh":
+        kwargs["mesh_file"] = _resolve_file(rd, rd.require(m, "file", path), f"{path}.file", folder)
+        if kwargs["mesh_file"].suffix.lower() not in (".stl", ".obj"):
+            raise rd.fail(f"{path}.file", "mesh files must be STL or OBJ")
+        scale = m.get("scale", 1.0)
+        if isinstance(scale, list):
+            kwargs["scale"] = rd.vector(scale, f"{path}.scale", 3, positive=True)
+        else:
+            kwargs["scale"] = np.full(3, rd.number(scale, f"{path}.scale", positive=True))
+    return Obstacle(name=name, kind=kind, position=position, quaternion=quat, **kwargs)
+
+
+def _parse_configuration(rd: _Reader, value: Any, path: str, robot: RobotModel) -> np.ndarray:
+    """A configuration: a list of n numbers, or a mapping joint -> value over ``nominal``."""
+    if isinstance(value, list):
+        q = rd.vector(value, path, robot.n)
+    else:
+        m = rd.mapping(value, path, robot.joint_names)
+        q = robot.named_configurations["nominal"].copy()
+        for jname, jval in m.items():
+            q[robot.joint_names.index(jname)] = rd.number(jval, f"{path}.{jname}")
+    for i, jname in enumerate(robot.joint_names):
+        lo, hi = robot.limits.lower[i], robot.limits.upper[i]
+        if not lo - 1e-9 <= q[i] <= hi + 1e-9:
+            field_path = f"{path}.{jname}" if not isinstance(value, list) else f"{path}[{i}]"
+            raise rd.fail(field_path, f"{jname} = {q[i]:.6g} is outside the joint limits [{lo:.6g}, {hi:.6g}]")
+    return q
+
+
+def _parse_query(
+    rd: _Reader, value: Any, path: str, robot: RobotModel, named: Mapping[str, np.ndarray]
+) -> Query:
+    if isinstance(value, str):
+        value = {"configuration": value}
+    m = rd.mapping(value, path, ("configuration", "joints", "ee_position", "ee_orientation"))
+    kinds = [k for k in ("configuration", "joints", "ee_position") if k in m]
+    if len(kinds) != 1:
+        raise rd.fail(path, "give exactly one of 'configuration' (a name), 'joints' or 'ee_position'")
+    if "ee_orientation" in m and "ee_position" not in m:
+        raise rd.fail(f"{path}.ee_orientation", "only valid together with ee_position")
+    if "configuration" in m:
+        cname = rd.string(m["configuration"], f"{path}.configuration")
+        if cname not in named:
+            raise rd.fail(
+                f"{path}.configuration",
+                f"unknown configuration '{cname}'; known: {', '.join(sorted(named))}",
+            )
+        q = named[cname]
+        bad = robot.within_limits(q)
+        if bad:
+            raise rd.fail(f"{path}.configuration", f"'{cname}' is outside the joint limits: {bad[0]}")
+        return Query(configuration=q.copy(), label=cname)
+    if "joints" in m:
+        return Query(configuration=_parse_configuration(rd, m["joints"], f"{path}.joints", robot), label="joints")
+    pos = rd.vector(m["ee_position"], f"{path}.ee_position", 3)
+    quat = _parse_orientation(rd, m["ee_orientation"], f"{path}.ee_orientation") if "ee_orientation" in m else None
+    return Query(target=EndEffectorTarget(pos, quat), label="ee_position")
+
+
+def _parse_planner(rd: _Reader, value: Any) -> PlannerSettings:
+    m = rd.mapping(
+        value,
+        "planner",
+        ("name", "time_limit", "seed", "range", "goal_bias", "rewire_factor", "motion_resolution", "simplify"),
+    )
+    s = PlannerSettings()
+    if "name" in m:
+        s.name = rd.string(m["name"], "planner.name").lower()
+        if s.name not in PLANNER_NAMES:
+            raise rd.fail("planner.name", f"unknown planner '{m['name']}'; known: {', '.join(PLANNER_NAMES)}")
+    if "time_limit" in m:
+        s.time_limit = rd.number(m["time_limit"], "planner.time_limit", positive=True)
+    if "seed" in m:
+        s.seed = rd.integer(m["seed"], "planner.seed", minimum=0)
+    if "range" in m:
+        s.range = rd.number(m["range"], "planner.range", positive=True)
+    if "goal_bias" in m:
+        s.goal_bias = rd.number(m["goal_bias"], "planner.goal_bias", nonneg=True)
+        if s.goal_bias > 1:
+            raise rd.fail("planner.goal_bias", f"is a probability, got {s.goal_bias}")
+    if "rewire_factor" in m:
+        s.rewire_factor = rd.number(m["rewire_factor"], "planner.rewire_factor", positive=True)
+    if "motion_resolution" in m:
+        s.motion_resolution = rd.number(m["motion_resolution"], "planner.motion_resolution", positive=True)
+    if "simplify" in m:
+        s.simplify = rd.boolean(m["simplify"], "planner.simplify")
+    return s
+
+
+def _parse_timing(rd: _Reader, value: Any) -> TimingSettings:
+    keys = (
+        "velocity_scale",
+        "acceleration_scale",
+        "base_linear_velocity",
+        "base_angular_velocity",
+        "base_linear_acceleration",
+        "base_angular_acceleration",
+        "joint_acceleration",
+        "gridpoints",
+    )
+    m = rd.mapping(value, "time_parameterization", keys)
+    t = TimingSettings()
+    for key in keys:
+        if key not in m:
+            continue
+        fpath = f"time_parameterization.{key}"
+        if key == "gridpoints":
+            t.gridpoints = rd.integer(m[key], fpath, minimum=20)
+            continue
+        v = rd.number(m[key], fpath, positive=True)
+        if key.endswith("_scale") and v > 1:
+            raise rd.fail(fpath, f"is a fraction of the limit in (0, 1], got {v}")
+        setattr(t, key, v)
+    return t
