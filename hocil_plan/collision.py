@@ -127,7 +127,7 @@ class CollisionChecker:
         self._pool: pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager | None = None
         self._lower = robot.limits.lower
         self._upper = robot.limits.upper
-        self._displacement_bounds = self._motion_bound_matrix()
+        self.displacement_bounds = self._motion_bound_matrix()
         self.calls = 0
 
     # ---------------------------------------------------------------- checks
@@ -258,7 +258,7 @@ class CollisionChecker:
             d = self.pair_distances(a)
             if np.any(d <= tolerance):
                 return False
-            delta_g = self._displacement_bounds @ np.abs(b - a)
+            delta_g = self.displacement_bounds @ np.abs(b - a)
             need = np.concatenate(
                 [delta_g[self_rows] + delta_g[self_cols], delta_g[env_rows]]
             )

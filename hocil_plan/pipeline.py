@@ -1,0 +1,333 @@
+"""Plan a world end to end: resolve the query, plan, shortcut, time-parameterise, verify, save.
+
+Python API (the equivalent of ``hocil plan``)::
+
+    from hocil_plan.pipeline import plan_world, save_outputs
+    from hocil_plan.world import load_world
+
+    world = load_world("worlds/default.yaml")
+    outcome = plan_world(world, time_limit=5.0, seed=1)
+    if outcome.solved:
+        save_outputs(outcome, "out/")
+
+Failures of the query (a start in collision, an unreachable goal) raise
+:class:`~hocil_plan.errors.InvalidStateError`; a planner that finds no path in
+time is an expected outcome, reported by ``outcome.status``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hocil_plan.collision import CollisionChecker, fine_check_path
+from hocil_plan.errors import InvalidStateError
+from hocil_plan.ik import solve_ik
+from hocil_plan.planning import PlanningProblem, PlanResult, PlanStatus
+from hocil_plan.shortcut import path_length, shortcut_path
+from hocil_plan.timing import Trajectory, TimingReport, limits_from_robot, time_parameterize
+from hocil_plan.world import Query, World
+
+log = logging.getLogger(__name__)
+
+#: Replans at half the motion resolution when a planned path fails its certificate.
+MAX_REPLANS = 2
+
+
+@dataclass
+class PlanOutcome:
+    """Everything one planning run produced.
+
+    Attributes
+    ----------
+    world : World
+    status : PlanStatus
+    start, goal : ndarray, shape (n,)
+        The resolved start and goal configurations.
+    plan : PlanResult
+        The planner's raw result.
+    path : ndarray, shape (K, n)
+        The shortcut path that was time-parameterised (empty if unsolved).
+    trajectory : Trajectory or None
+    timing : TimingReport or None
+    metrics : dict
+        The content of ``metrics.json``.
+    """
+
+    world: World
+    status: PlanStatus
+    start: np.ndarray
+    goal: np.ndarray
+    plan: PlanResult
+    path: np.ndarray
+    trajectory: Trajectory | None = None
+    timing: TimingReport | None = None
+    checker: CollisionChecker | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def solved(self) -> bool:
+        """True if a path was found and time-parameterised."""
+        return self.status is PlanStatus.EXACT_SOLUTION and self.trajectory is not None
+
+
+def make_checker(world: World, num_threads: int = 1) -> CollisionChecker:
+    """The collision checker of a world's robot and obstacles."""
+    return CollisionChecker(world.robot, world.obstacles, num_threads=num_threads)
+
+
+def resolve_query(
+    world: World, checker: CollisionChecker, query: Query, role: str, rng: np.random.Generator,
+    reference: np.ndarray | None = None,
+) -> np.ndarray:
+    """Turn a start or goal into a valid configuration, shape (n,).
+
+    Raises
+    ------
+    InvalidStateError
+        If the configuration is outside the limits or in collision (naming the
+        colliding pairs), or if IK finds no valid configuration
+        (:class:`~hocil_plan.errors.UnreachableGoalError`).
+    """
+    robot = world.robot
+    if query.configuration is not None:
+        q = np.asarray(query.configuration, dtype=float)
+        bad = robot.within_limits(q)
+        if bad:
+            raise InvalidStateError(role, f"outside the joint limits: {'; '.join(bad)}")
+        if not checker.is_valid(q):
+            raise InvalidStateError(role, "in collision", checker.colliding_pairs(q))
+        return q
+    assert query.target is not None
+    return solve_ik(robot, checker, query.target, rng=rng, reference=reference, role=role).q
+
+
+def plan_world(
+    world: World,
+    planner: str | None = None,
+    time_limit: float | None = None,
+    seed: int | None = None,
+    progress: Callable[[float, float], None] | None = None,
+    checkpoints: tuple[float, ...] = (),
+) -> PlanOutcome:
+    """Plan, shortcut and time-parameterise the query of ``world``.
+
+    Parameters
+    ----------
+    world : World
+    planner, time_limit, seed : optional
+        Override the world's planner settings.
+    progress : callable, optional
+        ``progress(time_s, best_cost)`` on each measured improvement.
+    checkpoints : tuple of float
+        Times (s) at which the planner's best cost is sampled.
+
+    Returns
+    -------
+    PlanOutcome
+    """
+    settings = world.planner
+    name = planner or settings.name
+    limit = float(time_limit if time_limit is not None else settings.time_limit)
+    seed_value = int(seed if seed is not None else settings.seed)
+    checker = make_checker(world)
+    rng = np.random.default_rng(seed_value)
+    start = resolve_query(world, checker, world.start, "start", rng)
+    goal = resolve_query(world, checker, world.goal, "goal", rng, reference=start)
+    resolution = settings.motion_resolution
+    checker.reset_counter()
+    replans = 0
+    while True:
+        problem = PlanningProblem(checker, resolution)
+        result = problem.solve(
+            start,
+            goal,
+            name,
+            time_limit=limit,
+            seed=seed_value,
+            range_=settings.range,
+            goal_bias=settings.goal_bias,
+            rewire_factor=settings.rewire_factor,
+            checkpoints=checkpoints,
+            progress_callback=progress,
+        )
+        # A check at a resolution can miss a grazing contact between two checked
+        # states (NOTES.md); the conservative-advancement certificate cannot.
+        if not result.solved or checker.certify_path(result.path)[0] or replans >= MAX_REPLANS:
+            break
+        replans += 1
+        resolution *= 0.5
+        log.warning(
+            "planned path grazes an obstacle between checked states; replanning at resolution %g",
+            resolution,
+        )
+    planning_checks = checker.calls
+    outcome = PlanOutcome(world, result.status, start, goal, result, np.zeros((0, world.robot.n)))
+    outcome.checker = checker
+    metrics: dict[str, Any] = {
+        "world": str(world.path),
+        "solved": False,
+        "status": result.status.value,
+        "planner": name,
+        "seed": seed_value,
+        "time_limit_s": limit,
+        "planning_time_s": result.planning_time,
+        "first_solution_time_s": result.first_solution_time,
+        "path_cost": {"planner": _finite(result.path_cost), "shortcut": None},
+        "collision_checks": planning_checks,
+        "motion_resolution": resolution,
+        "replans": replans,
+        "progress": [[t, c] for t, c in result.progress],
+        "start": start.tolist(),
+        "goal": goal.tolist(),
+        "joint_names": list(world.robot.joint_names),
+    }
+    outcome.metrics = metrics
+    if not result.solved:
+        return outcome
+    path = result.path
+    if settings.simplify:
+        discrete = problem.motion_validator
+
+        def certified_motion(a: np.ndarray, b: np.ndarray) -> bool:
+            return discrete(a, b) and checker.certify_motion(a, b)
+
+        path = shortcut_path(path, certified_motion, np.random.default_rng(seed_value), attempts=300)
+    outcome.path = path
+    metrics["path_cost"]["shortcut"] = path_length(path)
+    metrics["waypoints"] = len(path)
+    metrics["path_certified"] = checker.certify_path(path)[0]
+    fine_ok, _ = fine_check_path(checker, path, resolution=0.005)
+    metrics["path_fine_check_ok"] = fine_ok
+    limits = limits_from_robot(world.robot, world.timing)
+    t0 = time.perf_counter()
+    trajectory, report = time_parameterize(
+        path,
+        limits,
+        world.robot.joint_names,
+        is_valid_batch=checker.check_batch,
+        gridpoints=world.timing.gridpoints,
+    )
+    metrics["time_parameterization_s"] = time.perf_counter() - t0
+    outcome.trajectory, outcome.timing = trajectory, report
+    metrics.update(_verify_trajectory(checker, trajectory, limits.acceleration))
+    metrics.update(
+        {
+            "solved": True,
+            "duration_s": trajectory.duration,
+            "max_velocity_ratio": report.max_velocity_ratio,
+            "max_acceleration_ratio": report.max_acceleration_ratio,
+            "timing_gridpoints": report.gridpoints,
+            "timing_dense_samples": report.dense_samples,
+            "timing_refinements": report.refinements,
+            "collision_checks_total": checker.calls,
+        }
+    )
+    return outcome
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _verify_trajectory(
+    checker: CollisionChecker, trajectory: Trajectory, acceleration_limit: np.ndarray
+) -> dict[str, Any]:
+    """Clearance along the trajectory and a conservative-advancement certificate.
+
+    The trajectory is certified on the chords between its samples; between
+    two samples ``h`` apart a coordinate leaves its chord by at most
+    ``h^2 / 8 * max|qdd|``, which through the checker's displacement bounds
+    gives the clearance every chord must keep (``tolerance``).
+    """
+    q = trajectory.q
+    if len(q) < 2:
+        clearance = checker.min_clearance(q[0])
+        return {"min_clearance_m": clearance.distance, "min_clearance_pair": list(clearance.pair),
+                "certified_collision_free": clearance.distance > 0}
+    h = float(np.max(np.diff(trajectory.t)))
+    deviation = h * h / 8.0 * np.asarray(acceleration_limit) * 1.05
+    tolerance = 2.0 * float(np.max(checker.displacement_bounds @ deviation))
+    step = max(1, len(q) // 2000)
+    clearances = [checker.min_clearance(x) for x in q[::step]]
+    worst = min(clearances, key=lambda c: c.distance)
+    t0 = time.perf_counter()
+    certified, bad = checker.certify_path(q, tolerance=tolerance)
+    return {
+        "min_clearance_m": worst.distance,
+        "min_clearance_pair": list(worst.pair),
+        "certified_collision_free": certified,
+        "certificate_tolerance_m": tolerance,
+        "certificate_time_s": time.perf_counter() - t0,
+        **({"certificate_failed_at_s": float(trajectory.t[bad])} if not certified else {}),
+    }
+
+
+def save_outputs(outcome: PlanOutcome, out_dir: str | Path, plot: bool = True) -> dict[str, Path]:
+    """Write ``trajectory.csv``, ``trajectory.npz``, ``metrics.json`` and ``plan.png``.
+
+    ``metrics.json`` is written even for an unsolved run. Returns the paths written.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: dict[str, Path] = {}
+    traj = outcome.trajectory
+    names = list(outcome.world.robot.joint_names)
+    if traj is not None:
+        csv_path = out / "trajectory.csv"
+        with csv_path.open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["t", *names, *(f"d_{n}" for n in names)])
+            for k in range(len(traj.t)):
+                writer.writerow(
+                    [f"{traj.t[k]:.6f}", *(f"{v:.9g}" for v in traj.q[k]), *(f"{v:.9g}" for v in traj.qd[k])]
+                )
+        written["csv"] = csv_path
+        npz_path = out / "trajectory.npz"
+        np.savez(
+            npz_path, t=traj.t, q=traj.q, qd=traj.qd, qdd=traj.qdd,
+            joint_names=np.array(names), path=outcome.path,
+        )
+        written["npz"] = npz_path
+    metrics_path = out / "metrics.json"
+    metrics_path.write_text(json.dumps(outcome.metrics, indent=2, default=_json_default) + "\n")
+    written["metrics"] = metrics_path
+    if plot and traj is not None:
+        from hocil_plan.plotting import plot_plan
+
+        robot = outcome.world.robot
+        ee = np.array([robot.ee_position(x) for x in traj.q])
+        png = out / "plan.png"
+        plot_plan(
+            png,
+            obstacles=outcome.world.obstacles,
+            t=traj.t,
+            q=traj.q,
+            joint_names=names,
+            base_xy=traj.q[:, :2] if robot.is_planar else None,
+            ee_xyz=ee,
+            bounds=outcome.world.base_bounds,
+            title=f"{outcome.world.name}: {outcome.plan.planner}, seed {outcome.plan.seed}",
+            waypoints_base_xy=outcome.path[:, :2] if robot.is_planar else None,
+        )
+        written["png"] = png
+    return written
+
+
+def _json_default(value: object) -> object:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.bool_):
+        return bool(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -1,0 +1,335 @@
+"""OMPL plumbing: the flat state space, the planners, path simplification.
+
+Every planner, OMPL's and BI²RRT*, runs on the same
+:class:`~hocil_plan.collision.CollisionChecker` and the same motion-check
+resolution: OMPL's ``DiscreteMotionValidator`` splits an edge into
+``ceil(|b - a| / resolution)`` segments and checks the states at their ends,
+and :class:`BatchMotionValidator` checks exactly the same states, in one
+batched call.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+
+from hocil_plan.bi2rrtstar import BI2RRTstar
+from hocil_plan.collision import CollisionChecker
+from hocil_plan.shortcut import path_length, shortcut_path
+
+log = logging.getLogger(__name__)
+
+#: OMPL planner constructors by the names used in world files and on the CLI.
+OMPL_PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
+    "rrtconnect": og.RRTConnect,
+    "rrtstar": og.RRTstar,
+    "informedrrtstar": og.InformedRRTstar,
+    "bitstar": og.BITstar,
+    "aorrtc": og.AORRTC,
+}
+PLANNERS = ("bi2rrtstar", *OMPL_PLANNERS)
+#: Planners that keep improving until the time limit (the others stop at the first solution).
+ANYTIME_PLANNERS = ("bi2rrtstar", "rrtstar", "informedrrtstar", "bitstar", "aorrtc")
+
+
+class PlanStatus(enum.Enum):
+    """Outcome of a planning query (OMPL's ``PlannerStatus``, as a Python enum)."""
+
+    EXACT_SOLUTION = "exact solution"
+    APPROXIMATE_SOLUTION = "approximate solution"
+    TIMEOUT = "timeout"
+    INVALID_START = "invalid start"
+    INVALID_GOAL = "invalid goal"
+    CRASH = "crash"
+    UNKNOWN = "unknown"
+
+
+_STATUS_FROM_OMPL = {
+    ob.PlannerStatus.EXACT_SOLUTION: PlanStatus.EXACT_SOLUTION,
+    ob.PlannerStatus.APPROXIMATE_SOLUTION: PlanStatus.APPROXIMATE_SOLUTION,
+    ob.PlannerStatus.TIMEOUT: PlanStatus.TIMEOUT,
+    ob.PlannerStatus.INVALID_START: PlanStatus.INVALID_START,
+    ob.PlannerStatus.INVALID_GOAL: PlanStatus.INVALID_GOAL,
+    ob.PlannerStatus.CRASH: PlanStatus.CRASH,
+}
+
+
+def segment_count(a: np.ndarray, b: np.ndarray, resolution: float) -> int:
+    """Number of sub-segments OMPL's ``DiscreteMotionValidator`` uses for ``a -> b``."""
+    return max(1, math.ceil(float(np.linalg.norm(b - a)) / resolution))
+
+
+def _bisection_order(count: int) -> np.ndarray:
+    """Indices 1..count in coarse-to-fine order, so that a collision is found early."""
+    order: list[int] = []
+    seen = {0}
+    step = 1 << max(0, count.bit_length())
+    while step >= 1:
+        for k in range(step, count + 1, step):
+            if k not in seen:
+                seen.add(k)
+                order.append(k)
+        step //= 2
+    return np.array(order, dtype=int)
+
+
+class BatchMotionValidator:
+    """Motion check of ``(a, b]`` with the states OMPL would check, in batches.
+
+    Parameters
+    ----------
+    checker : CollisionChecker
+    resolution : float
+        Longest sub-segment, in configuration units (Euclidean, m and rad).
+    chunk : int
+        States per batch call; checking coarse-to-fine in chunks stops early
+        on a collision without paying for the whole edge.
+    """
+
+    def __init__(self, checker: CollisionChecker, resolution: float, chunk: int = 32) -> None:
+        self.checker = checker
+        self.resolution = resolution
+        self.chunk = chunk
+        self._orders: dict[int, np.ndarray] = {}
+
+    def __call__(self, a: np.ndarray, b: np.ndarray) -> bool:
+        count = segment_count(a, b, self.resolution)
+        if count == 1:
+            return self.checker.is_valid(b)
+        order = self._orders.get(count)
+        if order is None:
+            order = _bisection_order(count)
+            self._orders[count] = order
+        ts = order / count
+        for k in range(0, count, self.chunk):
+            t = ts[k : k + self.chunk, None]
+            if not np.all(self.checker.check_batch(a + t * (b - a))):
+                return False
+        return True
+
+
+@dataclass
+class PlanResult:
+    """Result of one planning query.
+
+    Attributes
+    ----------
+    status : PlanStatus
+    planner : str
+    seed : int
+    path : ndarray, shape (K, n)
+        Waypoints, start to goal; empty if unsolved.
+    path_cost : float
+        Path length (Euclidean in configuration space), ``inf`` if unsolved.
+    planning_time : float
+        Wall time of ``solve``, s.
+    first_solution_time : float or None
+        Time to the first solution, s (for OMPL's planners, from the
+        intermediate-solution callback, or the planning time if they stop at
+        the first solution).
+    progress : list of (float, float)
+        ``(time_s, best_cost)`` each time the cost improved.
+    collision_checks : int
+        Configurations checked during planning.
+    """
+
+    status: PlanStatus
+    planner: str
+    seed: int
+    path: np.ndarray
+    path_cost: float
+    planning_time: float
+    first_solution_time: float | None
+    progress: list[tuple[float, float]] = field(default_factory=list)
+    collision_checks: int = 0
+
+    @property
+    def solved(self) -> bool:
+        """True for an exact solution."""
+        return self.status is PlanStatus.EXACT_SOLUTION
+
+
+class PlanningProblem:
+    """A flat OMPL space over a robot's configuration, with its validity checking.
+
+    Parameters
+    ----------
+    checker : CollisionChecker
+    resolution : float
+        Motion-check resolution, configuration units per check.
+    """
+
+    def __init__(self, checker: CollisionChecker, resolution: float = 0.02) -> None:
+        self.checker = checker
+        robot = checker.robot
+        self.n = robot.n
+        self.lower = robot.limits.lower.copy()
+        self.upper = robot.limits.upper.copy()
+        self.resolution = resolution
+        space = ob.RealVectorStateSpace(self.n)
+        bounds = ob.RealVectorBounds(self.n)
+        for i in range(self.n):
+            bounds.setLow(i, float(self.lower[i]))
+            bounds.setHigh(i, float(self.upper[i]))
+        space.setBounds(bounds)
+        space.setup()
+        self.space = space
+        self.setup = og.SimpleSetup(space)
+        self.si = self.setup.getSpaceInformation()
+        n = self.n
+        is_valid = checker.is_valid
+        self.setup.setStateValidityChecker(lambda s: is_valid(np.array(s[0:n])))
+        self.si.setStateValidityCheckingResolution(resolution / self.si.getMaximumExtent())
+        self.setup.setOptimizationObjective(ob.PathLengthOptimizationObjective(self.si))
+        self.motion_validator = BatchMotionValidator(checker, resolution)
+
+    def state(self, x: np.ndarray) -> ob.State:
+        """An OMPL state holding ``x`` (shape (n,))."""
+        s = self.si.allocState()
+        self.space.copyFromReals(s, [float(v) for v in x])
+        return s
+
+    def make_planner(
+        self,
+        name: str,
+        seed: int = 0,
+        range_: float | None = None,
+        goal_bias: float | None = None,
+        rewire_factor: float | None = None,
+    ) -> ob.Planner:
+        """Create a planner by name (see :data:`PLANNERS`).
+
+        OMPL's C++ planners draw from OMPL's process-wide RNG, which can only be
+        seeded globally (``ompl.util.RNG.setSeed``), so their runs are
+        reproducible only as the first planner of a process; BI²RRT* owns a
+        ``numpy.random.Generator`` seeded by ``seed``.
+        """
+        if name == "bi2rrtstar":
+            planner = BI2RRTstar(
+                self.si, motion_valid=self.motion_validator, state_valid=self.checker.is_valid, seed=seed
+            )
+            if range_ is not None:
+                planner.set_param("range", range_)
+            if goal_bias is not None:
+                planner.set_param("goal_bias", goal_bias)
+            if rewire_factor is not None:
+                planner.set_param("rewire_factor", rewire_factor)
+            return planner
+        if name not in OMPL_PLANNERS:
+            raise KeyError(f"unknown planner '{name}'; known: {', '.join(PLANNERS)}")
+        planner = OMPL_PLANNERS[name](self.si)
+        if range_ is not None and hasattr(planner, "setRange"):
+            planner.setRange(range_)
+        if goal_bias is not None and hasattr(planner, "setGoalBias"):
+            planner.setGoalBias(goal_bias)
+        if rewire_factor is not None and hasattr(planner, "setRewireFactor"):
+            planner.setRewireFactor(rewire_factor)
+        return planner
+
+    def solve(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        planner_name: str = "bi2rrtstar",
+        time_limit: float = 5.0,
+        seed: int = 0,
+        range_: float | None = None,
+        goal_bias: float | None = None,
+        rewire_factor: float | None = None,
+        checkpoints: tuple[float, ...] = (),
+        progress_callback: Callable[[float, float], None] | None = None,
+    ) -> PlanResult:
+        """Plan from ``start`` to ``goal`` (shape (n,) each) within ``time_limit`` seconds.
+
+        The OMPL bindings expose neither the intermediate-solution callback nor
+        the progress properties to Python, so the first-solution time and the
+        cost-versus-time of every planner are measured the same way: ``solve``
+        is called in slices (until the first exact solution, then until each of
+        ``checkpoints`` and the time limit), and every planner continues its
+        search across slices. BI²RRT* also records each improvement itself.
+        Planners that are not anytime (RRTConnect) stop at the first solution.
+        """
+        self.setup.clear()
+        self.setup.setStartAndGoalStates(self.state(start), self.state(goal))
+        planner = self.make_planner(planner_name, seed, range_, goal_bias, rewire_factor)
+        self.setup.setPlanner(planner)
+        self.setup.setup()
+        pdef = self.setup.getProblemDefinition()
+        progress: list[tuple[float, float]] = []
+        calls0 = self.checker.calls
+        t0 = time.perf_counter()
+        first: float | None = None
+        status = PlanStatus.TIMEOUT
+
+        def remaining(until: float) -> float:
+            return max(0.0, min(until, time_limit) - (time.perf_counter() - t0))
+
+        def best_cost() -> float:
+            if not pdef.hasExactSolution():
+                return math.inf
+            return float(self.setup.getSolutionPath().length())
+
+        def record() -> None:
+            cost = best_cost()
+            now = time.perf_counter() - t0
+            if cost < math.inf and (not progress or cost < progress[-1][1] - 1e-12):
+                progress.append((now, cost))
+                if progress_callback is not None:
+                    progress_callback(now, cost)
+
+        # OMPL's RRT*-family publish solutions only when solve() returns, but they
+        # return as soon as the objective is satisfied: a threshold of infinity
+        # makes the first slice end at the first solution.
+        objective = self.setup.getOptimizationObjective()
+        objective.setCostThreshold(ob.Cost(math.inf))
+        ptc = ob.plannerOrTerminationCondition(
+            ob.timedPlannerTerminationCondition(remaining(time_limit)),
+            ob.exactSolnPlannerTerminationCondition(pdef),
+        )
+        status = _STATUS_FROM_OMPL.get(planner.solve(ptc).getStatus(), PlanStatus.UNKNOWN)
+        objective.setCostThreshold(ob.Cost(0.0))
+        if status is PlanStatus.EXACT_SOLUTION:
+            first = time.perf_counter() - t0
+            record()
+            if planner_name in ANYTIME_PLANNERS:
+                for until in (*sorted(c for c in checkpoints if c < time_limit), time_limit):
+                    budget = remaining(until)
+                    if budget <= 0.0:
+                        continue
+                    planner.solve(ob.timedPlannerTerminationCondition(budget))
+                    record()
+        planning_time = time.perf_counter() - t0
+        path = np.zeros((0, self.n))
+        if pdef.hasExactSolution():
+            status = PlanStatus.EXACT_SOLUTION
+            sol = self.setup.getSolutionPath()
+            path = np.array([sol.getState(i)[0 : self.n] for i in range(sol.getStateCount())])
+        if isinstance(planner, BI2RRTstar) and planner.stats.progress:
+            # The planner's own record is exact; the slices only sample it.
+            progress = list(planner.stats.progress)
+            first = planner.stats.first_solution_time
+        return PlanResult(
+            status=status,
+            planner=planner_name,
+            seed=seed,
+            path=path,
+            path_cost=path_length(path) if len(path) else math.inf,
+            planning_time=planning_time,
+            first_solution_time=first,
+            progress=progress,
+            collision_checks=self.checker.calls - calls0,
+        )
+
+    def simplify(self, path: np.ndarray, seed: int = 0, attempts: int = 300) -> np.ndarray:
+        """Shortcut a path with the planner's checker and resolution (seeded, deterministic)."""
+        return shortcut_path(
+            path, self.motion_validator, np.random.default_rng(seed), attempts=attempts
+        )

@@ -1,0 +1,379 @@
+"""Plan figure (``plan.png``): a top view of the world and the joint trajectories.
+
+This is the only module of the project that imports matplotlib. It uses the
+object-oriented :class:`matplotlib.figure.Figure` API and never imports
+:mod:`matplotlib.pyplot`. The PNG is rendered by the Agg canvas whatever the
+session's backend is, so no display is needed, and the backend of a caller that
+uses pyplot itself (a notebook, for example) is left alone. No figure is
+registered with pyplot, so there is nothing to close and nothing is shown.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
+
+from hocil_plan.world import Obstacle
+
+#: Figure size, in, and resolution, dots per inch, of :func:`plot_plan`.
+FIGSIZE = (14.0, 7.0)
+DPI = 110
+#: Number of points used to draw a circle or the rim of a cylinder's end cap.
+CIRCLE_POINTS = 72
+
+Bounds = tuple[tuple[float, float], tuple[float, float]]
+
+
+# --------------------------------------------------------------------------- footprints
+
+
+def _circle(center: np.ndarray, radius: float) -> np.ndarray:
+    """Points of a circle in the x-y plane, shape (CIRCLE_POINTS, 2), m."""
+    a = np.linspace(0.0, 2.0 * math.pi, CIRCLE_POINTS, endpoint=False)
+    return np.asarray(center, dtype=float)[:2] + radius * np.column_stack((np.cos(a), np.sin(a)))
+
+
+def _hull_2d(points: np.ndarray) -> np.ndarray:
+    """Convex hull of planar points, counter-clockwise, shape (M, 2).
+
+    A degenerate set (all points on a line, e.g. a flat mesh seen edge-on)
+    gives its two extreme points (M = 2); a single point gives M = 1.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
+    if len(pts) == 0:
+        return pts
+    centred = pts - pts.mean(axis=0)
+    if len(pts) >= 3 and np.linalg.matrix_rank(centred, tol=1e-12) == 2:
+        try:
+            hull = ConvexHull(pts)
+        except QhullError:
+            pass
+        else:
+            return np.asarray(pts[hull.vertices])
+    # Degenerate: project on the principal direction, keep the extremes.
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    s = centred @ vt[0]
+    extremes = pts[[int(np.argmin(s)), int(np.argmax(s))]]
+    return np.unique(extremes, axis=0)
+
+
+def _required(obstacle: Obstacle, field: str) -> float:
+    value = getattr(obstacle, field)
+    if value is None:
+        raise ValueError(f"obstacle {obstacle.name!r} ({obstacle.kind}) has no {field}")
+    return float(value)
+
+
+def _mesh_vertices(obstacle: Obstacle) -> np.ndarray:
+    """World-frame vertices of a mesh obstacle, shape (V, 3), m."""
+    import trimesh
+
+    if obstacle.mesh_file is None:
+        raise ValueError(f"obstacle {obstacle.name!r} (mesh) has no mesh_file")
+    mesh: Any = trimesh.load(str(obstacle.mesh_file), force="mesh")
+    local = np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3) * np.asarray(obstacle.scale)
+    world = local @ obstacle.rotation().T + np.asarray(obstacle.position, dtype=np.float64)
+    return np.asarray(world)
+
+
+def obstacle_footprint(obstacle: Obstacle) -> np.ndarray:
+    """Outline of an obstacle's projection on the x-y plane.
+
+    Parameters
+    ----------
+    obstacle : Obstacle
+        Any kind of :data:`~hocil_plan.world.OBSTACLE_TYPES`. Mesh files are
+        loaded with trimesh and scaled (in the mesh frame) by ``obstacle.scale``.
+
+    Returns
+    -------
+    ndarray, shape (M, 2)
+        Vertices of the convex outline in the world frame, m, counter-clockwise
+        for M >= 3. The projection of every kind is convex, so this is exact
+        for boxes and meshes and exact up to the circle sampling
+        (:data:`CIRCLE_POINTS`) for the round kinds: a box gives the hull of
+        its 8 projected corners, a cylinder with a vertical axis a circle and
+        otherwise the hull of the rims of its two end caps, a sphere a circle,
+        a capsule the hull of two circles of its radius centred on the
+        projected ends of its axis segment, a mesh the hull of its vertices.
+        A mesh that projects on a segment gives M = 2.
+
+    Raises
+    ------
+    ValueError
+        Unknown kind, or a dimension the kind needs is missing.
+    """
+    p = np.asarray(obstacle.position, dtype=float)
+    kind = obstacle.kind
+    if kind == "box":
+        if obstacle.size is None:
+            raise ValueError(f"obstacle {obstacle.name!r} (box) has no size")
+        half = 0.5 * np.asarray(obstacle.size, dtype=float)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        corners = p + (signs * half) @ obstacle.rotation().T
+        return _hull_2d(corners[:, :2])
+    if kind == "sphere":
+        return _circle(p, _required(obstacle, "radius"))
+    if kind in ("cylinder", "capsule"):
+        r = _required(obstacle, "radius")
+        length = _required(obstacle, "length")
+        rot = obstacle.rotation()
+        axis = rot[:, 2]
+        ends = np.array([p - 0.5 * length * axis, p + 0.5 * length * axis])
+        if kind == "capsule":
+            return _hull_2d(np.vstack([_circle(e, r) for e in ends]))
+        if abs(axis[2]) > 1.0 - 1e-9:
+            return _circle(p, r)
+        a = np.linspace(0.0, 2.0 * math.pi, CIRCLE_POINTS, endpoint=False)
+        rim = r * (np.outer(np.cos(a), rot[:, 0]) + np.outer(np.sin(a), rot[:, 1]))
+        return _hull_2d(np.vstack([e + rim for e in ends])[:, :2])
+    if kind == "mesh":
+        return _hull_2d(_mesh_vertices(obstacle)[:, :2])
+    raise ValueError(f"obstacle {obstacle.name!r}: unknown kind {kind!r}")
+
+
+# --------------------------------------------------------------------------- figure
+
+
+def _as_array(value: object, name: str, ndim: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != ndim:
+        raise ValueError(f"{name} must have {ndim} dimension(s), has shape {arr.shape}")
+    return arr
+
+
+def _check_inputs(
+    t: np.ndarray,
+    q: np.ndarray,
+    joint_names: Sequence[str],
+    base_xy: np.ndarray | None,
+    ee_xyz: np.ndarray,
+    waypoints_base_xy: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]:
+    t = _as_array(t, "t", 1)
+    q = _as_array(q, "q", 2)
+    ee_xyz = _as_array(ee_xyz, "ee_xyz", 2)
+    k = len(t)
+    if k == 0:
+        raise ValueError("the trajectory is empty (t has no samples)")
+    if q.shape[0] != k:
+        raise ValueError(f"q has {q.shape[0]} samples, t has {k}")
+    if len(joint_names) != q.shape[1]:
+        raise ValueError(f"{len(joint_names)} joint names for {q.shape[1]} columns of q")
+    if ee_xyz.shape != (k, 3):
+        raise ValueError(f"ee_xyz must have shape ({k}, 3), has {ee_xyz.shape}")
+    base = None
+    if base_xy is not None:
+        base = _as_array(base_xy, "base_xy", 2)
+        if base.shape[1] != 2 or len(base) == 0:
+            raise ValueError(f"base_xy must have shape (K, 2), has {base.shape}")
+    way = None
+    if waypoints_base_xy is not None:
+        way = _as_array(waypoints_base_xy, "waypoints_base_xy", 2)
+        if way.shape[1] != 2:
+            raise ValueError(f"waypoints_base_xy must have shape (W, 2), has {way.shape}")
+    return t, q, base, ee_xyz, way
+
+
+def _draw_obstacles(ax: Axes, obstacles: Sequence[Obstacle]) -> None:
+    labelled = False
+    for ob in obstacles:
+        try:
+            outline = obstacle_footprint(ob)
+        except (OSError, ValueError) as exc:
+            if ob.kind != "mesh":
+                raise
+            # An unreadable mesh must not lose the figure of a finished plan.
+            warnings.warn(
+                f"plot_plan: cannot load mesh of obstacle {ob.name!r}: {exc}", stacklevel=3
+            )
+            p = np.asarray(ob.position, dtype=float)
+            ax.plot(p[0], p[1], "x", color="0.3", ms=8)
+            ax.annotate(ob.name + " (mesh?)", (p[0], p[1]), fontsize=8, ha="center", va="bottom")
+            continue
+        label = None if labelled else "obstacles"
+        labelled = True
+        if len(outline) >= 3:
+            ax.fill(
+                outline[:, 0], outline[:, 1], facecolor="0.75", edgecolor="0.25",
+                alpha=0.7, lw=1.0, label=label, zorder=1,
+            )
+        else:
+            ax.plot(outline[:, 0], outline[:, 1], "-o", color="0.25", lw=2, ms=3, label=label)
+        cx, cy = outline.mean(axis=0)
+        ax.text(
+            cx, cy, ob.name, fontsize=8, ha="center", va="center", zorder=5,
+            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7},
+        )
+
+
+def plan_figure(
+    *,
+    obstacles: Sequence[Obstacle],
+    t: np.ndarray,
+    q: np.ndarray,
+    joint_names: Sequence[str],
+    base_xy: np.ndarray | None,
+    ee_xyz: np.ndarray,
+    bounds: Bounds | None = None,
+    title: str = "",
+    waypoints_base_xy: np.ndarray | None = None,
+) -> Figure:
+    """Build the plan figure without writing it; see :func:`plot_plan`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A figure not registered with pyplot, with three axes in this order:
+        the top view (left, spanning the height), the joint trajectories
+        (top right) and the end-effector height (bottom right).
+    """
+    t, q, base, ee, way = _check_inputs(t, q, joint_names, base_xy, ee_xyz, waypoints_base_xy)
+
+    fig = Figure(figsize=FIGSIZE, dpi=DPI, layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.3, 1.0))
+    ax_top = fig.add_subplot(grid[:, 0])
+    ax_q = fig.add_subplot(grid[0, 1])
+    ax_z = fig.add_subplot(grid[1, 1], sharex=ax_q)
+
+    # Top view.
+    _draw_obstacles(ax_top, obstacles)
+    if bounds is not None:
+        (x0, x1), (y0, y1) = bounds
+        ax_top.add_patch(
+            Rectangle(
+                (x0, y0), x1 - x0, y1 - y0, fill=False, ls="--", lw=1.2, ec="0.4",
+                label="room bounds", zorder=0,
+            )
+        )
+    if way is not None and len(way):
+        ax_top.plot(
+            way[:, 0], way[:, 1], ":", marker="o", ms=4, color="tab:purple", mfc="none",
+            lw=1.0, label="planner waypoints (base)", zorder=3,
+        )
+    if base is not None:
+        ax_top.plot(base[:, 0], base[:, 1], "-", color="tab:blue", lw=2.0, label="base path",
+                    zorder=3)
+        ax_top.plot(*base[0], "s", color="tab:green", ms=9, mec="k", label="start (base)",
+                    zorder=4)
+        ax_top.plot(*base[-1], "s", color="tab:red", ms=9, mec="k", label="goal (base)",
+                    zorder=4)
+    ax_top.plot(ee[:, 0], ee[:, 1], "-", color="tab:orange", lw=1.5,
+                label="end-effector path (x-y)", zorder=3)
+    ax_top.plot(ee[0, 0], ee[0, 1], "o", color="tab:green", ms=8, mec="k", label="start (EE)",
+                zorder=4)
+    ax_top.plot(ee[-1, 0], ee[-1, 1], "*", color="tab:red", ms=13, mec="k", label="goal (EE)",
+                zorder=4)
+    ax_top.set_aspect("equal", adjustable="datalim")
+    ax_top.autoscale_view()
+    ax_top.margins(0.05)
+    ax_top.set_xlabel("x (m)")
+    ax_top.set_ylabel("y (m)")
+    ax_top.set_title("top view")
+    ax_top.grid(True, alpha=0.3)
+    ax_top.legend(loc="best", fontsize=8, framealpha=0.85)
+
+    # Joint trajectories.
+    n = q.shape[1]
+    cmap = colormaps["tab10" if n <= 10 else "tab20"]
+    for j, name in enumerate(joint_names):
+        ax_q.plot(t, q[:, j], lw=1.3, color=cmap(j % cmap.N), label=str(name))
+    ax_q.set_ylabel("q (rad; m for prismatic)")
+    ax_q.set_title("joint trajectories")
+    ax_q.grid(True, alpha=0.3)
+    ax_q.tick_params(labelbottom=False)
+    ax_q.legend(
+        loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, ncol=1 if n <= 14 else 2,
+        borderaxespad=0.0,
+    )
+
+    # End-effector height.
+    ax_z.plot(t, ee[:, 2], color="tab:orange", lw=1.5)
+    ax_z.set_xlabel("t (s)")
+    ax_z.set_ylabel("end-effector z (m)")
+    ax_z.set_title("end-effector height")
+    ax_z.grid(True, alpha=0.3)
+
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_plan(
+    path: Path,
+    *,
+    obstacles: Sequence[Obstacle],
+    t: np.ndarray,
+    q: np.ndarray,
+    joint_names: Sequence[str],
+    base_xy: np.ndarray | None,
+    ee_xyz: np.ndarray,
+    bounds: Bounds | None = None,
+    title: str = "",
+    waypoints_base_xy: np.ndarray | None = None,
+) -> None:
+    """Write the plan figure as a PNG.
+
+    The left panel is a top view (x-y, equal aspect) of the obstacle
+    footprints (:func:`obstacle_footprint`, labelled with their names), the
+    room bounds (dashed), the planner waypoints, the base path, the x-y
+    projection of the end-effector path, and start and goal markers. On the
+    right, the joint trajectories q(t) above the end-effector height z(t).
+
+    Parameters
+    ----------
+    path : Path
+        Output file (PNG whatever its suffix); missing parent folders are created.
+    obstacles : sequence of Obstacle
+        Static obstacles. An unreadable mesh file gives a warning and a marker
+        at the obstacle's position instead of an error.
+    t : ndarray, shape (K,)
+        Sample times, s (K >= 1).
+    q : ndarray, shape (K, n)
+        Configurations at ``t``; rad for revolute joints, m for prismatic ones
+        and the base translation.
+    joint_names : sequence of str, length n
+        Names of the columns of ``q``, used as legend labels.
+    base_xy : ndarray, shape (K', 2), or None
+        Base position in the world x-y plane, m; None for a fixed-base robot
+        (no base path and no base markers are drawn).
+    ee_xyz : ndarray, shape (K, 3)
+        End-effector position in the world frame at ``t``, m.
+    bounds : ((x_min, x_max), (y_min, y_max)), optional
+        Room bounds, m, drawn as a dashed rectangle.
+    title : str, optional
+        Figure title.
+    waypoints_base_xy : ndarray, shape (W, 2), optional
+        Planner waypoints projected on the x-y plane (base position), m.
+
+    Raises
+    ------
+    ValueError
+        Inconsistent shapes, or an obstacle lacking a dimension its kind needs.
+
+    Notes
+    -----
+    The figure is :data:`FIGSIZE` inches at :data:`DPI` dots per inch
+    (1540 x 770 pixels). It is drawn with the Agg canvas and never shown.
+    """
+    fig = plan_figure(
+        obstacles=obstacles, t=t, q=q, joint_names=joint_names, base_xy=base_xy,
+        ee_xyz=ee_xyz, bounds=bounds, title=title, waypoints_base_xy=waypoints_base_xy,
+    )
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        fig.savefig(out, format="png", dpi=DPI)
+    finally:
+        fig.clear()

@@ -1,0 +1,92 @@
+"""Seeded path shortcutting.
+
+OMPL's ``PathSimplifier`` draws from OMPL's process-wide RNG, which cannot be
+seeded per call, so the same world and seed would not always give the same
+path. This is the same idea (partial shortcuts between random points of the
+path, Geraerts & Overmars 2007) driven by a ``numpy.random.Generator`` and the
+planner's batched motion validator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+
+
+def path_length(path: np.ndarray) -> float:
+    """Euclidean length of a piecewise-linear path, shape (K, n)."""
+    if len(path) < 2:
+        return 0.0
+    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+
+
+def _point_at(path: np.ndarray, cum: np.ndarray, s: float) -> tuple[int, np.ndarray]:
+    """Segment index and point at arc length ``s`` along ``path``."""
+    k = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(path) - 2))
+    seg = cum[k + 1] - cum[k]
+    t = 0.0 if seg <= 0 else (s - cum[k]) / seg
+    return k, path[k] + t * (path[k + 1] - path[k])
+
+
+def shortcut_path(
+    path: np.ndarray,
+    motion_valid: Callable[[np.ndarray, np.ndarray], bool],
+    rng: np.random.Generator,
+    attempts: int = 100,
+    max_failures: int | None = None,
+) -> np.ndarray:
+    """Shorten a collision-free piecewise-linear path by random shortcuts.
+
+    Parameters
+    ----------
+    path : ndarray, shape (K, n)
+    motion_valid : callable
+        ``motion_valid(a, b)`` for the straight segment from ``a`` to ``b``.
+    rng : numpy.random.Generator
+    attempts : int
+        Shortcut attempts.
+    max_failures : int, optional
+        Stop after this many consecutive failed attempts (default ``attempts // 4``).
+
+    Returns
+    -------
+    ndarray, shape (K', n)
+        A path with the same end points, never longer than the input.
+    """
+    path = np.asarray(path, dtype=float)
+    if len(path) < 3:
+        return path.copy()
+    limit = max_failures if max_failures is not None else max(10, attempts // 4)
+    failures = 0
+    for _ in range(attempts):
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        total = float(cum[-1])
+        if total <= 0 or len(path) < 3:
+            break
+        s1, s2 = np.sort(rng.uniform(0.0, total, 2))
+        # Snap to a vertex with some probability, so vertices can be removed outright.
+        if rng.random() < 0.3:
+            s1 = float(cum[np.searchsorted(cum, s1, side="right") - 1])
+        if rng.random() < 0.3:
+            s2 = float(cum[min(len(cum) - 1, np.searchsorted(cum, s2, side="left"))])
+        k1, p1 = _point_at(path, cum, s1)
+        k2, p2 = _point_at(path, cum, s2)
+        if k2 <= k1:
+            failures += 1
+            if failures >= limit:
+                break
+            continue
+        new_len = float(np.linalg.norm(p2 - p1))
+        old_len = s2 - s1
+        if new_len >= old_len - 1e-9 or not motion_valid(p1, p2):
+            failures += 1
+            if failures >= limit:
+                break
+            continue
+        failures = 0
+        middle = [p1] if not np.allclose(p1, path[k1]) else []
+        tail = [p2] if not np.allclose(p2, path[k2 + 1]) else []
+        path = np.vstack([path[: k1 + 1], *middle, *tail, path[k2 + 1 :]])
+    return path

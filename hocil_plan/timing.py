@@ -1,0 +1,720 @@
+"""Time parameterisation of planned paths with TOPPRA.
+
+:func:`time_parameterize` turns a piecewise-linear, collision-free joint path
+into a time-optimal, rest-to-rest trajectory that respects per-coordinate
+velocity and acceleration limits and, for a planar base, a bound on the base's
+linear speed ``sqrt(xd^2 + yd^2)``.
+
+Pipeline
+--------
+1. The waypoints are validated and consecutive duplicates removed.
+2. A C2 cubic spline with zero end derivatives is fitted through the
+   waypoints, parameterised by cumulative chord length ``s``. A cubic spline
+   cuts (and overshoots) corners, so when a validity function is given the
+   spline is sampled densely and, where it is invalid, midpoints are inserted
+   into the polyline segments around the offending ``s`` (points *on* the
+   segments, so the refitted spline hugs the polyline); this is repeated up to
+   ``max_refinements`` times.
+3. TOPPRA (reachability analysis, constant-acceleration output) computes the
+   time-optimal path velocity ``sd(s)`` on a grid.
+4. TOPPRA enforces the limits only at gridpoints (NOTES.md: "TOPPRA 0.6.10").
+   The limits are therefore shrunk by a margin (0.99 to start with), the result
+   is checked by dense sampling between the gridpoints, and the margin of a
+   violated quantity is shrunk and TOPPRA re-run until the dense check passes.
+
+The planar base speed bound is exact at the gridpoints: along the path
+``xd = x'(s) sd``, so per-axis limits ``v_max |x'| / ||(x', y')||`` and
+``v_max |y'| / ||(x', y')||`` bound the norm ``||(xd, yd)||`` by ``v_max``.
+They are given to TOPPRA through one
+:class:`toppra.constraint.JointVelocityConstraintVarying` that also carries the
+per-joint limits (element-wise minimum).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import toppra
+import toppra.algorithm
+import toppra.constraint
+
+from hocil_plan.errors import TimeParameterizationError
+from hocil_plan.robot import RobotModel
+from hocil_plan.world import TimingSettings
+
+logger = logging.getLogger(__name__)
+
+#: Initial fraction of the limits given to TOPPRA (the dense check may shrink it).
+INITIAL_MARGIN = 0.99
+#: Dense ratios above this trigger a smaller margin and another TOPPRA run.
+TARGET_RATIO = 1.0
+#: Dense ratios above this after all TOPPRA runs are an error.
+MAX_RATIO = 1.01
+#: Maximum number of TOPPRA runs for the margin search.
+MAX_TOPPRA_RUNS = 6
+#: Consecutive waypoints closer than this (Euclidean, rad or m mixed) are merged;
+#: a path shorter than this stays put (TOPPRA fails on paths of ~1e-8).
+DUPLICATE_TOLERANCE = 1e-6
+
+ValidityFunction = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class TimingLimits:
+    """Kinematic limits used by the time parameterisation.
+
+    Attributes
+    ----------
+    velocity : ndarray, shape (n,)
+        Per-coordinate bound on ``|qd|``, rad/s or m/s.
+    acceleration : ndarray, shape (n,)
+        Per-coordinate bound on ``|qdd|``, rad/s^2 or m/s^2.
+    planar_base : bool
+        If True, coordinates 0 and 1 are the base ``x, y`` (m) and 2 its yaw
+        (rad). The yaw rate limit is ``velocity[2]`` and the per-axis base
+        accelerations are ``acceleration[0:3]``.
+    base_linear_velocity : float or None
+        Bound on the base's linear speed ``sqrt(xd^2 + yd^2)``, m/s (only with
+        ``planar_base``). ``velocity[0:2]`` still bound each axis.
+    """
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    planar_base: bool = False
+    base_linear_velocity: float | None = None
+
+
+class TimedSplinePath:
+    """A spline path ``q(s)`` timed by a piecewise constant-acceleration ``s(t)``.
+
+    This evaluates the same continuous trajectory as toppra's
+    ``ParametrizeConstAccel`` (kept as :attr:`toppra_trajectory`), vectorised.
+    On grid interval ``i`` (``t_i <= t < t_{i+1}``), with ``tau = t - t_i``:
+    ``s = s_i + sd_i tau + u_i tau^2 / 2``, ``sd = sd_i + u_i tau``,
+    ``qd = q'(s) sd`` and ``qdd = q''(s) sd^2 + q'(s) u_i``.
+
+    Parameters
+    ----------
+    path : toppra.SplineInterpolator
+        Geometric path ``q(s)``, ``s`` in [0, L] (chord length, mixed units).
+    gridpoints : ndarray, shape (G,)
+        Path parameters of the TOPPRA grid, increasing, from 0 to L.
+    sd : ndarray, shape (G,)
+        Path velocity ``ds/dt`` at the gridpoints, 1/s (0 at both ends).
+    toppra_trajectory : object, optional
+        The toppra trajectory object these data came from.
+
+    Attributes
+    ----------
+    times : ndarray, shape (G,)
+        Times of the gridpoints, s; ``times[-1]`` is the duration.
+    """
+
+    def __init__(
+        self,
+        path: toppra.SplineInterpolator,
+        gridpoints: np.ndarray,
+        sd: np.ndarray,
+        toppra_trajectory: object | None = None,
+    ) -> None:
+        self.path = path
+        self.gridpoints = np.asarray(gridpoints, dtype=float)
+        self.sd = np.maximum(np.asarray(sd, dtype=float).reshape(-1), 0.0)
+        self.toppra_trajectory = toppra_trajectory
+        ds = np.diff(self.gridpoints)
+        self.u = 0.5 * (self.sd[1:] ** 2 - self.sd[:-1] ** 2) / ds
+        self.times = np.concatenate([[0.0], np.cumsum(2.0 * ds / (self.sd[:-1] + self.sd[1:]))])
+
+    @property
+    def duration(self) -> float:
+        """Duration of the trajectory, s."""
+        return float(self.times[-1])
+
+    def evaluate_on_intervals(
+        self, intervals: np.ndarray, tau: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Evaluate at times ``times[intervals] + tau`` using those intervals' accelerations.
+
+        Parameters
+        ----------
+        intervals : ndarray of int, shape (M,)
+            Grid interval indices, in [0, G - 2].
+        tau : ndarray, shape (M,)
+            Time since the start of the interval, s.
+
+        Returns
+        -------
+        s : ndarray, shape (M,)
+            Path parameter.
+        q, qd, qdd : ndarray, shape (M, n)
+            Position, velocity (per s) and acceleration (per s^2).
+        """
+        sd0 = self.sd[intervals]
+        u = self.u[intervals]
+        s = self.gridpoints[intervals] + sd0 * tau + 0.5 * u * tau**2
+        s = np.clip(s, self.gridpoints[0], self.gridpoints[-1])
+        sd = sd0 + u * tau
+        q = self.path(s, 0)
+        dq = self.path(s, 1)
+        ddq = self.path(s, 2)
+        qd = dq * sd[:, None]
+        qdd = ddq * (sd**2)[:, None] + dq * u[:, None]
+        return s, q, qd, qdd
+
+    def __call__(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Evaluate at ``times`` (s, shape (M,)); outside [0, T] the robot is at rest.
+
+        Returns
+        -------
+        q, qd, qdd : ndarray, shape (M, n)
+        """
+        t = np.asarray(times, dtype=float).reshape(-1)
+        tc = np.clip(t, 0.0, self.duration)
+        idx = np.clip(np.searchsorted(self.times, tc, side="right") - 1, 0, len(self.u) - 1)
+        _, q, qd, qdd = self.evaluate_on_intervals(idx, tc - self.times[idx])
+        outside = (t < 0.0) | (t > self.duration)
+        qd[outside] = 0.0
+        qdd[outside] = 0.0
+        return q, qd, qdd
+
+
+@dataclass
+class Trajectory:
+    """A time-parameterised trajectory, sampled and continuous.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Sample times, s, strictly increasing, ``t[0] = 0``, ``t[-1] = duration``.
+    q : ndarray, shape (K, n)
+        Positions at ``t``, rad or m.
+    qd : ndarray, shape (K, n)
+        Velocities at ``t``, rad/s or m/s.
+    qdd : ndarray, shape (K, n)
+        Accelerations at ``t``, rad/s^2 or m/s^2 (piecewise constant path
+        acceleration, so ``qdd`` jumps at gridpoints; the right-hand value is
+        given, the left-hand one at the final time).
+    joint_names : tuple of str
+        Coordinate names, length n.
+    duration : float
+        Total time, s.
+    timed_path : TimedSplinePath or None
+        The continuous trajectory; None for a trajectory that stays put.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    joint_names: tuple[str, ...]
+    duration: float
+    timed_path: TimedSplinePath | None = field(default=None, repr=False, compare=False)
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Evaluate the continuous trajectory.
+
+        Parameters
+        ----------
+        times : ndarray, shape (M,)
+            Times, s. Before 0 and after ``duration`` the robot rests at the
+            first / last configuration (zero velocity and acceleration).
+
+        Returns
+        -------
+        q : ndarray, shape (M, n)
+            Positions, rad or m.
+        qd : ndarray, shape (M, n)
+            Velocities, rad/s or m/s.
+        qdd : ndarray, shape (M, n)
+            Accelerations, rad/s^2 or m/s^2.
+        """
+        t = np.asarray(times, dtype=float).reshape(-1)
+        if self.timed_path is None:
+            q = np.repeat(self.q[:1], len(t), axis=0)
+            return q, np.zeros_like(q), np.zeros_like(q)
+        return self.timed_path(t)
+
+
+@dataclass(frozen=True)
+class TimingReport:
+    """How well the returned trajectory respects the limits, and what it cost.
+
+    Attributes
+    ----------
+    max_velocity_ratio : float
+        Maximum over the dense samples and coordinates of ``|qd| / limit``,
+        including the base speed ``||(xd, yd)|| / base_linear_velocity``.
+    max_acceleration_ratio : float
+        Maximum over the dense samples and coordinates of ``|qdd| / limit``.
+    dense_samples : int
+        Number of time samples of the dense check.
+    gridpoints : int
+        Number of TOPPRA gridpoints actually used (the uniform grid plus the
+        spline knots).
+    refinements : int
+        How many times waypoints were densified to keep the spline valid.
+    velocity_margin : float
+        Fraction of the velocity limits given to TOPPRA in the final run.
+    acceleration_margin : float
+        Fraction of the acceleration limits given to TOPPRA in the final run.
+    toppra_runs : int
+        Number of TOPPRA runs of the margin search.
+    """
+
+    max_velocity_ratio: float
+    max_acceleration_ratio: float
+    dense_samples: int
+    gridpoints: int
+    refinements: int
+    velocity_margin: float = INITIAL_MARGIN
+    acceleration_margin: float = INITIAL_MARGIN
+    toppra_runs: int = 1
+
+
+def limits_from_robot(robot: RobotModel, settings: TimingSettings) -> TimingLimits:
+    """Build the timing limits of a robot under ``time_parameterization`` settings.
+
+    The overrides replace the robot's limits first: ``base_*`` (only for a
+    planar base; ignored otherwise) and ``joint_acceleration`` (every non-base
+    joint). Then all velocity limits, including the base speed norm, are
+    multiplied by ``velocity_scale`` and all acceleration limits by
+    ``acceleration_scale``.
+
+    Parameters
+    ----------
+    robot : RobotModel
+        Robot whose :attr:`RobotModel.limits` are the nominal limits.
+    settings : TimingSettings
+        Scales and overrides (m/s, rad/s, m/s^2, rad/s^2).
+
+    Returns
+    -------
+    TimingLimits
+        Arrays of shape (n,). For a planar base, ``base_linear_velocity`` is the
+        override or, without one, the smaller of the robot's x and y limits.
+    """
+    vel = np.array(robot.limits.velocity, dtype=float)
+    acc = np.array(robot.limits.acceleration, dtype=float)
+    base_speed: float | None = None
+    first_joint = 0
+    if robot.is_planar:
+        first_joint = 3
+        if settings.base_linear_velocity is not None:
+            vel[0:2] = settings.base_linear_velocity
+        if settings.base_angular_velocity is not None:
+            vel[2] = settings.base_angular_velocity
+        if settings.base_linear_acceleration is not None:
+            acc[0:2] = settings.base_linear_acceleration
+        if settings.base_angular_acceleration is not None:
+            acc[2] = settings.base_angular_acceleration
+        base_speed = float(min(vel[0], vel[1]))
+    else:
+        overrides = (
+            settings.base_linear_velocity,
+            settings.base_angular_velocity,
+            settings.base_linear_acceleration,
+            settings.base_angular_acceleration,
+        )
+        if any(v is not None for v in overrides):
+            logger.debug("robot %s has no planar base: base_* timing settings ignored", robot.name)
+    if settings.joint_acceleration is not None:
+        acc[first_joint:] = settings.joint_acceleration
+    vel *= settings.velocity_scale
+    acc *= settings.acceleration_scale
+    if base_speed is not None:
+        base_speed *= settings.velocity_scale
+    return TimingLimits(
+        velocity=vel,
+        acceleration=acc,
+        planar_base=robot.is_planar,
+        base_linear_velocity=base_speed,
+    )
+
+
+# ---------------------------------------------------------------- validation
+def _validate_limits(limits: TimingLimits, n: int) -> tuple[np.ndarray, np.ndarray]:
+    vel = np.asarray(limits.velocity, dtype=float)
+    acc = np.asarray(limits.acceleration, dtype=float)
+    for name, arr in (("velocity", vel), ("acceleration", acc)):
+        if arr.shape != (n,):
+            raise TimeParameterizationError(
+                f"{name} limits have shape {arr.shape}, expected ({n},) to match the waypoints"
+            )
+        if not np.all(np.isfinite(arr)) or not np.all(arr > 0):
+            raise TimeParameterizationError(
+                f"{name} limits must be finite and positive, got {np.array2string(arr)}"
+            )
+    if limits.planar_base and n < 3:
+        raise TimeParameterizationError(
+            f"a planar base needs at least 3 coordinates (x, y, yaw), got {n}"
+        )
+    if limits.base_linear_velocity is not None:
+        if not limits.planar_base:
+            raise TimeParameterizationError("base_linear_velocity is only valid with planar_base")
+        v = limits.base_linear_velocity
+        if not (math.isfinite(v) and v > 0):
+            raise TimeParameterizationError(
+                f"base_linear_velocity must be finite and positive, got {v}"
+            )
+    return vel, acc
+
+
+def _validate_waypoints(waypoints: np.ndarray, joint_names: Sequence[str]) -> np.ndarray:
+    try:
+        wp = np.array(waypoints, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TimeParameterizationError(f"waypoints are not a numeric array: {exc}") from exc
+    if wp.ndim != 2:
+        raise TimeParameterizationError(
+            f"waypoints must be a 2-D array (N, n), got shape {wp.shape}"
+        )
+    n_pts, n = wp.shape
+    if n != len(joint_names):
+        raise TimeParameterizationError(
+            f"waypoints have {n} coordinates but {len(joint_names)} joint names were given"
+        )
+    if n == 0:
+        raise TimeParameterizationError("waypoints have no coordinates")
+    if n_pts < 2:
+        raise TimeParameterizationError(f"a path needs at least 2 waypoints, got {n_pts}")
+    bad = ~np.isfinite(wp)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise TimeParameterizationError(
+            f"waypoint {i} has a non-finite value in coordinate {j} ({joint_names[j]}): {wp[i, j]}"
+        )
+    return wp
+
+
+def _remove_duplicates(wp: np.ndarray) -> np.ndarray:
+    keep = [0]
+    for i in range(1, len(wp)):
+        if np.linalg.norm(wp[i] - wp[keep[-1]]) > DUPLICATE_TOLERANCE:
+            keep.append(i)
+    if len(keep) > 1 and keep[-1] != len(wp) - 1:
+        keep[-1] = len(wp) - 1  # end exactly at the last waypoint
+    return wp[keep]
+
+
+def _check_validity(is_valid_batch: ValidityFunction, qs: np.ndarray) -> np.ndarray:
+    ok = np.asarray(is_valid_batch(qs), dtype=bool).reshape(-1)
+    if ok.shape != (len(qs),):
+        raise TimeParameterizationError(
+            f"is_valid_batch returned shape {ok.shape} for {len(qs)} configurations"
+        )
+    return ok
+
+
+# ------------------------------------------------------------- geometric path
+def _chord_parameters(wp: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
+
+
+def _fit_spline(ss: np.ndarray, wp: np.ndarray) -> toppra.SplineInterpolator:
+    return toppra.SplineInterpolator(ss, wp, bc_type="clamped")
+
+
+def _dense_path_parameters(
+    path: toppra.SplineInterpolator, length: float, resolution: float
+) -> np.ndarray:
+    """Path parameters (M,) such that no coordinate moves more than ``resolution`` between them."""
+    s0 = np.linspace(0.0, length, max(2, math.ceil(length / resolution) + 1))
+    step = np.abs(np.diff(path(s0, 0), axis=0)).max(axis=1)
+    sub = np.maximum(1, np.ceil(step / resolution)).astype(int)
+    start = np.repeat(s0[:-1], sub)
+    width = np.repeat(np.diff(s0) / sub, sub)
+    offset = np.arange(int(sub.sum())) - np.repeat(np.cumsum(sub) - sub, sub)
+    return np.concatenate([start + offset * width, [length]])
+
+
+def _refine_until_valid(
+    wp: np.ndarray,
+    is_valid_batch: ValidityFunction,
+    max_refinements: int,
+    resolution: float,
+) -> tuple[np.ndarray, np.ndarray, toppra.SplineInterpolator, int]:
+    """Densify the polyline until its spline is valid at every dense sample."""
+    refinements = 0
+    while True:
+        ss = _chord_parameters(wp)
+        path = _fit_spline(ss, wp)
+        s_dense = _dense_path_parameters(path, float(ss[-1]), resolution)
+        ok = _check_validity(is_valid_batch, path(s_dense, 0))
+        if ok.all():
+            return wp, ss, path, refinements
+        bad_s = s_dense[~ok]
+        if refinements >= max_refinements:
+            raise TimeParameterizationError(
+                f"the spline through the waypoints is invalid at s={bad_s[0]:.6g} "
+                f"(of {ss[-1]:.6g}; {len(bad_s)} of {len(s_dense)} dense samples invalid) "
+                f"after {refinements} refinements (max_refinements={max_refinements})"
+            )
+        seg = np.clip(np.searchsorted(ss, bad_s, side="right") - 1, 0, len(ss) - 2)
+        marked = np.zeros(len(ss) - 1, dtype=bool)
+        for d in (-1, 0, 1):
+            marked[np.clip(seg + d, 0, len(ss) - 2)] = True
+        mids = 0.5 * (wp[:-1][marked] + wp[1:][marked])
+        insert_at = np.nonzero(marked)[0] + 1
+        wp = np.insert(wp, insert_at, mids, axis=0)
+        refinements += 1
+        logger.debug(
+            "spline invalid at %d samples (first s=%.4g): refinement %d, %d waypoints",
+            len(bad_s),
+            bad_s[0],
+            refinements,
+            len(wp),
+        )
+
+
+def _make_grid(ss: np.ndarray, gridpoints: int) -> np.ndarray:
+    """Uniform grid of ``gridpoints`` points over [0, L] merged with the spline knots."""
+    length = float(ss[-1])
+    uniform = np.linspace(0.0, length, gridpoints)
+    grid = np.union1d(uniform, ss)
+    min_gap = 1e-3 * length / max(gridpoints - 1, 1)
+    keep = np.concatenate([[True], np.diff(grid) > min_gap])
+    grid = grid[keep]
+    grid[-1] = length
+    return grid
+
+
+# -------------------------------------------------------------------- TOPPRA
+def _velocity_table(
+    path: toppra.SplineInterpolator,
+    grid: np.ndarray,
+    vel: np.ndarray,
+    base_speed: float,
+) -> np.ndarray:
+    """Per-gridpoint velocity bounds (G, n, 2) that bound the base speed norm at ``base_speed``."""
+    upper = np.tile(vel, (len(grid), 1))
+    dxy = path(grid, 1)[:, :2]
+    norm = np.hypot(dxy[:, 0], dxy[:, 1])
+    moving = norm > 1e-12
+    share = np.ones_like(dxy)
+    share[moving] = np.abs(dxy[moving]) / norm[moving, None]
+    # Floor: where |x'| ~ 0 the x speed is negligible anyway; keeps lower < upper.
+    share = np.maximum(share, 1e-9)
+    upper[:, :2] = np.minimum(upper[:, :2], base_speed * share)
+    return np.stack([-upper, upper], axis=2)
+
+
+def _run_toppra(
+    path: toppra.SplineInterpolator,
+    grid: np.ndarray,
+    vel: np.ndarray,
+    acc: np.ndarray,
+    base_speed: float | None,
+) -> TimedSplinePath:
+    if base_speed is None:
+        pc_vel = toppra.constraint.JointVelocityConstraint(vel)
+    else:
+        table = _velocity_table(path, grid, vel, base_speed)
+
+        def vlim(s: float) -> np.ndarray:
+            i = int(np.clip(np.searchsorted(grid, s), 0, len(grid) - 1))
+            if abs(grid[i] - s) <= 1e-12 * max(1.0, abs(s)):
+                return table[i]
+            return _velocity_table(path, np.array([s]), vel, base_speed)[0]
+
+        pc_vel = toppra.constraint.JointVelocityConstraintVarying(vlim)
+    pc_acc = toppra.constraint.JointAccelerationConstraint(acc)
+    instance = toppra.algorithm.TOPPRA(
+        [pc_vel, pc_acc],
+        path,
+        gridpoints=grid,
+        solver_wrapper="seidel",
+        parametrizer="ParametrizeConstAccel",
+    )
+    traj = instance.compute_trajectory(0.0, 0.0)
+    if traj is None:
+        raise TimeParameterizationError(
+            f"TOPPRA failed to parameterise the path: {instance.problem_data.return_code}"
+        )
+    sd = np.asarray(instance.problem_data.sd_vec, dtype=float)
+    return TimedSplinePath(path, np.asarray(instance.problem_data.gridpoints), sd, traj)
+
+
+def _dense_ratios(
+    timed: TimedSplinePath,
+    vel: np.ndarray,
+    acc: np.ndarray,
+    base_speed: float | None,
+    per_interval: int,
+) -> tuple[float, float, int]:
+    """Maximum velocity and acceleration ratios over ``per_interval`` samples per grid interval.
+
+    Both ends of every interval are sampled with that interval's path
+    acceleration, so both one-sided accelerations at each gridpoint are seen.
+    """
+    m = max(per_interval, 2)
+    n_int = len(timed.u)
+    idx = np.repeat(np.arange(n_int), m)
+    frac = np.tile(np.linspace(0.0, 1.0, m), n_int)
+    tau = frac * np.diff(timed.times)[idx]
+    _, _, qd, qdd = timed.evaluate_on_intervals(idx, tau)
+    v_ratio = float(np.max(np.abs(qd) / vel))
+    if base_speed is not None:
+        v_ratio = max(v_ratio, float(np.max(np.hypot(qd[:, 0], qd[:, 1]))) / base_speed)
+    a_ratio = float(np.max(np.abs(qdd) / acc))
+    return v_ratio, a_ratio, len(idx)
+
+
+def _sample_times(duration: float, sample_period: float) -> np.ndarray:
+    t = np.arange(0.0, duration, sample_period)
+    t = t[t < duration - 1e-9 * max(1.0, duration)]
+    return np.concatenate([t, [duration]])
+
+
+def time_parameterize(
+    waypoints: np.ndarray,
+    limits: TimingLimits,
+    joint_names: Sequence[str],
+    *,
+    is_valid_batch: ValidityFunction | None = None,
+    gridpoints: int = 600,
+    dense_factor: int = 20,
+    max_refinements: int = 6,
+    sample_period: float = 0.01,
+    check_resolution: float = 0.01,
+) -> tuple[Trajectory, TimingReport]:
+    """Time-optimal, rest-to-rest trajectory along a piecewise-linear path.
+
+    Parameters
+    ----------
+    waypoints : ndarray, shape (N, n)
+        Collision-free piecewise-linear path, N >= 2, rad or m.
+    limits : TimingLimits
+        Velocity and acceleration limits, shape (n,) each.
+    joint_names : sequence of str
+        Coordinate names, length n.
+    is_valid_batch : callable, optional
+        ``(M, n) -> bool (M,)``, e.g. :meth:`CollisionChecker.check_batch`.
+        If given, the spline is made valid by refinement and the time samples
+        are checked.
+    gridpoints : int
+        Points of the uniform TOPPRA grid over the path (the spline knots are
+        added to it).
+    dense_factor : int
+        Samples per grid interval of the dense limit check.
+    max_refinements : int
+        Maximum number of waypoint densifications.
+    sample_period : float
+        Period of :attr:`Trajectory.t`, s.
+    check_resolution : float
+        Maximum change of any coordinate between validity samples of the
+        spline, rad or m.
+
+    Returns
+    -------
+    trajectory : Trajectory
+        Samples at ``sample_period`` (plus the final time) and the continuous
+        trajectory.
+    report : TimingReport
+        Densely sampled limit ratios (both <= 1.01) and effort counters.
+
+    Raises
+    ------
+    TimeParameterizationError
+        Bad input, a spline that stays invalid after ``max_refinements``,
+        a TOPPRA failure, or limits that cannot be verified within 1 %.
+    """
+    names = tuple(str(j) for j in joint_names)
+    wp = _validate_waypoints(waypoints, names)
+    n = wp.shape[1]
+    vel, acc = _validate_limits(limits, n)
+    if gridpoints < 2 or dense_factor < 1 or max_refinements < 0:
+        raise TimeParameterizationError(
+            f"need gridpoints >= 2, dense_factor >= 1, max_refinements >= 0; got "
+            f"{gridpoints}, {dense_factor}, {max_refinements}"
+        )
+    if not (sample_period > 0 and check_resolution > 0):
+        raise TimeParameterizationError("sample_period and check_resolution must be positive")
+    if is_valid_batch is not None:
+        ok = _check_validity(is_valid_batch, wp)
+        if not ok.all():
+            raise TimeParameterizationError(
+                f"waypoint {int(np.argmin(ok))} of the input path is invalid"
+            )
+    wp = _remove_duplicates(wp)
+    if len(wp) == 1:
+        q0 = wp[:1].copy()
+        zeros = np.zeros_like(q0)
+        return (
+            Trajectory(np.zeros(1), q0, zeros, zeros.copy(), names, 0.0),
+            TimingReport(0.0, 0.0, 1, 0, 0),
+        )
+
+    if is_valid_batch is None:
+        ss = _chord_parameters(wp)
+        path = _fit_spline(ss, wp)
+        refinements = 0
+    else:
+        wp, ss, path, refinements = _refine_until_valid(
+            wp, is_valid_batch, max_refinements, check_resolution
+        )
+    grid = _make_grid(ss, gridpoints)
+    base_speed = limits.base_linear_velocity if limits.planar_base else None
+
+    v_margin = a_margin = INITIAL_MARGIN
+    runs = 0
+    while True:
+        runs += 1
+        speed = None if base_speed is None else v_margin * base_speed
+        timed = _run_toppra(path, grid, v_margin * vel, a_margin * acc, speed)
+        v_ratio, a_ratio, n_dense = _dense_ratios(timed, vel, acc, base_speed, dense_factor)
+        logger.debug(
+            "TOPPRA run %d: margins (%.4f, %.4f), dense ratios (%.4f, %.4f)",
+            runs,
+            v_margin,
+            a_margin,
+            v_ratio,
+            a_ratio,
+        )
+        if (v_ratio <= TARGET_RATIO and a_ratio <= TARGET_RATIO) or runs >= MAX_TOPPRA_RUNS:
+            break
+        if v_ratio > TARGET_RATIO:
+            v_margin *= 0.998 * TARGET_RATIO / v_ratio
+        if a_ratio > TARGET_RATIO:
+            a_margin *= 0.998 * TARGET_RATIO / a_ratio
+    if v_ratio > MAX_RATIO or a_ratio > MAX_RATIO:
+        raise TimeParameterizationError(
+            f"limits exceeded between gridpoints after {runs} TOPPRA runs: velocity ratio "
+            f"{v_ratio:.4f}, acceleration ratio {a_ratio:.4f} (allowed {MAX_RATIO}); "
+            f"use more gridpoints"
+        )
+
+    t = _sample_times(timed.duration, sample_period)
+    q, qd, qdd = timed(t)
+    if is_valid_batch is not None:
+        ok = _check_validity(is_valid_batch, q)
+        if not ok.all():
+            i = int(np.argmin(ok))
+            raise TimeParameterizationError(
+                f"the timed trajectory is invalid at t={t[i]:.4g} s (sample {i} of {len(t)})"
+            )
+    trajectory = Trajectory(t, q, qd, qdd, names, timed.duration, timed)
+    report = TimingReport(
+        max_velocity_ratio=v_ratio,
+        max_acceleration_ratio=a_ratio,
+        dense_samples=n_dense,
+        gridpoints=len(grid),
+        refinements=refinements,
+        velocity_margin=v_margin,
+        acceleration_margin=a_margin,
+        toppra_runs=runs,
+    )
+    logger.info(
+        "time parameterisation: %.3f s, %d gridpoints, %d refinements, %d TOPPRA runs, "
+        "ratios v=%.4f a=%.4f",
+        timed.duration,
+        len(grid),
+        refinements,
+        runs,
+        v_ratio,
+        a_ratio,
+    )
+    return trajectory, report
