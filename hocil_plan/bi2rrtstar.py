@@ -87,6 +87,9 @@ PARAMS: dict[str, PlannerParam] = {
     "goal_bias": PlannerParam(0.05, 0.0, 1.0, "probability of sampling the other tree's root"),
     "rewire_factor": PlannerParam(1.1, 1.0, 10.0, "eta, scales the AO rewiring radius"),
     "seed": PlannerParam(0, 0, 2**63 - 1, "seed of the planner's numpy Generator"),
+    "max_iterations": PlannerParam(
+        0, 0, 2**63 - 1, "stop solve() after this many iterations in total; 0 = no limit"
+    ),
     "shortcut_solutions": PlannerParam(
         1, 0, 1, "1: shortcut each improved tree solution and sample informed by its cost"
     ),
@@ -355,7 +358,8 @@ class BI2RRTstar(ob.Planner):
             return status
         start_tree, goal_tree = self._trees
         improved = False
-        while not ptc():
+        max_iterations = int(self._params["max_iterations"]) or math.inf
+        while not ptc() and self.stats.iterations < max_iterations:
             self.stats.iterations += 1
             a = self._trees[self._active]
             b = self._trees[1 - self._active]

@@ -79,6 +79,14 @@ class CollisionChecker:
         Static obstacles, attached to the world.
     num_threads : int
         Threads for :meth:`check_batch`.
+    margin : float
+        Safety margin, m: :meth:`is_valid` and :meth:`check_batch` report a
+        collision when two bodies come closer than this (coal's
+        ``security_margin``, honoured by the broadphase and the batch pool).
+        A margin keeps checked states away from grazing contact, so the
+        conservative-advancement certificate of the motion between them
+        succeeds. :meth:`colliding_pairs`, :meth:`pair_distances` and the
+        certificates use true distances.
 
     Attributes
     ----------
@@ -88,8 +96,15 @@ class CollisionChecker:
     """
 
     def __init__(
-        self, robot: RobotModel, obstacles: Sequence[Obstacle], num_threads: int = 1
+        self,
+        robot: RobotModel,
+        obstacles: Sequence[Obstacle],
+        num_threads: int = 1,
+        margin: float = 0.0,
     ) -> None:
+        if not margin >= 0.0:
+            raise ValueError(f"margin must be >= 0, got {margin}")
+        self.margin = float(margin)
         self.robot = robot
         self.obstacles = list(obstacles)
         self.model = robot.model
@@ -120,6 +135,7 @@ class CollisionChecker:
         self.pairs = pairs
         self.geom_model = gm
         self.geom_data = pin.GeometryData(gm)
+        self._set_margin(self.geom_data, self.margin)
         self._broadphase = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
             self.model, gm, self.geom_data
         )
@@ -129,6 +145,11 @@ class CollisionChecker:
         self._upper = robot.limits.upper
         self.displacement_bounds = self._motion_bound_matrix()
         self.calls = 0
+
+    @staticmethod
+    def _set_margin(geom_data: pin.GeometryData, margin: float) -> None:
+        for request in geom_data.collisionRequests:
+            request.security_margin = margin
 
     # ---------------------------------------------------------------- checks
     def reset_counter(self) -> None:
@@ -167,19 +188,25 @@ class CollisionChecker:
             self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
                 self.model, self.geom_model, self.num_threads
             )
+            for geom_data in self._pool.getGeometryDatas():
+                self._set_margin(geom_data, self.margin)
         hits = pin.computeCollisionsInParallel(
             self.num_threads, self._pool, np.asfortranarray(qs.T), True, False
         )
         return ok & ~np.asarray(hits, dtype=bool)
 
-    def colliding_pairs(self, q: np.ndarray) -> list[tuple[str, str]]:
-        """Every colliding pair at ``q``, as geometry names (obstacles as ``obstacle:NAME``)."""
-        pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, q, False)
-        out = []
-        for k, (i, j) in enumerate(self.pairs):
-            if self.geom_data.collisionResults[k].isCollision():
-                out.append((self.geometry_names[i], self.geometry_names[j]))
-        return out
+    def colliding_pairs(self, q: np.ndarray, margin: float | None = None) -> list[tuple[str, str]]:
+        """Pairs closer than ``margin`` (default: the checker's) at ``q``.
+
+        Names are geometry names; obstacles appear as ``obstacle:NAME``.
+        """
+        d = self.pair_distances(q)
+        limit = self.margin if margin is None else margin
+        return [
+            (self.geometry_names[i], self.geometry_names[j])
+            for k, (i, j) in enumerate(self.pairs)
+            if d[k] < limit or (limit == 0.0 and d[k] <= 0.0)
+        ]
 
     def pair_distances(self, q: np.ndarray) -> np.ndarray:
         """Signed distance of every checked pair at ``q``, shape (n_pairs,), m."""
@@ -287,10 +314,11 @@ class CollisionChecker:
         return True, -1
 
 
-def pairwise_is_valid(checker: CollisionChecker, q: np.ndarray) -> bool:
+def pairwise_is_valid(checker: CollisionChecker, q: np.ndarray, margin: float | None = None) -> bool:
     """Reference check without the broadphase: every pair through ``coal.collide``.
 
     Used by the tests and by the independent fine-resolution path check.
+    ``margin`` defaults to the checker's safety margin; 0 checks for contact.
     """
     if not checker.in_bounds(q):
         return False
@@ -298,6 +326,7 @@ def pairwise_is_valid(checker: CollisionChecker, q: np.ndarray) -> bool:
     pin.forwardKinematics(model, data, q)
     pin.updateGeometryPlacements(model, data, checker.geom_model, checker.geom_data)
     req = coal.CollisionRequest()
+    req.security_margin = checker.margin if margin is None else float(margin)
     objs = checker.geom_model.geometryObjects
     for i, j in checker.pairs:
         res = coal.CollisionResult()
@@ -314,9 +343,9 @@ def fine_check_path(
     """Independent check of a piecewise-linear path at a fine resolution.
 
     Every segment is sampled so that no coordinate moves more than
-    ``resolution`` (m or rad) between samples, and each sample is checked with
-    :func:`pairwise_is_valid` (no broadphase), so it shares no code path with
-    the planner's checker beyond coal itself.
+    ``resolution`` (m or rad) between samples, and each sample is checked for
+    contact (margin 0) with :func:`pairwise_is_valid` (no broadphase), so it
+    shares no code path with the planner's checker beyond coal itself.
 
     Returns
     -------
@@ -329,6 +358,6 @@ def fine_check_path(
         a, b = waypoints[k], waypoints[k + 1]
         steps = max(1, int(np.ceil(np.max(np.abs(b - a)) / resolution)))
         for t in np.linspace(0.0, 1.0, steps + 1):
-            if not pairwise_is_valid(checker, a + t * (b - a)):
+            if not pairwise_is_valid(checker, a + t * (b - a), margin=0.0):
                 return False, k
     return True, -1

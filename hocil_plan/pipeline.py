@@ -41,6 +41,8 @@ log = logging.getLogger(__name__)
 
 #: Replans at half the motion resolution when a planned path fails its certificate.
 MAX_REPLANS = 2
+#: Period of the saved trajectory samples, s.
+SAMPLE_PERIOD = 0.01
 
 
 @dataclass
@@ -81,8 +83,10 @@ class PlanOutcome:
 
 
 def make_checker(world: World, num_threads: int = 1) -> CollisionChecker:
-    """The collision checker of a world's robot and obstacles."""
-    return CollisionChecker(world.robot, world.obstacles, num_threads=num_threads)
+    """The collision checker of a world's robot and obstacles, with its safety margin."""
+    return CollisionChecker(
+        world.robot, world.obstacles, num_threads=num_threads, margin=world.planner.clearance
+    )
 
 
 def resolve_query(
@@ -105,7 +109,12 @@ def resolve_query(
         if bad:
             raise InvalidStateError(role, f"outside the joint limits: {'; '.join(bad)}")
         if not checker.is_valid(q):
-            raise InvalidStateError(role, "in collision", checker.colliding_pairs(q))
+            reason = (
+                f"in collision or closer than the {checker.margin:g} m safety margin"
+                if checker.margin > 0
+                else "in collision"
+            )
+            raise InvalidStateError(role, reason, checker.colliding_pairs(q))
         return q
     assert query.target is not None
     return solve_ik(robot, checker, query.target, rng=rng, reference=reference, role=role).q
@@ -209,6 +218,8 @@ def plan_world(
     fine_ok, _ = fine_check_path(checker, path, resolution=0.005)
     metrics["path_fine_check_ok"] = fine_ok
     limits = limits_from_robot(world.robot, world.timing)
+    tolerance = certificate_tolerance(checker, SAMPLE_PERIOD, limits.acceleration)
+
     t0 = time.perf_counter()
     trajectory, report = time_parameterize(
         path,
@@ -216,10 +227,11 @@ def plan_world(
         world.robot.joint_names,
         is_valid_batch=checker.check_batch,
         gridpoints=world.timing.gridpoints,
+        sample_period=SAMPLE_PERIOD,
     )
     metrics["time_parameterization_s"] = time.perf_counter() - t0
     outcome.trajectory, outcome.timing = trajectory, report
-    metrics.update(_verify_trajectory(checker, trajectory, limits.acceleration))
+    metrics.update(_verify_trajectory(checker, trajectory, tolerance))
     metrics.update(
         {
             "solved": True,
@@ -239,29 +251,36 @@ def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+def certificate_tolerance(
+    checker: CollisionChecker, sample_period: float, acceleration_limit: np.ndarray
+) -> float:
+    """Clearance (m) each chord between trajectory samples must keep.
+
+    Between two samples ``h`` apart a coordinate leaves its chord by at most
+    ``h^2 / 8 * max|qdd|`` (5 % margin for the dense-check tolerance of the
+    limits), which the checker's displacement bounds turn into metres; the
+    factor 2 covers self-collision pairs, where both bodies move.
+    """
+    deviation = sample_period**2 / 8.0 * np.asarray(acceleration_limit) * 1.05
+    return 2.0 * float(np.max(checker.displacement_bounds @ deviation))
+
+
 def _verify_trajectory(
-    checker: CollisionChecker, trajectory: Trajectory, acceleration_limit: np.ndarray
+    checker: CollisionChecker, trajectory: Trajectory, tolerance: float
 ) -> dict[str, Any]:
     """Clearance along the trajectory and a conservative-advancement certificate.
 
-    The trajectory is certified on the chords between its samples; between
-    two samples ``h`` apart a coordinate leaves its chord by at most
-    ``h^2 / 8 * max|qdd|``, which through the checker's displacement bounds
-    gives the clearance every chord must keep (``tolerance``).
+    The trajectory is certified on the chords between its samples, each keeping
+    ``tolerance`` of clearance (see :func:`certificate_tolerance`), which makes
+    the certificate hold for the continuous trajectory.
     """
     q = trajectory.q
-    if len(q) < 2:
-        clearance = checker.min_clearance(q[0])
-        return {"min_clearance_m": clearance.distance, "min_clearance_pair": list(clearance.pair),
-                "certified_collision_free": clearance.distance > 0}
-    h = float(np.max(np.diff(trajectory.t)))
-    deviation = h * h / 8.0 * np.asarray(acceleration_limit) * 1.05
-    tolerance = 2.0 * float(np.max(checker.displacement_bounds @ deviation))
     step = max(1, len(q) // 2000)
     clearances = [checker.min_clearance(x) for x in q[::step]]
     worst = min(clearances, key=lambda c: c.distance)
     t0 = time.perf_counter()
-    certified, bad = checker.certify_path(q, tolerance=tolerance)
+    certified, bad = checker.certify_path(q, tolerance=tolerance) if len(q) > 1 else (
+        worst.distance > tolerance, -1)
     return {
         "min_clearance_m": worst.distance,
         "min_clearance_pair": list(worst.pair),

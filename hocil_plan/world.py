@@ -126,6 +126,9 @@ class PlannerSettings:
         Edge-check resolution, in configuration units (m or rad) per check.
     simplify : bool
         Shortcut the path before time parameterisation.
+    clearance : float
+        Safety margin of every collision check, m (see
+        :class:`hocil_plan.collision.CollisionChecker`).
     """
 
     name: str = "bi2rrtstar"
@@ -136,6 +139,7 @@ class PlannerSettings:
     rewire_factor: float = 1.1
     motion_resolution: float = 0.02
     simplify: bool = True
+    clearance: float = 0.002
 
 
 @dataclass
@@ -496,7 +500,17 @@ def _parse_planner(rd: _Reader, value: Any) -> PlannerSettings:
     m = rd.mapping(
         value,
         "planner",
-        ("name", "time_limit", "seed", "range", "goal_bias", "rewire_factor", "motion_resolution", "simplify"),
+        (
+            "name",
+            "time_limit",
+            "seed",
+            "range",
+            "goal_bias",
+            "rewire_factor",
+            "motion_resolution",
+            "simplify",
+            "clearance",
+        ),
     )
     s = PlannerSettings()
     if "name" in m:
@@ -519,6 +533,8 @@ def _parse_planner(rd: _Reader, value: Any) -> PlannerSettings:
         s.motion_resolution = rd.number(m["motion_resolution"], "planner.motion_resolution", positive=True)
     if "simplify" in m:
         s.simplify = rd.boolean(m["simplify"], "planner.simplify")
+    if "clearance" in m:
+        s.clearance = rd.number(m["clearance"], "planner.clearance", nonneg=True)
     return s
 
 
