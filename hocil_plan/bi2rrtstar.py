@@ -41,7 +41,9 @@ Two interpretation choices, both stated because Algorithm 1 is silent:
 One addition beyond Algorithm 1, switchable with the ``shortcut_solutions``
 parameter (on by default): when the trees' best solution improves by more
 than 1 %, a copy of it is shortcut (:func:`hocil_plan.shortcut.shortcut_path`,
-same motion checker), and ``c_best`` is the better of the two. The shortcut
+same motion checker), and ``c_best`` is the better of the two; after
+``STAGNATION_ITERATIONS`` iterations without improvement, the best path is
+shortcut again. The shortcut
 path is a real collision-free solution, so the informed set it defines still
 contains every better solution; it only shrinks the set sooner, which is what
 AORRTC does with its simplified solutions (Wilson et al., 2025).
@@ -238,6 +240,8 @@ class BI2RRTstar(ob.Planner):
 
     #: Improved solutions are handed to the ProblemDefinition at most this often, s.
     PUBLISH_PERIOD = 0.05
+    #: Iterations without improvement after which the best path is shortcut again.
+    STAGNATION_ITERATIONS = 300
 
     def __init__(
         self,
@@ -276,11 +280,11 @@ class BI2RRTstar(ob.Planner):
         """Current value of a declared parameter."""
         return self._params[name]
 
-    def setRange(self, value: float) -> None:  # noqa: N802 - OMPL's naming
+    def setRange(self, value: float) -> None:
         """Set the NewNode step ``u`` (OMPL naming)."""
         self.set_param("range", value)
 
-    def getRange(self) -> float:  # noqa: N802 - OMPL's naming
+    def getRange(self) -> float:
         """NewNode step ``u`` actually used (after :meth:`setup`)."""
         return self._range
 
@@ -319,6 +323,7 @@ class BI2RRTstar(ob.Planner):
         self._best_conn = -1
         self._shortcut: np.ndarray | None = None
         self._shortcut_source_cost = math.inf
+        self._last_improvement = 0
         self._active = 0
         self._informed_buffer = np.zeros((0, self._n))
         self._t0: float | None = None
@@ -359,8 +364,11 @@ class BI2RRTstar(ob.Planner):
         start_tree, goal_tree = self._trees
         improved = False
         max_iterations = int(self._params["max_iterations"]) or math.inf
+        shortcuts = self._params["shortcut_solutions"] > 0
         while not ptc() and self.stats.iterations < max_iterations:
             self.stats.iterations += 1
+            if shortcuts and self._best_conn >= 0:
+                improved |= self._shortcut_step()
             a = self._trees[self._active]
             b = self._trees[1 - self._active]
             x_rand = self._sample(b)
@@ -473,8 +481,10 @@ class BI2RRTstar(ob.Planner):
             if self._motion_valid(pts[j], x_new):
                 best_parent, best_cost = j, c
                 break
-        # Admissible heuristic: a node that cannot beat c_best is useless.
-        if best_cost + float(np.linalg.norm(other.index.points[0] - x_new)) >= self._c_best:
+        # Admissible heuristic: a node that cannot beat the trees' best solution is
+        # useless. (Not c_best: after a shortcut, c_best is far below what tree paths
+        # can reach soon, and rejecting against it would stop the trees growing.)
+        if best_cost + float(np.linalg.norm(other.index.points[0] - x_new)) >= self._tree_best:
             return -1
         i_new = tree.add(x_new, best_parent, best_cost)
         pts, cost = tree.index.points, tree.cost  # add() may have reallocated both
@@ -517,7 +527,7 @@ class BI2RRTstar(ob.Planner):
         return self._update_best()
 
     def _update_best(self) -> bool:
-        """Recompute c_best over all connections; True if it improved."""
+        """Recompute the trees' best cost over all connections; True if c_best improved."""
         s, g = self._trees
         cs = np.asarray(self._conn_start)
         cg = np.asarray(self._conn_goal)
@@ -527,28 +537,43 @@ class BI2RRTstar(ob.Planner):
         if total[k] < self._tree_best - 1e-12:
             self._tree_best = float(total[k])
             self._best_conn = k
-        candidate = self._tree_best
-        if (
-            self._params["shortcut_solutions"] > 0
-            and self._tree_best < 0.99 * self._shortcut_source_cost
-        ):
+        return self._lower_c_best(self._tree_best)
+
+    def _lower_c_best(self, candidate: float) -> bool:
+        """Set c_best to ``candidate`` if lower; record progress; True if it improved."""
+        if candidate >= self._c_best - 1e-12:
+            return False
+        first = self._c_best == math.inf
+        self._c_best = candidate
+        self._informed_buffer = np.zeros((0, self._n))
+        self._last_improvement = self.stats.iterations
+        assert self._t0 is not None
+        now = time.perf_counter() - self._t0
+        if first:
+            self.stats.first_solution_time = now
+        self.stats.progress.append((now, self._c_best))
+        return True
+
+    def _shortcut_step(self) -> bool:
+        """Shortcut the best solution if it is new or has stagnated; True if c_best improved.
+
+        Runs at the top of an iteration, never in the iteration that found a
+        solution, so the first solution is published without waiting for it.
+        """
+        fresh = self._tree_best < 0.99 * self._shortcut_source_cost
+        stale = self.stats.iterations - self._last_improvement >= self.STAGNATION_ITERATIONS
+        if not (fresh or stale):
+            return False
+        if fresh:
             self._shortcut_source_cost = self._tree_best
-            short = shortcut_path(self._tree_path(), self._motion_valid, self._rng, attempts=60)
-            cost = path_length(short)
-            if cost < min(self._tree_best, self.shortcut_cost) - 1e-12:
-                self._shortcut = short
-            candidate = min(candidate, self.shortcut_cost)
-        if candidate < self._c_best - 1e-12:
-            first = self._c_best == math.inf
-            self._c_best = candidate
-            self._informed_buffer = np.zeros((0, self._n))
-            assert self._t0 is not None
-            now = time.perf_counter() - self._t0
-            if first:
-                self.stats.first_solution_time = now
-            self.stats.progress.append((now, self._c_best))
-            return True
-        return False
+            source, attempts = self._tree_path(), 60
+        else:
+            source, attempts = self.best_path(), 30
+            self._last_improvement = self.stats.iterations
+        short = shortcut_path(source, self._motion_valid, self._rng, attempts=attempts)
+        if path_length(short) < min(self._tree_best, self.shortcut_cost) - 1e-12:
+            self._shortcut = short
+        return self._lower_c_best(min(self._tree_best, self.shortcut_cost))
 
     @property
     def shortcut_cost(self) -> float:

@@ -85,8 +85,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     checkpoints = tuple(float(t) for t in np.arange(1.0, limit, 1.0)) if limit > 1.0 else ()
     try:
         outcome = plan_world(
-            world, args.planner, args.time, args.seed,
-            progress=_progress_printer(), checkpoints=checkpoints,
+            world,
+            args.planner,
+            args.time,
+            args.seed,
+            progress=_progress_printer(),
+            checkpoints=checkpoints,
         )
     except InvalidStateError as exc:
         print(f"invalid query: {exc}", file=sys.stderr)
@@ -97,22 +101,26 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if not outcome.plan.solved:
         save_outputs(outcome, args.out, plot=False)
         print(
-            f"no solution within {limit:g} s ({outcome.status.value}); metrics in {args.out}/metrics.json",
+            f"no solution within {limit:g} s ({outcome.status.value}); "
+            f"metrics in {args.out}/metrics.json",
             file=sys.stderr,
         )
         return EXIT_NO_SOLUTION
     written = save_outputs(outcome, args.out, plot=not args.no_plot)
     m = outcome.metrics
     print(
-        f"solved: cost {m['path_cost']['planner']:.3f} -> {m['path_cost']['shortcut']:.3f} after shortcutting, "
-        f"first solution {m['first_solution_time_s']:.3f} s, duration {m['duration_s']:.2f} s, "
-        f"min clearance {m['min_clearance_m']:.3f} m, "
-        f"velocity/acceleration ratio {m['max_velocity_ratio']:.3f}/{m['max_acceleration_ratio']:.3f}"
+        f"solved: cost {m['path_cost']['planner']:.3f} -> {m['path_cost']['shortcut']:.3f} "
+        f"after shortcutting, first solution {m['first_solution_time_s']:.3f} s, "
+        f"duration {m['duration_s']:.2f} s, min clearance {m['min_clearance_m']:.3f} m, "
+        f"velocity/acceleration ratio {m['max_velocity_ratio']:.3f}"
+        f"/{m['max_acceleration_ratio']:.3f}"
     )
     for path in written.values():
         print(f"  wrote {path}")
     if not m.get("certified_collision_free", False) or not m.get("path_fine_check_ok", False):
-        print("trajectory could not be certified collision-free (see metrics.json)", file=sys.stderr)
+        print(
+            "trajectory could not be certified collision-free (see metrics.json)", file=sys.stderr
+        )
         return EXIT_TIMING
     return EXIT_OK
 

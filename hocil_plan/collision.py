@@ -44,12 +44,13 @@ def obstacle_geometry(obstacle: Obstacle) -> coal.CollisionGeometry:
     if obstacle.kind == "mesh":
         import trimesh
 
-        mesh = trimesh.load(str(obstacle.mesh_file), force="mesh")
-        vertices = np.asarray(mesh.vertices, dtype=float) * obstacle.scale
+        mesh: trimesh.Trimesh = trimesh.load(str(obstacle.mesh_file), force="mesh")  # type: ignore[assignment]
+        vertices = np.asarray(mesh.vertices, dtype=np.float64) * obstacle.scale
+        faces = np.asarray(mesh.faces, dtype=np.int64)
         bvh = coal.BVHModelOBBRSS()
-        bvh.beginModel(len(mesh.faces), len(vertices))
+        bvh.beginModel(len(faces), len(vertices))
         bvh.addVertices(vertices)
-        bvh.addTriangles(np.asarray(mesh.faces, dtype=np.int64))
+        bvh.addTriangles(faces)
         bvh.endModel()
         return bvh
     raise ValueError(f"unknown obstacle kind {obstacle.kind!r}")
@@ -286,9 +287,7 @@ class CollisionChecker:
             if np.any(d <= tolerance):
                 return False
             delta_g = self.displacement_bounds @ np.abs(b - a)
-            need = np.concatenate(
-                [delta_g[self_rows] + delta_g[self_cols], delta_g[env_rows]]
-            )
+            need = np.concatenate([delta_g[self_rows] + delta_g[self_cols], delta_g[env_rows]])
             if np.all(d - tolerance > need):
                 continue
             if float(np.max(np.abs(b - a))) < min_step:
@@ -314,7 +313,9 @@ class CollisionChecker:
         return True, -1
 
 
-def pairwise_is_valid(checker: CollisionChecker, q: np.ndarray, margin: float | None = None) -> bool:
+def pairwise_is_valid(
+    checker: CollisionChecker, q: np.ndarray, margin: float | None = None
+) -> bool:
     """Reference check without the broadphase: every pair through ``coal.collide``.
 
     Used by the tests and by the independent fine-resolution path check.
@@ -331,7 +332,12 @@ def pairwise_is_valid(checker: CollisionChecker, q: np.ndarray, margin: float | 
     for i, j in checker.pairs:
         res = coal.CollisionResult()
         if coal.collide(
-            objs[i].geometry, checker.geom_data.oMg[i], objs[j].geometry, checker.geom_data.oMg[j], req, res
+            objs[i].geometry,
+            checker.geom_data.oMg[i],
+            objs[j].geometry,
+            checker.geom_data.oMg[j],
+            req,
+            res,
         ):
             return False
     return True

@@ -34,7 +34,7 @@ from hocil_plan.errors import InvalidStateError
 from hocil_plan.ik import solve_ik
 from hocil_plan.planning import PlanningProblem, PlanResult, PlanStatus
 from hocil_plan.shortcut import path_length, shortcut_path
-from hocil_plan.timing import Trajectory, TimingReport, limits_from_robot, time_parameterize
+from hocil_plan.timing import TimingReport, Trajectory, limits_from_robot, time_parameterize
 from hocil_plan.world import Query, World
 
 log = logging.getLogger(__name__)
@@ -90,7 +90,11 @@ def make_checker(world: World, num_threads: int = 1) -> CollisionChecker:
 
 
 def resolve_query(
-    world: World, checker: CollisionChecker, query: Query, role: str, rng: np.random.Generator,
+    world: World,
+    checker: CollisionChecker,
+    query: Query,
+    role: str,
+    rng: np.random.Generator,
     reference: np.ndarray | None = None,
 ) -> np.ndarray:
     """Turn a start or goal into a valid configuration, shape (n,).
@@ -210,7 +214,9 @@ def plan_world(
         def certified_motion(a: np.ndarray, b: np.ndarray) -> bool:
             return discrete(a, b) and checker.certify_motion(a, b)
 
-        path = shortcut_path(path, certified_motion, np.random.default_rng(seed_value), attempts=300)
+        path = shortcut_path(
+            path, certified_motion, np.random.default_rng(seed_value), attempts=300
+        )
     outcome.path = path
     metrics["path_cost"]["shortcut"] = path_length(path)
     metrics["waypoints"] = len(path)
@@ -279,8 +285,11 @@ def _verify_trajectory(
     clearances = [checker.min_clearance(x) for x in q[::step]]
     worst = min(clearances, key=lambda c: c.distance)
     t0 = time.perf_counter()
-    certified, bad = checker.certify_path(q, tolerance=tolerance) if len(q) > 1 else (
-        worst.distance > tolerance, -1)
+    certified, bad = (
+        checker.certify_path(q, tolerance=tolerance)
+        if len(q) > 1
+        else (worst.distance > tolerance, -1)
+    )
     return {
         "min_clearance_m": worst.distance,
         "min_clearance_pair": list(worst.pair),
@@ -308,13 +317,22 @@ def save_outputs(outcome: PlanOutcome, out_dir: str | Path, plot: bool = True) -
             writer.writerow(["t", *names, *(f"d_{n}" for n in names)])
             for k in range(len(traj.t)):
                 writer.writerow(
-                    [f"{traj.t[k]:.6f}", *(f"{v:.9g}" for v in traj.q[k]), *(f"{v:.9g}" for v in traj.qd[k])]
+                    [
+                        f"{traj.t[k]:.6f}",
+                        *(f"{v:.9g}" for v in traj.q[k]),
+                        *(f"{v:.9g}" for v in traj.qd[k]),
+                    ]
                 )
         written["csv"] = csv_path
         npz_path = out / "trajectory.npz"
         np.savez(
-            npz_path, t=traj.t, q=traj.q, qd=traj.qd, qdd=traj.qdd,
-            joint_names=np.array(names), path=outcome.path,
+            npz_path,
+            t=traj.t,
+            q=traj.q,
+            qd=traj.qd,
+            qdd=traj.qdd,
+            joint_names=np.array(names),
+            path=outcome.path,
         )
         written["npz"] = npz_path
     metrics_path = out / "metrics.json"

@@ -16,6 +16,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from ompl import base as ob
@@ -101,6 +102,7 @@ class BatchMotionValidator:
         self._orders: dict[int, np.ndarray] = {}
 
     def __call__(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """True if every checked state of ``(a, b]`` is valid."""
         count = segment_count(a, b, self.resolution)
         if count == 1:
             return self.checker.is_valid(b)
@@ -214,7 +216,10 @@ class PlanningProblem:
         """
         if name == "bi2rrtstar":
             planner = BI2RRTstar(
-                self.si, motion_valid=self.motion_validator, state_valid=self.checker.is_valid, seed=seed
+                self.si,
+                motion_valid=self.motion_validator,
+                state_valid=self.checker.is_valid,
+                seed=seed,
             )
             if range_ is not None:
                 planner.set_param("range", range_)
@@ -272,18 +277,26 @@ class PlanningProblem:
         def remaining(until: float) -> float:
             return max(0.0, min(until, time_limit) - (time.perf_counter() - t0))
 
-        def best_cost() -> float:
-            if not pdef.hasExactSolution():
-                return math.inf
-            return float(self.setup.getSolutionPath().length())
+        best: dict[str, Any] = {"cost": math.inf, "path": None}
 
         def record() -> None:
-            cost = best_cost()
+            # OMPL sorts solutions that met the objective's threshold first, and the
+            # first slice ran with an infinite threshold; so read the slice's
+            # solution, keep the best one here, and clear the ProblemDefinition.
+            if pdef.hasExactSolution():
+                sol = self.setup.getSolutionPath()
+                cost = float(sol.length())
+                if cost < best["cost"] - 1e-12:
+                    best["cost"] = cost
+                    best["path"] = np.array(
+                        [sol.getState(i)[0 : self.n] for i in range(sol.getStateCount())]
+                    )
+                pdef.clearSolutionPaths()
             now = time.perf_counter() - t0
-            if cost < math.inf and (not progress or cost < progress[-1][1] - 1e-12):
-                progress.append((now, cost))
+            if best["cost"] < math.inf and (not progress or best["cost"] < progress[-1][1] - 1e-12):
+                progress.append((now, best["cost"]))
                 if progress_callback is not None:
-                    progress_callback(now, cost)
+                    progress_callback(now, best["cost"])
 
         # OMPL's RRT*-family publish solutions only when solve() returns, but they
         # return as soon as the objective is satisfied: a threshold of infinity
@@ -308,10 +321,9 @@ class PlanningProblem:
                     record()
         planning_time = time.perf_counter() - t0
         path = np.zeros((0, self.n))
-        if pdef.hasExactSolution():
+        if best["path"] is not None:
             status = PlanStatus.EXACT_SOLUTION
-            sol = self.setup.getSolutionPath()
-            path = np.array([sol.getState(i)[0 : self.n] for i in range(sol.getStateCount())])
+            path = best["path"]
         if isinstance(planner, BI2RRTstar) and planner.stats.progress:
             # The planner's own record is exact; the slices only sample it.
             progress = list(planner.stats.progress)

@@ -206,14 +206,26 @@ def _draw_obstacles(ax: Axes, obstacles: Sequence[Obstacle]) -> None:
         labelled = True
         if len(outline) >= 3:
             ax.fill(
-                outline[:, 0], outline[:, 1], facecolor="0.75", edgecolor="0.25",
-                alpha=0.7, lw=1.0, label=label, zorder=1,
+                outline[:, 0],
+                outline[:, 1],
+                facecolor="0.75",
+                edgecolor="0.25",
+                alpha=0.7,
+                lw=1.0,
+                label=label,
+                zorder=1,
             )
         else:
             ax.plot(outline[:, 0], outline[:, 1], "-o", color="0.25", lw=2, ms=3, label=label)
         cx, cy = outline.mean(axis=0)
         ax.text(
-            cx, cy, ob.name, fontsize=8, ha="center", va="center", zorder=5,
+            cx,
+            cy,
+            ob.name,
+            fontsize=8,
+            ha="center",
+            va="center",
+            zorder=5,
             bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7},
         )
 
@@ -253,28 +265,51 @@ def plan_figure(
         (x0, x1), (y0, y1) = bounds
         ax_top.add_patch(
             Rectangle(
-                (x0, y0), x1 - x0, y1 - y0, fill=False, ls="--", lw=1.2, ec="0.4",
-                label="room bounds", zorder=0,
+                (x0, y0),
+                x1 - x0,
+                y1 - y0,
+                fill=False,
+                ls="--",
+                lw=1.2,
+                ec="0.4",
+                label="room bounds",
+                zorder=0,
             )
         )
     if way is not None and len(way):
         ax_top.plot(
-            way[:, 0], way[:, 1], ":", marker="o", ms=4, color="tab:purple", mfc="none",
-            lw=1.0, label="planner waypoints (base)", zorder=3,
+            way[:, 0],
+            way[:, 1],
+            ":",
+            marker="o",
+            ms=4,
+            color="tab:purple",
+            mfc="none",
+            lw=1.0,
+            label="planner waypoints (base)",
+            zorder=3,
         )
     if base is not None:
-        ax_top.plot(base[:, 0], base[:, 1], "-", color="tab:blue", lw=2.0, label="base path",
-                    zorder=3)
-        ax_top.plot(*base[0], "s", color="tab:green", ms=9, mec="k", label="start (base)",
-                    zorder=4)
-        ax_top.plot(*base[-1], "s", color="tab:red", ms=9, mec="k", label="goal (base)",
-                    zorder=4)
-    ax_top.plot(ee[:, 0], ee[:, 1], "-", color="tab:orange", lw=1.5,
-                label="end-effector path (x-y)", zorder=3)
-    ax_top.plot(ee[0, 0], ee[0, 1], "o", color="tab:green", ms=8, mec="k", label="start (EE)",
-                zorder=4)
-    ax_top.plot(ee[-1, 0], ee[-1, 1], "*", color="tab:red", ms=13, mec="k", label="goal (EE)",
-                zorder=4)
+        ax_top.plot(
+            base[:, 0], base[:, 1], "-", color="tab:blue", lw=2.0, label="base path", zorder=3
+        )
+        ax_top.plot(*base[0], "s", color="tab:green", ms=9, mec="k", label="start (base)", zorder=4)
+        ax_top.plot(*base[-1], "s", color="tab:red", ms=9, mec="k", label="goal (base)", zorder=4)
+    ax_top.plot(
+        ee[:, 0],
+        ee[:, 1],
+        "-",
+        color="tab:orange",
+        lw=1.5,
+        label="end-effector path (x-y)",
+        zorder=3,
+    )
+    ax_top.plot(
+        ee[0, 0], ee[0, 1], "o", color="tab:green", ms=8, mec="k", label="start (EE)", zorder=4
+    )
+    ax_top.plot(
+        ee[-1, 0], ee[-1, 1], "*", color="tab:red", ms=13, mec="k", label="goal (EE)", zorder=4
+    )
     ax_top.set_aspect("equal", adjustable="datalim")
     ax_top.autoscale_view()
     ax_top.margins(0.05)
@@ -294,7 +329,10 @@ def plan_figure(
     ax_q.grid(True, alpha=0.3)
     ax_q.tick_params(labelbottom=False)
     ax_q.legend(
-        loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, ncol=1 if n <= 14 else 2,
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        fontsize=7,
+        ncol=1 if n <= 14 else 2,
         borderaxespad=0.0,
     )
 
@@ -368,8 +406,15 @@ def plot_plan(
     (1540 x 770 pixels). It is drawn with the Agg canvas and never shown.
     """
     fig = plan_figure(
-        obstacles=obstacles, t=t, q=q, joint_names=joint_names, base_xy=base_xy,
-        ee_xyz=ee_xyz, bounds=bounds, title=title, waypoints_base_xy=waypoints_base_xy,
+        obstacles=obstacles,
+        t=t,
+        q=q,
+        joint_names=joint_names,
+        base_xy=base_xy,
+        ee_xyz=ee_xyz,
+        bounds=bounds,
+        title=title,
+        waypoints_base_xy=waypoints_base_xy,
     )
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)

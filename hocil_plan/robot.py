@@ -98,7 +98,7 @@ def _inject_planar_base(urdf_xml: str, root_name_hint: str | None = None) -> str
     for name, jtype, axis, parent, child, lo, hi in chain:
         j = ET.SubElement(root, "joint", name=name, type=jtype)
         ET.SubElement(j, "parent", link=parent)
-        ET.SubElement(j, "child", link=child)
+        ET.SubElement(j, "child", link=str(child))
         ET.SubElement(j, "axis", xyz=axis)
         ET.SubElement(j, "limit", lower=str(lo), upper=str(hi), velocity="1", effort="1")
     return ET.tostring(root, encoding="unicode")
@@ -351,9 +351,7 @@ class RobotModel:
                     if _pair(ga.name, gb.name) in allowed:
                         continue
                     res.clear()
-                    if coal.collide(
-                        ga.geometry, gdata.oMg[i], gb.geometry, gdata.oMg[j], req, res
-                    ):
+                    if coal.collide(ga.geometry, gdata.oMg[i], gb.geometry, gdata.oMg[j], req, res):
                         allowed.add(_pair(ga.name, gb.name))
         return allowed
 

@@ -14,7 +14,6 @@ from collections.abc import Callable
 import numpy as np
 
 
-
 def path_length(path: np.ndarray) -> float:
     """Euclidean length of a piecewise-linear path, shape (K, n)."""
     if len(path) < 2:

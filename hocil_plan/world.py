@@ -18,7 +18,13 @@ import numpy as np
 import yaml
 
 from hocil_plan.errors import RobotModelError, WorldFileError
-from hocil_plan.robot import BASE_TYPES, BUILTIN_ROBOTS, RobotModel, RobotSpec, example_robot_data_dir
+from hocil_plan.robot import (
+    BASE_TYPES,
+    BUILTIN_ROBOTS,
+    RobotModel,
+    RobotSpec,
+    example_robot_data_dir,
+)
 
 OBSTACLE_TYPES = ("box", "cylinder", "sphere", "capsule", "mesh")
 #: Planner names accepted in world files and on the command line.
@@ -28,7 +34,14 @@ PLANNER_NAMES = ("bi2rrtstar", "rrtconnect", "rrtstar", "informedrrtstar", "bits
 def quaternion_from_rpy(rpy: Sequence[float]) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of fixed-axis roll, pitch, yaw (rad), R = Rz Ry Rx."""
     r, p, y = (0.5 * float(a) for a in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
     return np.array(
         [
             cr * cp * cy + sr * sp * sy,
@@ -344,7 +357,10 @@ def _parse_robot(rd: _Reader, value: Any, folder: Path) -> RobotModel:
     if "builtin" in m:
         spec.builtin = rd.string(m["builtin"], "robot.builtin")
         if spec.builtin not in BUILTIN_ROBOTS:
-            raise rd.fail("robot.builtin", f"unknown robot '{spec.builtin}'; known: {', '.join(BUILTIN_ROBOTS)}")
+            raise rd.fail(
+                "robot.builtin",
+                f"unknown robot '{spec.builtin}'; known: {', '.join(BUILTIN_ROBOTS)}",
+            )
         if "srdf" in m or "base" in m:
             raise rd.fail("robot", "a built-in robot takes no srdf or base")
     else:
@@ -353,7 +369,9 @@ def _parse_robot(rd: _Reader, value: Any, folder: Path) -> RobotModel:
             spec.srdf = _resolve_file(rd, m["srdf"], "robot.srdf", folder)
         spec.base = rd.string(m.get("base", "fixed"), "robot.base")
         if spec.base not in BASE_TYPES:
-            raise rd.fail("robot.base", f"unknown base type '{spec.base}'; use {' or '.join(BASE_TYPES)}")
+            raise rd.fail(
+                "robot.base", f"unknown base type '{spec.base}'; use {' or '.join(BASE_TYPES)}"
+            )
         dirs = m.get("package_dirs", [])
         if not isinstance(dirs, list):
             raise rd.fail("robot.package_dirs", "expected a list of folders")
@@ -383,7 +401,9 @@ def _expand(text: str, folder: Path) -> str:
 def _resolve_file(rd: _Reader, value: Any, path: str, folder: Path) -> Path:
     text = rd.string(value, path)
     if "$EXAMPLE_ROBOT_DATA" in text and example_robot_data_dir() is None:
-        raise rd.fail(path, "uses $EXAMPLE_ROBOT_DATA but the example-robot-data package is not installed")
+        raise rd.fail(
+            path, "uses $EXAMPLE_ROBOT_DATA but the example-robot-data package is not installed"
+        )
     p = Path(_expand(text, folder))
     if not p.is_file():
         raise rd.fail(path, f"file does not exist: {p}")
@@ -395,7 +415,7 @@ def _parse_orientation(rd: _Reader, value: Any, path: str) -> np.ndarray:
     if len(m) != 1:
         raise rd.fail(path, "give exactly one of 'rpy' (rad) or 'quaternion' (w, x, y, z)")
     if "rpy" in m:
-        return quaternion_from_rpy(rd.vector(m["rpy"], f"{path}.rpy", 3))
+        return quaternion_from_rpy(rd.vector(m["rpy"], f"{path}.rpy", 3).tolist())
     q = rd.vector(m["quaternion"], f"{path}.quaternion", 4)
     norm = float(np.linalg.norm(q))
     if abs(norm - 1.0) > 1e-3:
@@ -412,7 +432,10 @@ def _parse_obstacle(rd: _Reader, value: Any, path: str, folder: Path) -> Obstacl
     name = rd.string(rd.require(m, "name", path), f"{path}.name")
     kind = rd.string(rd.require(m, "type", path), f"{path}.type")
     if kind not in OBSTACLE_TYPES:
-        raise rd.fail(f"{path}.type", f"unknown obstacle type '{kind}'; use one of {', '.join(OBSTACLE_TYPES)}")
+        raise rd.fail(
+            f"{path}.type",
+            f"unknown obstacle type '{kind}'; use one of {', '.join(OBSTACLE_TYPES)}",
+        )
     needed = {
         "box": ("size",),
         "cylinder": ("radius", "length"),
@@ -462,7 +485,9 @@ def _parse_configuration(rd: _Reader, value: Any, path: str, robot: RobotModel) 
         lo, hi = robot.limits.lower[i], robot.limits.upper[i]
         if not lo - 1e-9 <= q[i] <= hi + 1e-9:
             field_path = f"{path}.{jname}" if not isinstance(value, list) else f"{path}[{i}]"
-            raise rd.fail(field_path, f"{jname} = {q[i]:.6g} is outside the joint limits [{lo:.6g}, {hi:.6g}]")
+            raise rd.fail(
+                field_path, f"{jname} = {q[i]:.6g} is outside the joint limits [{lo:.6g}, {hi:.6g}]"
+            )
     return q
 
 
@@ -474,7 +499,9 @@ def _parse_query(
     m = rd.mapping(value, path, ("configuration", "joints", "ee_position", "ee_orientation"))
     kinds = [k for k in ("configuration", "joints", "ee_position") if k in m]
     if len(kinds) != 1:
-        raise rd.fail(path, "give exactly one of 'configuration' (a name), 'joints' or 'ee_position'")
+        raise rd.fail(
+            path, "give exactly one of 'configuration' (a name), 'joints' or 'ee_position'"
+        )
     if "ee_orientation" in m and "ee_position" not in m:
         raise rd.fail(f"{path}.ee_orientation", "only valid together with ee_position")
     if "configuration" in m:
@@ -487,12 +514,21 @@ def _parse_query(
         q = named[cname]
         bad = robot.within_limits(q)
         if bad:
-            raise rd.fail(f"{path}.configuration", f"'{cname}' is outside the joint limits: {bad[0]}")
+            raise rd.fail(
+                f"{path}.configuration", f"'{cname}' is outside the joint limits: {bad[0]}"
+            )
         return Query(configuration=q.copy(), label=cname)
     if "joints" in m:
-        return Query(configuration=_parse_configuration(rd, m["joints"], f"{path}.joints", robot), label="joints")
+        return Query(
+            configuration=_parse_configuration(rd, m["joints"], f"{path}.joints", robot),
+            label="joints",
+        )
     pos = rd.vector(m["ee_position"], f"{path}.ee_position", 3)
-    quat = _parse_orientation(rd, m["ee_orientation"], f"{path}.ee_orientation") if "ee_orientation" in m else None
+    quat = (
+        _parse_orientation(rd, m["ee_orientation"], f"{path}.ee_orientation")
+        if "ee_orientation" in m
+        else None
+    )
     return Query(target=EndEffectorTarget(pos, quat), label="ee_position")
 
 
@@ -516,7 +552,9 @@ def _parse_planner(rd: _Reader, value: Any) -> PlannerSettings:
     if "name" in m:
         s.name = rd.string(m["name"], "planner.name").lower()
         if s.name not in PLANNER_NAMES:
-            raise rd.fail("planner.name", f"unknown planner '{m['name']}'; known: {', '.join(PLANNER_NAMES)}")
+            raise rd.fail(
+                "planner.name", f"unknown planner '{m['name']}'; known: {', '.join(PLANNER_NAMES)}"
+            )
     if "time_limit" in m:
         s.time_limit = rd.number(m["time_limit"], "planner.time_limit", positive=True)
     if "seed" in m:
@@ -530,7 +568,9 @@ def _parse_planner(rd: _Reader, value: Any) -> PlannerSettings:
     if "rewire_factor" in m:
         s.rewire_factor = rd.number(m["rewire_factor"], "planner.rewire_factor", positive=True)
     if "motion_resolution" in m:
-        s.motion_resolution = rd.number(m["motion_resolution"], "planner.motion_resolution", positive=True)
+        s.motion_resolution = rd.number(
+            m["motion_resolution"], "planner.motion_resolution", positive=True
+        )
     if "simplify" in m:
         s.simplify = rd.boolean(m["simplify"], "planner.simplify")
     if "clearance" in m:

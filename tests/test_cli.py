@@ -27,8 +27,16 @@ from hocil_plan.world import load_world
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = sorted((ROOT / "worlds").glob("*.yaml"))
 METRIC_KEYS = {
-    "solved", "planner", "seed", "planning_time_s", "first_solution_time_s", "path_cost",
-    "duration_s", "collision_checks", "min_clearance_m", "max_velocity_ratio",
+    "solved",
+    "planner",
+    "seed",
+    "planning_time_s",
+    "first_solution_time_s",
+    "path_cost",
+    "duration_s",
+    "collision_checks",
+    "min_clearance_m",
+    "max_velocity_ratio",
     "max_acceleration_ratio",
 }
 
@@ -62,8 +70,12 @@ def test_plan_every_bundled_world(world_file: Path, tmp_path: Path) -> None:
     limits: TimingLimits = limits_from_robot(world.robot, world.timing)
     assert np.all(np.abs(qd) <= limits.velocity * 1.01 + 1e-9)
     assert np.all(np.abs(qdd) <= limits.acceleration * 1.01 + 1e-9)
-    assert np.all(q >= world.robot.limits.lower - 1e-9) and np.all(q <= world.robot.limits.upper + 1e-9)
-    assert np.allclose(q[0], metrics["start"], atol=1e-9) and np.allclose(q[-1], metrics["goal"], atol=1e-9)
+    assert np.all(q >= world.robot.limits.lower - 1e-9) and np.all(
+        q <= world.robot.limits.upper + 1e-9
+    )
+    assert np.allclose(q[0], metrics["start"], atol=1e-9) and np.allclose(
+        q[-1], metrics["goal"], atol=1e-9
+    )
     checker = make_checker(world)
     ok, bad = fine_check_path(checker, q, resolution=0.005)
     assert ok, f"saved trajectory collides between samples {bad} and {bad + 1}"
@@ -94,22 +106,32 @@ planner: {time_limit: 0.5, seed: 1}
 
 
 def test_invalid_world_exit_code(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    world = _write_world(tmp_path, BASE_WORLD % ("  - {name: x, type: box, size: [1, -1, 1], position: [0, 0, 0]}", "b"))
+    world = _write_world(
+        tmp_path,
+        BASE_WORLD % ("  - {name: x, type: box, size: [1, -1, 1], position: [0, 0, 0]}", "b"),
+    )
     assert main(["plan", str(world), "--out", str(tmp_path / "o")]) == EXIT_INVALID_WORLD
     err = capsys.readouterr().err
     assert "obstacles[0].size[1]" in err and "positive" in err and str(world) in err
     assert "Traceback" not in err
 
 
-def test_start_in_collision_names_the_pair(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    world = _write_world(tmp_path, BASE_WORLD % ("  - {name: crate, type: box, size: [1, 1, 1], position: [-2, 0, 0.5]}", "b"))
+def test_start_in_collision_names_the_pair(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    world = _write_world(
+        tmp_path,
+        BASE_WORLD % ("  - {name: crate, type: box, size: [1, 1, 1], position: [-2, 0, 0.5]}", "b"),
+    )
     assert main(["plan", str(world), "--out", str(tmp_path / "o")]) == EXIT_INVALID_QUERY
     err = capsys.readouterr().err
     assert "start" in err and "obstacle:crate" in err
 
 
 def test_unreachable_goal(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    text = (BASE_WORLD % ("  []", "{ee_position: [0.0, 0.0, 4.0]}")).replace("obstacles:\n  []", "obstacles: []")
+    text = (BASE_WORLD % ("  []", "{ee_position: [0.0, 0.0, 4.0]}")).replace(
+        "obstacles:\n  []", "obstacles: []"
+    )
     world = _write_world(tmp_path, text)
     assert main(["plan", str(world), "--out", str(tmp_path / "o")]) == EXIT_INVALID_QUERY
     assert "reach" in capsys.readouterr().err
@@ -120,7 +142,12 @@ def test_no_solution_in_time_keeps_metrics(tmp_path: Path) -> None:
     cage = "\n".join(
         f"  - {{name: w{i}, type: box, size: [{sx}, {sy}, 2.5], position: [{px}, {py}, 1.25]}}"
         for i, (sx, sy, px, py) in enumerate(
-            [(0.2, 2.4, 0.9, 0.0), (0.2, 2.4, 3.1, 0.0), (2.4, 0.2, 2.0, 1.1), (2.4, 0.2, 2.0, -1.1)]
+            [
+                (0.2, 2.4, 0.9, 0.0),
+                (0.2, 2.4, 3.1, 0.0),
+                (2.4, 0.2, 2.0, 1.1),
+                (2.4, 0.2, 2.0, -1.1),
+            ]
         )
     )
     text = (BASE_WORLD % (cage, "b")).replace("x: [-3.0, 3.0]", "x: [-3.0, 3.2]")
@@ -141,9 +168,21 @@ def test_usage_errors() -> None:
 def test_console_script_is_quiet(tmp_path: Path) -> None:
     """The installed entry point exits cleanly, without nanobind leak reports."""
     proc = subprocess.run(
-        [sys.executable, "-c", "from hocil_plan.cli import console_main; console_main()",
-         "plan", str(ROOT / "worlds" / "empty_room.yaml"), "--out", str(tmp_path), "--time", "0.5", "--no-plot"],
-        capture_output=True, text=True, timeout=300,
+        [
+            sys.executable,
+            "-c",
+            "from hocil_plan.cli import console_main; console_main()",
+            "plan",
+            str(ROOT / "worlds" / "empty_room.yaml"),
+            "--out",
+            str(tmp_path),
+            "--time",
+            "0.5",
+            "--no-plot",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert proc.returncode == EXIT_OK, proc.stderr
     assert "leaked" not in proc.stderr and "Traceback" not in proc.stderr

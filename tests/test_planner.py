@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -51,7 +52,7 @@ def solution_array(ss: og.SimpleSetup, n: int) -> np.ndarray:
 
 
 def dense_free_2d(path: np.ndarray, step: float = 1e-3) -> bool:
-    for a, b in zip(path[:-1], path[1:], strict=True):
+    for a, b in itertools.pairwise(path):
         k = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
         for t in np.linspace(0.0, 1.0, k + 1):
             if not circle_free(a + t * (b - a)):
@@ -124,8 +125,8 @@ def test_anytime_cost_never_increases_nor_beats_straight_line() -> None:
         costs.append(planner.best_cost)
     trace = [c for _, c in planner.stats.progress]
     assert len(trace) >= 2
-    assert all(b <= a + 1e-12 for a, b in zip(trace, trace[1:], strict=False))
-    assert all(b <= a + 1e-12 for a, b in zip(costs, costs[1:], strict=False))
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(trace))
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(costs))
     assert min(trace) >= c_min - 1e-9
     # The published path has the reported cost.
     assert path_length(solution_array(ss, 2)) == pytest.approx(planner.best_cost, rel=1e-9)
@@ -192,7 +193,9 @@ def test_shortcut_never_lengthens_and_stays_valid() -> None:
         return dense_free_2d(np.array([a, b]), step=2e-3)
 
     for _ in range(5):
-        path = np.array([[-0.9, 0.0], [-0.6, 0.6], [-0.2, 0.6], [0.1, 0.45], [0.4, 0.2], [0.9, 0.1]])
+        path = np.array(
+            [[-0.9, 0.0], [-0.6, 0.6], [-0.2, 0.6], [0.1, 0.45], [0.4, 0.2], [0.9, 0.1]]
+        )
         assert dense_free_2d(path)
         short = shortcut_path(path, motion_free, rng, attempts=100)
         assert np.array_equal(short[0], path[0]) and np.array_equal(short[-1], path[-1])
@@ -219,13 +222,16 @@ def four_cubes():  # type: ignore[no-untyped-def]
 
 @pytest.mark.parametrize("planner", ["bi2rrtstar", "rrtconnect"])
 def test_mobile_manipulator_paths_are_collision_free(four_cubes, planner: str) -> None:  # type: ignore[no-untyped-def]
-    world, checker, start, goal = four_cubes
+    _world, checker, start, goal = four_cubes
     problem = PlanningProblem(checker, 0.01)
     result = problem.solve(start, goal, planner, time_limit=1.5, seed=1, range_=2.0)
     assert result.status is PlanStatus.EXACT_SOLUTION
     assert np.allclose(result.path[0], start) and np.allclose(result.path[-1], goal)
     assert result.collision_checks > 0
-    assert result.first_solution_time is not None and result.first_solution_time <= result.planning_time
+    assert (
+        result.first_solution_time is not None
+        and result.first_solution_time <= result.planning_time
+    )
     # The straight line is blocked by the cubes, and no path beats it.
     assert not checker.certify_motion(start, goal)
     assert result.path_cost >= float(np.linalg.norm(goal - start)) - 1e-9

@@ -27,24 +27,39 @@ def make_obstacles(tmp_path: Path) -> list[Obstacle]:
             "table", "box", np.array([1.5, 0.0, 0.4]), IDENTITY, size=np.array([0.8, 1.2, 0.8])
         ),
         Obstacle(
-            "crate", "box", np.array([-1.0, 1.0, 0.25]), quaternion_from_rpy([0.0, 0.0, 0.6]),
+            "crate",
+            "box",
+            np.array([-1.0, 1.0, 0.25]),
+            quaternion_from_rpy([0.0, 0.0, 0.6]),
             size=np.array([0.5, 0.3, 0.5]),
         ),
         Obstacle(
             "pillar", "cylinder", np.array([0.0, -1.5, 1.0]), IDENTITY, radius=0.2, length=2.0
         ),
         Obstacle(
-            "pipe", "cylinder", np.array([-1.5, -1.0, 0.3]),
-            quaternion_from_rpy([0.0, math.pi / 2, 0.3]), radius=0.1, length=1.0,
+            "pipe",
+            "cylinder",
+            np.array([-1.5, -1.0, 0.3]),
+            quaternion_from_rpy([0.0, math.pi / 2, 0.3]),
+            radius=0.1,
+            length=1.0,
         ),
         Obstacle("ball", "sphere", np.array([0.8, 1.4, 0.5]), IDENTITY, radius=0.25),
         Obstacle(
-            "rail", "capsule", np.array([0.0, 2.0, 0.9]), quaternion_from_rpy([math.pi / 2, 0, 0]),
-            radius=0.08, length=1.0,
+            "rail",
+            "capsule",
+            np.array([0.0, 2.0, 0.9]),
+            quaternion_from_rpy([math.pi / 2, 0, 0]),
+            radius=0.08,
+            length=1.0,
         ),
         Obstacle(
-            "statue", "mesh", np.array([-2.0, 0.5, 0.5]), quaternion_from_rpy([0.0, 0.0, 0.4]),
-            mesh_file=stl, scale=np.array([0.4, 0.6, 1.0]),
+            "statue",
+            "mesh",
+            np.array([-2.0, 0.5, 0.5]),
+            quaternion_from_rpy([0.0, 0.0, 0.4]),
+            mesh_file=stl,
+            scale=np.array([0.4, 0.6, 1.0]),
         ),
     ]
 
@@ -119,8 +134,16 @@ def test_plot_plan_mobile(tmp_path: Path) -> None:
     t, q, base_xy, ee = make_trajectory(len(names))
     out = tmp_path / "out" / "nested" / "plan.png"  # parent folders do not exist yet
     plot_plan(
-        out, obstacles=obstacles, t=t, q=q, joint_names=names, base_xy=base_xy, ee_xyz=ee,
-        bounds=((-3.0, 3.0), (-2.5, 2.5)), title="mobile test", waypoints_base_xy=base_xy[::10],
+        out,
+        obstacles=obstacles,
+        t=t,
+        q=q,
+        joint_names=names,
+        base_xy=base_xy,
+        ee_xyz=ee,
+        bounds=((-3.0, 3.0), (-2.5, 2.5)),
+        title="mobile test",
+        waypoints_base_xy=base_xy[::10],
     )
     check_png(out)
 
@@ -130,8 +153,15 @@ def test_plan_figure_panels(tmp_path: Path) -> None:
     names = ["base_x", "base_y", "base_theta", "j1", "j2"]
     t, q, base_xy, ee = make_trajectory(len(names))
     fig = plan_figure(
-        obstacles=obstacles, t=t, q=q, joint_names=names, base_xy=base_xy, ee_xyz=ee,
-        bounds=((-3.0, 3.0), (-2.5, 2.5)), title="panels", waypoints_base_xy=base_xy[::10],
+        obstacles=obstacles,
+        t=t,
+        q=q,
+        joint_names=names,
+        base_xy=base_xy,
+        ee_xyz=ee,
+        bounds=((-3.0, 3.0), (-2.5, 2.5)),
+        title="panels",
+        waypoints_base_xy=base_xy[::10],
     )
     top, ax_q, ax_z = fig.axes
     fig.canvas.draw()
@@ -149,9 +179,17 @@ def test_plan_figure_panels(tmp_path: Path) -> None:
     legend = top.get_legend()
     assert legend is not None
     labels = {tx.get_text() for tx in legend.get_texts()}
-    assert {"obstacles", "room bounds", "base path", "end-effector path (x-y)",
-            "planner waypoints (base)", "start (base)", "goal (base)",
-            "start (EE)", "goal (EE)"} <= labels
+    assert {
+        "obstacles",
+        "room bounds",
+        "base path",
+        "end-effector path (x-y)",
+        "planner waypoints (base)",
+        "start (base)",
+        "goal (base)",
+        "start (EE)",
+        "goal (EE)",
+    } <= labels
     xmin, xmax = top.get_xlim()
     ymin, ymax = top.get_ylim()
     assert xmin <= -3.0 and xmax >= 3.0 and ymin <= -2.5 and ymax >= 2.5
@@ -184,8 +222,14 @@ def test_plot_plan_fixed_base(tmp_path: Path) -> None:
 def test_single_sample_and_no_obstacles(tmp_path: Path) -> None:
     out = tmp_path / "one.png"
     plot_plan(
-        out, obstacles=[], t=np.zeros(1), q=np.zeros((1, 2)), joint_names=["a", "b"],
-        base_xy=np.zeros((1, 2)), ee_xyz=np.array([[0.3, 0.0, 0.5]]), bounds=((-1, 1), (-1, 1)),
+        out,
+        obstacles=[],
+        t=np.zeros(1),
+        q=np.zeros((1, 2)),
+        joint_names=["a", "b"],
+        base_xy=np.zeros((1, 2)),
+        ee_xyz=np.array([[0.3, 0.0, 0.5]]),
+        bounds=((-1, 1), (-1, 1)),
     )
     assert out.is_file()
     assert matplotlib.image.imread(out).shape[:2] == PNG_SHAPE
@@ -196,15 +240,20 @@ def test_missing_mesh_warns(tmp_path: Path) -> None:
     t, q, base_xy, ee = make_trajectory(2, k=10)
     out = tmp_path / "ghost.png"
     with pytest.warns(UserWarning, match="ghost"):
-        plot_plan(out, obstacles=[ob], t=t, q=q, joint_names=["a", "b"], base_xy=base_xy,
-                  ee_xyz=ee)
+        plot_plan(out, obstacles=[ob], t=t, q=q, joint_names=["a", "b"], base_xy=base_xy, ee_xyz=ee)
     assert out.is_file()
 
 
 def test_bad_shapes(tmp_path: Path) -> None:
     t, q, base_xy, ee = make_trajectory(3, k=10)
-    kw = {"obstacles": [], "t": t, "q": q, "joint_names": ["a", "b", "c"], "base_xy": base_xy,
-          "ee_xyz": ee}
+    kw = {
+        "obstacles": [],
+        "t": t,
+        "q": q,
+        "joint_names": ["a", "b", "c"],
+        "base_xy": base_xy,
+        "ee_xyz": ee,
+    }
     for bad, match in (
         ({"joint_names": ["a", "b"]}, "joint names"),
         ({"q": q[:-1]}, "samples"),

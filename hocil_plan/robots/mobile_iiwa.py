@@ -42,7 +42,8 @@ mounted on a 0.3 m pedestal at height 0.8 m, so that the end-effector heights
 of the thesis' experiments (1.2 to 1.95 m, Sec. 2.3.5) are in reach.
 
 Collision geometry is primitive only: boxes for the chassis, cylinders for the
-wheels, the pedestal and the arm's base casting, capsules for the arm links. The allowed-collision set
+wheels, the pedestal and the arm's base casting, capsules for the arm links.
+The allowed-collision set
 (adjacent bodies and pairs touching in the nominal pose) is computed by
 :class:`hocil_plan.robot.RobotModel`.
 """
@@ -181,12 +182,12 @@ def mobile_iiwa_urdf(params: BaseParameters = BASE_PARAMETERS) -> str:
     lx, ly, lz = params.chassis_size
     chassis_z = params.chassis_bottom + lz / 2
     pedestal_h = params.mount_height - (params.chassis_bottom + lz)
-    wheel_v = WHEEL_VELOCITY_LIMIT
     wheels = []
     for side, sign in (("left", 1.0), ("right", -1.0)):
         wheels.append(f"""
   <link name="wheel_{side}">
-    <inertial><mass value="1.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    <inertial><mass value="1.0"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
     <collision><origin rpy="{math.pi / 2} 0 0"/>
       <geometry><cylinder radius="{r}" length="0.06"/></geometry></collision>
   </link>

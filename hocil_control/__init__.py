@@ -1,0 +1,1 @@
+"""Tracking control: hierarchical QPs and neural solvers (see the open issues)."""

@@ -1,0 +1,1 @@
+"""Imitation learning trajectory sources (see the open issues)."""
