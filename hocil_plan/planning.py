@@ -39,6 +39,11 @@ OMPL_PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
 PLANNERS = ("bi2rrtstar", *OMPL_PLANNERS)
 #: Planners that keep improving until the time limit (the others stop at the first solution).
 ANYTIME_PLANNERS = ("bi2rrtstar", "rrtstar", "informedrrtstar", "bitstar", "aorrtc")
+#: Planners that hand solutions to the ProblemDefinition only when solve() returns
+#: (and re-add their best one at every return).
+PUBLISH_ON_RETURN = ("rrtstar", "informedrrtstar", "bitstar")
+#: Planners whose solve() must not be called twice on one instance (see solve()).
+ONE_SHOT = ("aorrtc",)
 
 
 class PlanStatus(enum.Enum):
@@ -251,6 +256,7 @@ class PlanningProblem:
         rewire_factor: float | None = None,
         checkpoints: tuple[float, ...] = (),
         progress_callback: Callable[[float, float], None] | None = None,
+        stop_at_first: bool = False,
     ) -> PlanResult:
         """Plan from ``start`` to ``goal`` (shape (n,) each) within ``time_limit`` seconds.
 
@@ -261,6 +267,11 @@ class PlanningProblem:
         ``checkpoints`` and the time limit), and every planner continues its
         search across slices. BI²RRT* also records each improvement itself.
         Planners that are not anytime (RRTConnect) stop at the first solution.
+
+        AORRTC cannot be sliced (a second ``solve`` on the same instance spins
+        without returning in OMPL 2.0.1), so it runs in one ``solve`` and its
+        ``first_solution_time`` is None unless ``stop_at_first`` is set, which
+        ends every planner's run at its first solution.
         """
         self.setup.clear()
         self.setup.setStartAndGoalStates(self.state(start), self.state(goal))
@@ -291,7 +302,8 @@ class PlanningProblem:
                     best["path"] = np.array(
                         [sol.getState(i)[0 : self.n] for i in range(sol.getStateCount())]
                     )
-                pdef.clearSolutionPaths()
+                if threshold_trick:
+                    pdef.clearSolutionPaths()
             now = time.perf_counter() - t0
             if best["cost"] < math.inf and (not progress or best["cost"] < progress[-1][1] - 1e-12):
                 progress.append((now, best["cost"]))
@@ -301,18 +313,24 @@ class PlanningProblem:
         # OMPL's RRT*-family publish solutions only when solve() returns, but they
         # return as soon as the objective is satisfied: a threshold of infinity
         # makes the first slice end at the first solution.
-        objective = self.setup.getOptimizationObjective()
-        objective.setCostThreshold(ob.Cost(math.inf))
-        ptc = ob.plannerOrTerminationCondition(
-            ob.timedPlannerTerminationCondition(remaining(time_limit)),
-            ob.exactSolnPlannerTerminationCondition(pdef),
+        one_shot = planner_name in ONE_SHOT and not stop_at_first
+        threshold_trick = planner_name in PUBLISH_ON_RETURN or (
+            stop_at_first and planner_name in ONE_SHOT
         )
+        objective = self.setup.getOptimizationObjective()
+        if threshold_trick:
+            objective.setCostThreshold(ob.Cost(math.inf))
+        ptc = ob.timedPlannerTerminationCondition(remaining(time_limit))
+        if not one_shot:
+            ptc = ob.plannerOrTerminationCondition(
+                ptc, ob.exactSolnPlannerTerminationCondition(pdef)
+            )
         status = _STATUS_FROM_OMPL.get(planner.solve(ptc).getStatus(), PlanStatus.UNKNOWN)
         objective.setCostThreshold(ob.Cost(0.0))
         if status is PlanStatus.EXACT_SOLUTION:
-            first = time.perf_counter() - t0
+            first = None if one_shot else time.perf_counter() - t0
             record()
-            if planner_name in ANYTIME_PLANNERS:
+            if planner_name in ANYTIME_PLANNERS and not (one_shot or stop_at_first):
                 for until in (*sorted(c for c in checkpoints if c < time_limit), time_limit):
                     budget = remaining(until)
                     if budget <= 0.0:

@@ -325,7 +325,10 @@ def load_world(path: str | Path) -> World:
         raise rd.fail("bounds", "only a planar base takes bounds")
 
     named = dict(robot.named_configurations)
-    for cname, cval in (top.get("configurations") or {}).items():
+    configurations = top.get("configurations") or {}
+    if not isinstance(configurations, Mapping):
+        raise rd.fail("configurations", "expected a mapping of name -> configuration")
+    for cname, cval in configurations.items():
         named[str(cname)] = _parse_configuration(rd, cval, f"configurations.{cname}", robot)
 
     obstacles_raw = top.get("obstacles", [])
@@ -384,7 +387,8 @@ def _parse_robot(rd: _Reader, value: Any, folder: Path) -> RobotModel:
     try:
         return RobotModel(spec)
     except RobotModelError as exc:
-        raise rd.fail("robot", str(exc)) from exc
+        where = "robot.ee_frame" if "end-effector frame" in str(exc) else "robot"
+        raise rd.fail(where, str(exc)) from exc
 
 
 def _expand(text: str, folder: Path) -> str:

@@ -10,9 +10,10 @@ process, so a pair's sequence of runs is reproducible as a whole.
 
 Per run it records success, the time to the first solution, the best cost at
 each budget (``--budgets``, sampled by solving in slices, see
-:meth:`hocil_plan.planning.PlanningProblem.solve`) and the number of collision
-checks. It prints a Markdown table and the command that reproduces it, and
-saves the raw runs as JSON.
+:meth:`hocil_plan.planning.PlanningProblem.solve`; AORRTC, which cannot be
+sliced, runs once per budget and once more to its first solution) and the
+number of collision checks of the full-length run. It prints a Markdown
+table and the command that reproduces it, and saves the raw runs as JSON.
 
 Example::
 
@@ -46,7 +47,7 @@ def run_pair(
     from ompl import util as ou
 
     from hocil_plan.pipeline import make_checker, resolve_query
-    from hocil_plan.planning import PlanningProblem
+    from hocil_plan.planning import ONE_SHOT, PlanningProblem
     from hocil_plan.world import load_world
 
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
@@ -60,29 +61,38 @@ def run_pair(
     records = []
     for k in range(runs):
         checker.reset_counter()
-        res = problem.solve(
-            start,
-            goal,
-            planner,
-            time_limit=time_limit,
-            seed=k,
-            range_=world.planner.range,
-            checkpoints=tuple(budgets),
-        )
-        at_budget = {}
-        for b in budgets:
-            costs = [c for t, c in res.progress if t <= b + 1e-3]
-            at_budget[str(b)] = min(costs) if costs else None
+        common = {"seed": k, "range_": world.planner.range}
+        if planner in ONE_SHOT:
+            # One planner instance per budget (it cannot continue across solve calls).
+            first = problem.solve(
+                start, goal, planner, time_limit=time_limit, stop_at_first=True, **common
+            )
+            at_budget = {}
+            for b in budgets:
+                res = problem.solve(start, goal, planner, time_limit=b, **common)
+                at_budget[str(b)] = res.path_cost if res.solved else None
+            first_time = first.first_solution_time
+            checks = res.collision_checks
+        else:
+            res = problem.solve(
+                start, goal, planner, time_limit=time_limit, checkpoints=tuple(budgets), **common
+            )
+            at_budget = {}
+            for b in budgets:
+                costs = [c for t, c in res.progress if t <= b + 1e-3]
+                at_budget[str(b)] = min(costs) if costs else None
+            first_time = res.first_solution_time
+            checks = res.collision_checks
         records.append(
             {
                 "world": world.name,
                 "planner": planner,
                 "run": k,
                 "solved": res.solved,
-                "first_solution_time": res.first_solution_time,
+                "first_solution_time": first_time,
                 "final_cost": res.path_cost if res.solved else None,
                 "cost_at": at_budget,
-                "collision_checks": res.collision_checks,
+                "collision_checks": checks,
                 "planning_time": res.planning_time,
                 "c_min": float(np.linalg.norm(goal - start)),
             }
