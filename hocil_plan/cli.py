@@ -56,7 +56,8 @@ def _progress_printer(quiet_until: float = 1.0):  # type: ignore[no-untyped-def]
 
     def show(t: float, cost: float) -> None:
         if time.perf_counter() - start >= quiet_until or t >= quiet_until:
-            print(f"  planner: {t:6.2f} s  best cost {cost:.4f}", file=sys.stderr, flush=True)
+            text = f"best cost {cost:.4f}" if cost < float("inf") else "no solution yet"
+            print(f"  planner: {t:6.2f} s  {text}", file=sys.stderr, flush=True)
 
     return show
 

@@ -320,12 +320,25 @@ class PlanningProblem:
         objective = self.setup.getOptimizationObjective()
         if threshold_trick:
             objective.setCostThreshold(ob.Cost(math.inf))
-        ptc = ob.timedPlannerTerminationCondition(remaining(time_limit))
-        if not one_shot:
-            ptc = ob.plannerOrTerminationCondition(
-                ptc, ob.exactSolnPlannerTerminationCondition(pdef)
+        # Until the first solution, stop at every checkpoint too, so that a caller
+        # sees progress (and a heartbeat) during a long search.
+        status = PlanStatus.TIMEOUT
+        for until in (*sorted(c for c in checkpoints if c < time_limit), time_limit):
+            budget = remaining(until)
+            if budget <= 0.0 and until < time_limit:
+                continue
+            ptc = ob.timedPlannerTerminationCondition(
+                budget if not one_shot else remaining(time_limit)
             )
-        status = _STATUS_FROM_OMPL.get(planner.solve(ptc).getStatus(), PlanStatus.UNKNOWN)
+            if not one_shot:
+                ptc = ob.plannerOrTerminationCondition(
+                    ptc, ob.exactSolnPlannerTerminationCondition(pdef)
+                )
+            status = _STATUS_FROM_OMPL.get(planner.solve(ptc).getStatus(), PlanStatus.UNKNOWN)
+            if status is not PlanStatus.TIMEOUT or one_shot:
+                break
+            if progress_callback is not None:
+                progress_callback(time.perf_counter() - t0, math.inf)
         objective.setCostThreshold(ob.Cost(0.0))
         if status is PlanStatus.EXACT_SOLUTION:
             first = None if one_shot else time.perf_counter() - t0
