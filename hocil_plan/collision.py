@@ -145,6 +145,14 @@ class CollisionChecker:
         self._lower = robot.limits.lower
         self._upper = robot.limits.upper
         self.displacement_bounds = self._motion_bound_matrix()
+        # Per pair: the robot geometry (or geometries) whose motion bound applies;
+        # -1 for an obstacle, which does not move.
+        self._pair_first = np.array([i for i, _ in pairs], dtype=int)
+        self._pair_second = np.array(
+            [j if j < self.n_robot_geoms else -1 for _, j in pairs], dtype=int
+        )
+        self._dist_request = coal.DistanceRequest()
+        self._dist_result = coal.DistanceResult()
         self.calls = 0
 
     @staticmethod
@@ -251,19 +259,45 @@ class CollisionChecker:
                 joint = model.parents[joint]
         return A
 
+    def _distances(self, q: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """Distances of the pairs ``active`` (indices into :attr:`pairs`) at ``q``, m."""
+        if len(active) > len(self.pairs) // 3:
+            return self.pair_distances(q)[active]
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data)
+        objs = self.geom_model.geometryObjects
+        oMg = self.geom_data.oMg
+        out = np.empty(len(active))
+        for n, k in enumerate(active):
+            i, j = self.pairs[k]
+            self._dist_result.clear()
+            out[n] = coal.distance(
+                objs[i].geometry,
+                oMg[i],
+                objs[j].geometry,
+                oMg[j],
+                self._dist_request,
+                self._dist_result,
+            )
+        return out
+
     def certify_motion(
         self, q_a: np.ndarray, q_b: np.ndarray, min_step: float = 1e-5, tolerance: float = 0.0
     ) -> bool:
         """Certify that the straight segment ``q_a -> q_b`` is collision-free.
 
-        Conservative advancement with bisection (see the module docstring).
+        Conservative advancement (see the module docstring): from the current
+        point ``x``, a pair with clearance ``d`` above ``tolerance`` and motion
+        bound ``need`` over the rest of the segment is safe for the fraction
+        ``(d - tolerance) / need`` of it. Pairs safe for the whole rest are
+        dropped; the others advance ``x`` by the smallest safe fraction.
 
         Parameters
         ----------
         q_a, q_b : ndarray, shape (n,)
         min_step : float
-            Segments shorter than this (max-norm, rad or m) whose clearance is
-            still not above ``tolerance`` are reported as colliding.
+            If the safe step (max-norm, rad or m) falls below this, the
+            segment is reported as colliding (the bodies touch or nearly so).
         tolerance : float
             Required clearance, m.
 
@@ -276,26 +310,28 @@ class CollisionChecker:
         q_b = np.asarray(q_b, dtype=float)
         if not (self.in_bounds(q_a) and self.in_bounds(q_b)):
             return False
-        stack = [(q_a, q_b)]
-        self_rows = np.array([i for i, _ in self.pairs[: self.n_self_pairs]], dtype=int)
-        self_cols = np.array([j for _, j in self.pairs[: self.n_self_pairs]], dtype=int)
-        env_rows = np.array([i for i, _ in self.pairs[self.n_self_pairs :]], dtype=int)
-        while stack:
-            a, b = stack.pop()
+        active = np.arange(len(self.pairs))
+        x = q_a
+        while True:
             self.calls += 1
-            d = self.pair_distances(a)
+            d = self._distances(x, active)
             if np.any(d <= tolerance):
                 return False
-            delta_g = self.displacement_bounds @ np.abs(b - a)
-            need = np.concatenate([delta_g[self_rows] + delta_g[self_cols], delta_g[env_rows]])
-            if np.all(d - tolerance > need):
-                continue
-            if float(np.max(np.abs(b - a))) < min_step:
+            delta_g = self.displacement_bounds @ np.abs(q_b - x)
+            need = delta_g[self._pair_first[active]] + np.where(
+                self._pair_second[active] >= 0,
+                delta_g[np.maximum(self._pair_second[active], 0)],
+                0.0,
+            )
+            unsafe = d - tolerance <= need
+            if not np.any(unsafe):
+                return True
+            active, d, need = active[unsafe], d[unsafe], need[unsafe]
+            fraction = float(np.min((d - tolerance) / need))
+            step = fraction * (q_b - x)
+            if float(np.max(np.abs(step))) < min_step:
                 return False
-            m = 0.5 * (a + b)
-            stack.append((m, b))
-            stack.append((a, m))
-        return self.pair_distances(q_b).min() > tolerance
+            x = x + step
 
     def certify_path(self, waypoints: np.ndarray, tolerance: float = 0.0) -> tuple[bool, int]:
         """Certify a piecewise-linear path, shape (N, n).
