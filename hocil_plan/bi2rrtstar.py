@@ -598,6 +598,25 @@ class BI2RRTstar(ob.Planner):
         pts = [s.index.points[i] for i in forward] + [g.index.points[i] for i in backward]
         return np.array(pts)
 
+    def search_graph(self) -> dict[str, np.ndarray]:
+        """Both trees, for plotting or analysis (OMPL's ``getPlannerData``).
+
+        Overriding ``getPlannerData`` from Python aborts the process in OMPL
+        2.0.1's bindings (NOTES.md), so the graph is exported as arrays.
+
+        Returns
+        -------
+        dict
+            ``start_vertices`` (N_s, n), ``start_parents`` (N_s,) with -1 at the
+            root, ``start_costs`` (N_s,), and the same three for ``goal_``.
+        """
+        out: dict[str, np.ndarray] = {}
+        for label, tree in zip(("start", "goal"), self._trees, strict=False):
+            out[f"{label}_vertices"] = tree.index.points.copy()
+            out[f"{label}_parents"] = np.asarray(tree.parent, dtype=int)
+            out[f"{label}_costs"] = tree.cost.copy()
+        return out
+
     def _publish_solution(self) -> None:
         self._published_cost = self._c_best
         self._published_at = time.perf_counter()

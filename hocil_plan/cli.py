@@ -47,6 +47,11 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--planner", choices=PLANNERS, help="override the world's planner")
     plan.add_argument("--time", type=float, help="planning time limit, s")
     plan.add_argument("--seed", type=int, help="random seed (planner and IK)")
+    plan.add_argument(
+        "--iterations",
+        type=int,
+        help="BI²RRT* iteration cap: with it, the same seed gives the same path on any machine",
+    )
     plan.add_argument("--no-plot", action="store_true", help="do not write plan.png")
     return parser
 
@@ -75,11 +80,16 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.seed is not None and args.seed < 0:
         print("hocil plan: --seed must be >= 0", file=sys.stderr)
         return EXIT_USAGE
+    if args.iterations is not None and args.iterations < 1:
+        print("hocil plan: --iterations must be >= 1", file=sys.stderr)
+        return EXIT_USAGE
     try:
         world = load_world(args.world)
     except WorldFileError as exc:
         print(f"invalid world file: {exc}", file=sys.stderr)
         return EXIT_INVALID_WORLD
+    if args.iterations is not None:
+        world.planner.max_iterations = args.iterations
     limit = args.time if args.time is not None else world.planner.time_limit
     planner = args.planner or world.planner.name
     print(f"{world.name}: planning with {planner} for up to {limit:g} s", file=sys.stderr)

@@ -32,7 +32,7 @@ import numpy as np
 from hocil_plan.collision import CollisionChecker, fine_check_path
 from hocil_plan.errors import InvalidStateError
 from hocil_plan.ik import solve_ik
-from hocil_plan.planning import PlanningProblem, PlanResult, PlanStatus
+from hocil_plan.planning import PlannerOptions, PlanningProblem, PlanResult, PlanStatus
 from hocil_plan.shortcut import path_length, shortcut_path
 from hocil_plan.timing import TimingReport, Trajectory, limits_from_robot, time_parameterize
 from hocil_plan.world import Query, World
@@ -167,9 +167,12 @@ def plan_world(
             name,
             time_limit=limit,
             seed=seed_value,
-            range_=settings.range,
-            goal_bias=settings.goal_bias,
-            rewire_factor=settings.rewire_factor,
+            options=PlannerOptions(
+                range=settings.range,
+                goal_bias=settings.goal_bias,
+                rewire_factor=settings.rewire_factor,
+                max_iterations=settings.max_iterations,
+            ),
             checkpoints=checkpoints,
             progress_callback=progress,
         )

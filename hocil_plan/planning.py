@@ -123,6 +123,27 @@ class BatchMotionValidator:
         return True
 
 
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Planner parameters; None keeps the planner's default.
+
+    Attributes
+    ----------
+    range : float or None
+        Maximal edge length (OMPL's ``range``; u of Algorithm 1).
+    goal_bias : float or None
+    rewire_factor : float or None
+    max_iterations : int or None
+        BI²RRT* only: stop after this many iterations in total, which makes a
+        run deterministic for a given seed whatever the machine's speed.
+    """
+
+    range: float | None = None
+    goal_bias: float | None = None
+    rewire_factor: float | None = None
+    max_iterations: int | None = None
+
+
 @dataclass
 class PlanResult:
     """Result of one planning query.
@@ -205,12 +226,7 @@ class PlanningProblem:
         return s
 
     def make_planner(
-        self,
-        name: str,
-        seed: int = 0,
-        range_: float | None = None,
-        goal_bias: float | None = None,
-        rewire_factor: float | None = None,
+        self, name: str, seed: int = 0, options: PlannerOptions | None = None
     ) -> ob.Planner:
         """Create a planner by name (see :data:`PLANNERS`).
 
@@ -219,6 +235,7 @@ class PlanningProblem:
         reproducible only as the first planner of a process; BI²RRT* owns a
         ``numpy.random.Generator`` seeded by ``seed``.
         """
+        opts = options or PlannerOptions()
         if name == "bi2rrtstar":
             planner = BI2RRTstar(
                 self.si,
@@ -226,22 +243,25 @@ class PlanningProblem:
                 state_valid=self.checker.is_valid,
                 seed=seed,
             )
-            if range_ is not None:
-                planner.set_param("range", range_)
-            if goal_bias is not None:
-                planner.set_param("goal_bias", goal_bias)
-            if rewire_factor is not None:
-                planner.set_param("rewire_factor", rewire_factor)
+            for param, value in (
+                ("range", opts.range),
+                ("goal_bias", opts.goal_bias),
+                ("rewire_factor", opts.rewire_factor),
+                ("max_iterations", opts.max_iterations),
+            ):
+                if value is not None:
+                    planner.set_param(param, value)
             return planner
         if name not in OMPL_PLANNERS:
             raise KeyError(f"unknown planner '{name}'; known: {', '.join(PLANNERS)}")
         planner = OMPL_PLANNERS[name](self.si)
-        if range_ is not None and hasattr(planner, "setRange"):
-            planner.setRange(range_)
-        if goal_bias is not None and hasattr(planner, "setGoalBias"):
-            planner.setGoalBias(goal_bias)
-        if rewire_factor is not None and hasattr(planner, "setRewireFactor"):
-            planner.setRewireFactor(rewire_factor)
+        for setter, value in (
+            ("setRange", opts.range),
+            ("setGoalBias", opts.goal_bias),
+            ("setRewireFactor", opts.rewire_factor),
+        ):
+            if value is not None and hasattr(planner, setter):
+                getattr(planner, setter)(value)
         return planner
 
     def solve(
@@ -251,9 +271,7 @@ class PlanningProblem:
         planner_name: str = "bi2rrtstar",
         time_limit: float = 5.0,
         seed: int = 0,
-        range_: float | None = None,
-        goal_bias: float | None = None,
-        rewire_factor: float | None = None,
+        options: PlannerOptions | None = None,
         checkpoints: tuple[float, ...] = (),
         progress_callback: Callable[[float, float], None] | None = None,
         stop_at_first: bool = False,
@@ -275,7 +293,7 @@ class PlanningProblem:
         """
         self.setup.clear()
         self.setup.setStartAndGoalStates(self.state(start), self.state(goal))
-        planner = self.make_planner(planner_name, seed, range_, goal_bias, rewire_factor)
+        planner = self.make_planner(planner_name, seed, options)
         self.setup.setPlanner(planner)
         self.setup.setup()
         pdef = self.setup.getProblemDefinition()

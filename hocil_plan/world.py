@@ -142,6 +142,8 @@ class PlannerSettings:
     clearance : float
         Safety margin of every collision check, m (see
         :class:`hocil_plan.collision.CollisionChecker`).
+    max_iterations : int or None
+        BI²RRT* only: iteration cap that makes runs deterministic for a seed.
     """
 
     name: str = "bi2rrtstar"
@@ -153,6 +155,7 @@ class PlannerSettings:
     motion_resolution: float = 0.02
     simplify: bool = True
     clearance: float = 0.002
+    max_iterations: int | None = None
 
 
 @dataclass
@@ -550,6 +553,7 @@ def _parse_planner(rd: _Reader, value: Any) -> PlannerSettings:
             "motion_resolution",
             "simplify",
             "clearance",
+            "max_iterations",
         ),
     )
     s = PlannerSettings()
@@ -579,6 +583,8 @@ def _parse_planner(rd: _Reader, value: Any) -> PlannerSettings:
         s.simplify = rd.boolean(m["simplify"], "planner.simplify")
     if "clearance" in m:
         s.clearance = rd.number(m["clearance"], "planner.clearance", nonneg=True)
+    if "max_iterations" in m:
+        s.max_iterations = rd.integer(m["max_iterations"], "planner.max_iterations", minimum=1)
     return s
 
 

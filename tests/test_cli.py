@@ -187,3 +187,15 @@ def test_console_script_is_quiet(tmp_path: Path) -> None:
     assert proc.returncode == EXIT_OK, proc.stderr
     assert "leaked" not in proc.stderr and "Traceback" not in proc.stderr
     assert "solved" in proc.stdout
+
+
+def test_same_seed_and_iteration_cap_give_the_same_trajectory(tmp_path: Path) -> None:
+    world = str(ROOT / "worlds" / "doorway.yaml")
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        args = ["plan", world, "--out", str(out), "--seed", "3", "--iterations", "400", "--no-plot"]
+        assert main(args) == EXIT_OK
+        outs.append(np.load(out / "trajectory.npz"))
+    assert np.array_equal(outs[0]["path"], outs[1]["path"])
+    assert np.array_equal(outs[0]["q"], outs[1]["q"])

@@ -15,7 +15,7 @@ from hocil_plan.bi2rrtstar import BI2RRTstar, sample_prolate_hyperspheroid
 from hocil_plan.collision import fine_check_path
 from hocil_plan.nearest import IncrementalKDTree
 from hocil_plan.pipeline import make_checker, resolve_query
-from hocil_plan.planning import PlanningProblem, PlanStatus, segment_count
+from hocil_plan.planning import PlannerOptions, PlanningProblem, PlanStatus, segment_count
 from hocil_plan.shortcut import path_length, shortcut_path
 from hocil_plan.world import load_world
 
@@ -73,6 +73,14 @@ def test_lifecycle_contract_through_simple_setup() -> None:
     assert ss.solve(0.5).getStatus() == ob.PlannerStatus.EXACT_SOLUTION
     assert planner.best_cost <= cost1 + 1e-12
     assert planner.stats.iterations > 0
+    graph = planner.search_graph()
+    for label in ("start", "goal"):
+        parents, costs = graph[f"{label}_parents"], graph[f"{label}_costs"]
+        vertices = graph[f"{label}_vertices"]
+        assert parents[0] == -1 and np.all(parents[1:] >= 0)
+        # Cost-to-come is the parent's cost plus the edge length, for every node.
+        edges = np.linalg.norm(vertices[1:] - vertices[parents[1:]], axis=1)
+        assert np.allclose(costs[1:], costs[parents[1:]] + edges, atol=1e-9)
     # clear() forgets everything.
     ss.clear()
     assert planner.best_cost == math.inf
@@ -224,7 +232,9 @@ def four_cubes():  # type: ignore[no-untyped-def]
 def test_mobile_manipulator_paths_are_collision_free(four_cubes, planner: str) -> None:  # type: ignore[no-untyped-def]
     _world, checker, start, goal = four_cubes
     problem = PlanningProblem(checker, 0.01)
-    result = problem.solve(start, goal, planner, time_limit=1.5, seed=1, range_=2.0)
+    result = problem.solve(
+        start, goal, planner, time_limit=1.5, seed=1, options=PlannerOptions(range=2.0)
+    )
     assert result.status is PlanStatus.EXACT_SOLUTION
     assert np.allclose(result.path[0], start) and np.allclose(result.path[-1], goal)
     assert result.collision_checks > 0

@@ -47,7 +47,7 @@ def run_pair(
     from ompl import util as ou
 
     from hocil_plan.pipeline import make_checker, resolve_query
-    from hocil_plan.planning import ONE_SHOT, PlanningProblem
+    from hocil_plan.planning import ONE_SHOT, PlannerOptions, PlanningProblem
     from hocil_plan.world import load_world
 
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
@@ -61,7 +61,7 @@ def run_pair(
     records = []
     for k in range(runs):
         checker.reset_counter()
-        common = {"seed": k, "range_": world.planner.range}
+        common = {"seed": k, "options": PlannerOptions(range=world.planner.range)}
         if planner in ONE_SHOT:
             # One planner instance per budget (it cannot continue across solve calls).
             first = problem.solve(
