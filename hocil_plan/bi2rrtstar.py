@@ -40,7 +40,8 @@ Two interpretation choices, both stated because Algorithm 1 is silent:
 
 One addition beyond Algorithm 1, switchable with the ``shortcut_solutions``
 parameter (on by default): when the trees' best solution improves by more
-than 1 %, a copy of it is shortcut (:func:`hocil_plan.shortcut.shortcut_path`,
+than 1 %, a copy of it is shortcut and tightened
+(:func:`hocil_plan.shortcut.shortcut_path`, :func:`~hocil_plan.shortcut.tighten_path`,
 same motion checker), and ``c_best`` is the better of the two; after
 ``STAGNATION_ITERATIONS`` iterations without improvement, the best path is
 shortcut again. The shortcut
@@ -64,7 +65,7 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from hocil_plan.nearest import IncrementalKDTree
-from hocil_plan.shortcut import path_length, shortcut_path
+from hocil_plan.shortcut import path_length, shortcut_path, tighten_path
 
 #: ``motion_valid(a, b) -> bool`` for the open-closed segment ``(a, b]``.
 MotionValidFn = Callable[[np.ndarray, np.ndarray], bool]
@@ -566,11 +567,12 @@ class BI2RRTstar(ob.Planner):
             return False
         if fresh:
             self._shortcut_source_cost = self._tree_best
-            source, attempts = self._tree_path(), 60
+            source, attempts, sweeps = self._tree_path(), 60, 2
         else:
-            source, attempts = self.best_path(), 30
+            source, attempts, sweeps = self.best_path(), 30, 2
             self._last_improvement = self.stats.iterations
         short = shortcut_path(source, self._motion_valid, self._rng, attempts=attempts)
+        short = tighten_path(short, self._motion_valid, sweeps=sweeps)
         if path_length(short) < min(self._tree_best, self.shortcut_cost) - 1e-12:
             self._shortcut = short
         return self._lower_c_best(min(self._tree_best, self.shortcut_cost))

@@ -353,7 +353,9 @@ class PlanningProblem:
                     ptc, ob.exactSolnPlannerTerminationCondition(pdef)
                 )
             status = _STATUS_FROM_OMPL.get(planner.solve(ptc).getStatus(), PlanStatus.UNKNOWN)
-            if status is not PlanStatus.TIMEOUT or one_shot:
+            # RRT* and RRTConnect report an approximate solution when a slice ends
+            # without an exact one: that is a timeout of the slice, not the end.
+            if status not in (PlanStatus.TIMEOUT, PlanStatus.APPROXIMATE_SOLUTION) or one_shot:
                 break
             if progress_callback is not None:
                 progress_callback(time.perf_counter() - t0, math.inf)

@@ -89,3 +89,46 @@ def shortcut_path(
         tail = [p2] if not np.allclose(p2, path[k2 + 1]) else []
         path = np.vstack([path[: k1 + 1], *middle, *tail, path[k2 + 1 :]])
     return path
+
+
+def tighten_path(
+    path: np.ndarray,
+    motion_valid: Callable[[np.ndarray, np.ndarray], bool],
+    sweeps: int = 2,
+    step: float = 0.5,
+) -> np.ndarray:
+    """Pull each interior waypoint towards the midpoint of its neighbours.
+
+    Shortcutting leaves waypoints where random shortcuts happened to end,
+    usually a little off the taut path around an obstacle; a move towards the
+    neighbours' midpoint is kept when both new segments are valid and the path
+    gets shorter, so the result is never longer and stays valid.
+
+    Parameters
+    ----------
+    path : ndarray, shape (K, n)
+    motion_valid : callable
+        ``motion_valid(a, b)`` for the straight segment from ``a`` to ``b``.
+    sweeps : int
+        Passes over the waypoints; stops early when nothing moves.
+    step : float
+        Fraction of the way to the midpoint tried per move, in (0, 1].
+
+    Returns
+    -------
+    ndarray, shape (K, n)
+    """
+    path = np.array(path, dtype=float)
+    for _ in range(sweeps):
+        moved = False
+        for i in range(1, len(path) - 1):
+            prev, here, nxt = path[i - 1], path[i], path[i + 1]
+            candidate = here + step * (0.5 * (prev + nxt) - here)
+            old = np.linalg.norm(here - prev) + np.linalg.norm(nxt - here)
+            new = np.linalg.norm(candidate - prev) + np.linalg.norm(nxt - candidate)
+            if new < old - 1e-9 and motion_valid(prev, candidate) and motion_valid(candidate, nxt):
+                path[i] = candidate
+                moved = True
+        if not moved:
+            break
+    return path

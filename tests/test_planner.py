@@ -16,7 +16,7 @@ from hocil_plan.collision import fine_check_path
 from hocil_plan.nearest import IncrementalKDTree
 from hocil_plan.pipeline import make_checker, resolve_query
 from hocil_plan.planning import PlannerOptions, PlanningProblem, PlanStatus, segment_count
-from hocil_plan.shortcut import path_length, shortcut_path
+from hocil_plan.shortcut import path_length, shortcut_path, tighten_path
 from hocil_plan.world import load_world
 
 WORLDS = Path(__file__).resolve().parents[1] / "worlds"
@@ -212,6 +212,18 @@ def test_shortcut_never_lengthens_and_stays_valid() -> None:
     assert path_length(short) < path_length(path) - 0.05
 
 
+def test_tighten_never_lengthens_and_stays_valid() -> None:
+    def motion_free(a: np.ndarray, b: np.ndarray) -> bool:
+        return dense_free_2d(np.array([a, b]), step=2e-3)
+
+    path = np.array([[-0.9, 0.0], [-0.6, 0.7], [0.0, 0.75], [0.6, 0.0], [0.9, 0.1]])
+    assert dense_free_2d(path)
+    tight = tighten_path(path, motion_free, sweeps=10)
+    assert np.array_equal(tight[0], path[0]) and np.array_equal(tight[-1], path[-1])
+    assert path_length(tight) < path_length(path) - 0.05
+    assert dense_free_2d(tight, step=2e-3)
+
+
 def test_segment_count_matches_ompl_discretisation() -> None:
     assert segment_count(np.zeros(3), np.array([0.1, 0.0, 0.0]), 0.02) == 5
     assert segment_count(np.zeros(3), np.array([0.1001, 0.0, 0.0]), 0.02) == 6
@@ -228,12 +240,19 @@ def four_cubes():  # type: ignore[no-untyped-def]
     return world, checker, start, goal
 
 
-@pytest.mark.parametrize("planner", ["bi2rrtstar", "rrtconnect"])
+@pytest.mark.parametrize("planner", ["bi2rrtstar", "rrtconnect", "rrtstar"])
 def test_mobile_manipulator_paths_are_collision_free(four_cubes, planner: str) -> None:  # type: ignore[no-untyped-def]
     _world, checker, start, goal = four_cubes
     problem = PlanningProblem(checker, 0.01)
+    # A checkpoint long before any first solution: the run must go on through it.
     result = problem.solve(
-        start, goal, planner, time_limit=1.5, seed=1, options=PlannerOptions(range=2.0)
+        start,
+        goal,
+        planner,
+        time_limit=1.5,
+        seed=1,
+        options=PlannerOptions(range=2.0),
+        checkpoints=(0.002, 0.5),
     )
     assert result.status is PlanStatus.EXACT_SOLUTION
     assert np.allclose(result.path[0], start) and np.allclose(result.path[-1], goal)
