@@ -12,7 +12,10 @@ distance from joint j to any point of that body (1 for a prismatic joint).
 ``R_j`` comes from the kinematic tree alone (sums of link offsets plus the
 geometry's bounding radius), so the bound holds for every configuration. If
 the clearance of every pair at ``q_a`` exceeds the pair's ``delta`` the whole
-segment is free; otherwise the segment is bisected. This is a certificate,
+segment is free; otherwise the check advances by the fraction of the segment
+that the tightest pair's clearance guarantees, and repeats from there with the
+pairs not yet proven safe (conservative advancement, as in Schwarzer, Saha &
+Latombe, IEEE T-RO 2005, for joint-space segments). This is a certificate,
 not a sampled check: unlike checking at a resolution, it cannot miss a thin
 obstacle between samples.
 """
