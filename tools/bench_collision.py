@@ -41,11 +41,12 @@ def main() -> int:
     from hocil_plan.world import load_world
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--world", default=str(ROOT / "worlds" / "four_cubes.yaml"))
+    parser.add_argument("--world", default="worlds/four_cubes.yaml")
     parser.add_argument("--samples", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    world = load_world(args.world)
+    world_path = Path(args.world)
+    world = load_world(world_path if world_path.exists() else ROOT / world_path)
     rng = np.random.default_rng(args.seed)
     lo, hi = world.robot.limits.lower.copy(), world.robot.limits.upper.copy()
     if world.robot.is_planar:
