@@ -319,6 +319,11 @@ class BI2RRTstar(ob.Planner):
         # Connections: (start-tree node, goal-tree node), the edge between them is free.
         self._conn_start: list[int] = []
         self._conn_goal: list[int] = []
+        # Length of each connecting edge; fixed, since tree nodes never move.
+        self._conn_bridge: list[float] = []
+        # Set when a connection is added or a rewiring changes tree costs, so
+        # that c_best is recomputed only when it can have changed.
+        self._costs_dirty = False
         self._c_best = math.inf
         self._tree_best = math.inf
         self._best_conn = -1
@@ -379,9 +384,10 @@ class BI2RRTstar(ob.Planner):
             if x_new is not None and self._motion_valid(x_near, x_new):
                 i_last = self._insert(a, x_new, i_near, b)
                 if i_last >= 0:
-                    improved |= self._connect(a, i_last, b)
+                    self._connect(a, i_last, b)
             self._active = 1 - self._active
-            if self._conn_start:
+            if self._costs_dirty:
+                self._costs_dirty = False
                 improved |= self._update_best()
             if improved and (
                 self._published_cost == math.inf
@@ -496,10 +502,11 @@ class BI2RRTstar(ob.Planner):
             c = best_cost + float(d_near[k])
             if c < cost[j] - 1e-12 and self._motion_valid(x_new, pts[j]):
                 tree.reparent(j, i_new, c)
+                self._costs_dirty = True
         return i_new
 
-    def _connect(self, a: _Tree, i_last: int, b: _Tree) -> bool:
-        """Grow ``b`` one step towards ``X_last`` and try to merge the trees."""
+    def _connect(self, a: _Tree, i_last: int, b: _Tree) -> None:
+        """Grow ``b`` one step towards ``X_last`` and, if possible, record a connection."""
         x_last = a.index.points[i_last]
         i_cn = b.index.nearest(x_last)
         x_cn = b.index.points[i_cn]
@@ -509,31 +516,36 @@ class BI2RRTstar(ob.Planner):
         elif np.array_equal(x_cnew, x_last):
             # X_last is within one step: the edge X_connect_near -> X_last is the connection.
             if not self._motion_valid(x_cn, x_last):
-                return False
+                return
             i_join = i_cn
         else:
             if not self._motion_valid(x_cn, x_cnew):
-                return False
+                return
             i_join = self._insert(b, x_cnew, i_cn, a)
             if i_join < 0:
-                return False
+                return
             if not self._motion_valid(b.index.points[i_join], x_last):
-                return False
-        if a is self._trees[0]:
-            self._conn_start.append(i_last)
-            self._conn_goal.append(i_join)
-        else:
-            self._conn_start.append(i_join)
-            self._conn_goal.append(i_last)
-        return self._update_best()
+                return
+        i_start, i_goal = (i_last, i_join) if a is self._trees[0] else (i_join, i_last)
+        self._conn_start.append(i_start)
+        self._conn_goal.append(i_goal)
+        self._conn_bridge.append(
+            float(
+                np.linalg.norm(
+                    self._trees[0].index.points[i_start] - self._trees[1].index.points[i_goal]
+                )
+            )
+        )
+        self._costs_dirty = True
 
     def _update_best(self) -> bool:
         """Recompute the trees' best cost over all connections; True if c_best improved."""
         s, g = self._trees
-        cs = np.asarray(self._conn_start)
-        cg = np.asarray(self._conn_goal)
-        bridge = np.linalg.norm(s.index.points[cs] - g.index.points[cg], axis=1)
-        total = s.cost[cs] + bridge + g.cost[cg]
+        total = (
+            s.cost[np.asarray(self._conn_start)]
+            + np.asarray(self._conn_bridge)
+            + g.cost[np.asarray(self._conn_goal)]
+        )
         k = int(np.argmin(total))
         if total[k] < self._tree_best - 1e-12:
             self._tree_best = float(total[k])
