@@ -33,7 +33,7 @@ from hocil_plan.collision import CollisionChecker, fine_check_path
 from hocil_plan.errors import InvalidStateError
 from hocil_plan.ik import solve_ik
 from hocil_plan.planning import PlannerOptions, PlanningProblem, PlanResult, PlanStatus
-from hocil_plan.shortcut import path_length, shortcut_path
+from hocil_plan.shortcut import path_length
 from hocil_plan.timing import TimingReport, Trajectory, limits_from_robot, time_parameterize
 from hocil_plan.world import Query, World
 
@@ -178,7 +178,8 @@ def plan_world(
         )
         # A check at a resolution can miss a grazing contact between two checked
         # states (NOTES.md); the conservative-advancement certificate cannot.
-        if not result.solved or checker.certify_path(result.path)[0] or replans >= MAX_REPLANS:
+        certified = result.solved and checker.certify_path(result.path)[0]
+        if not result.solved or certified or replans >= MAX_REPLANS:
             break
         replans += 1
         resolution *= 0.5
@@ -187,8 +188,9 @@ def plan_world(
             resolution,
         )
     planning_checks = checker.calls
-    outcome = PlanOutcome(world, result.status, start, goal, result, np.zeros((0, world.robot.n)))
-    outcome.checker = checker
+    outcome = PlanOutcome(
+        world, result.status, start, goal, result, np.zeros((0, world.robot.n)), checker=checker
+    )
     metrics: dict[str, Any] = {
         "world": str(world.path),
         "solved": False,
@@ -210,20 +212,12 @@ def plan_world(
     outcome.metrics = metrics
     if not result.solved:
         return outcome
-    path = result.path
-    if settings.simplify:
-        discrete = problem.motion_validator
-
-        def certified_motion(a: np.ndarray, b: np.ndarray) -> bool:
-            return discrete(a, b) and checker.certify_motion(a, b)
-
-        path = shortcut_path(
-            path, certified_motion, np.random.default_rng(seed_value), attempts=300
-        )
+    # Shortcutting keeps a certified path certified (PlanningProblem.simplify).
+    path = problem.simplify(result.path, seed=seed_value) if settings.simplify else result.path
     outcome.path = path
     metrics["path_cost"]["shortcut"] = path_length(path)
     metrics["waypoints"] = len(path)
-    metrics["path_certified"] = checker.certify_path(path)[0]
+    metrics["path_certified"] = certified
     fine_ok, _ = fine_check_path(checker, path, resolution=0.005)
     metrics["path_fine_check_ok"] = fine_ok
     limits = limits_from_robot(world.robot, world.timing)

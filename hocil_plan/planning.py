@@ -341,7 +341,8 @@ class PlanningProblem:
         # Until the first solution, stop at every checkpoint too, so that a caller
         # sees progress (and a heartbeat) during a long search.
         status = PlanStatus.TIMEOUT
-        for until in (*sorted(c for c in checkpoints if c < time_limit), time_limit):
+        schedule = (*sorted(c for c in checkpoints if c < time_limit), time_limit)
+        for until in schedule:
             budget = remaining(until)
             if budget <= 0.0 and until < time_limit:
                 continue
@@ -364,7 +365,7 @@ class PlanningProblem:
             first = None if one_shot else time.perf_counter() - t0
             record()
             if planner_name in ANYTIME_PLANNERS and not (one_shot or stop_at_first):
-                for until in (*sorted(c for c in checkpoints if c < time_limit), time_limit):
+                for until in schedule:
                     budget = remaining(until)
                     if budget <= 0.0:
                         continue
@@ -392,7 +393,16 @@ class PlanningProblem:
         )
 
     def simplify(self, path: np.ndarray, seed: int = 0, attempts: int = 300) -> np.ndarray:
-        """Shortcut a path with the planner's checker and resolution (seeded, deterministic)."""
-        return shortcut_path(
-            path, self.motion_validator, np.random.default_rng(seed), attempts=attempts
-        )
+        """Shortcut a path (seeded, deterministic) keeping it certified.
+
+        A shortcut is accepted only if it passes the planner's motion check and
+        the checker's conservative-advancement certificate, so a certified input
+        path stays certified: every other piece is part of an input segment.
+        """
+        discrete = self.motion_validator
+        certify = self.checker.certify_motion
+
+        def certified_motion(a: np.ndarray, b: np.ndarray) -> bool:
+            return discrete(a, b) and certify(a, b)
+
+        return shortcut_path(path, certified_motion, np.random.default_rng(seed), attempts=attempts)

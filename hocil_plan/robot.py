@@ -250,14 +250,6 @@ class RobotModel:
         self.model.lowerPositionLimit = lo
         self.model.upperPositionLimit = hi
 
-    def set_dynamic_limits(
-        self, velocity: np.ndarray | None = None, acceleration: np.ndarray | None = None
-    ) -> None:
-        """Replace the velocity and/or acceleration limits, arrays of shape (n,)."""
-        vel = self.limits.velocity if velocity is None else np.asarray(velocity, float)
-        acc = self.limits.acceleration if acceleration is None else np.asarray(acceleration, float)
-        self.limits = Limits(self.limits.lower, self.limits.upper, vel, acc)
-
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> list[str]:
         """Names of the coordinates of ``q`` outside the position limits."""
         lo, hi = self.limits.lower, self.limits.upper
