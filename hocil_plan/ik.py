@@ -115,30 +115,25 @@ class IKResult:
     iterations: int
 
 
+def _finite_vector(value: object, size: int, what: str, role: str) -> np.ndarray:
+    """``value`` as a finite float vector of ``size`` entries, or UnreachableGoalError."""
+    try:
+        v = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise UnreachableGoalError(role, f"target {what} is not numeric: {exc}") from exc
+    if v.shape != (size,):
+        raise UnreachableGoalError(role, f"target {what} must have {size} entries, got {v.size}")
+    if not np.all(np.isfinite(v)):
+        raise UnreachableGoalError(role, f"target {what} is not finite: {v.tolist()}")
+    return v
+
+
 def _target_arrays(target: EndEffectorTarget, role: str) -> tuple[np.ndarray, np.ndarray | None]:
     """Validate the target; return its position (3,) and rotation matrix (3, 3) or None."""
-    try:
-        p = np.asarray(target.position, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise UnreachableGoalError(role, f"target position is not numeric: {exc}") from exc
-    if p.shape != (3,):
-        raise UnreachableGoalError(
-            role, f"target position must have 3 entries (x, y, z in m), got {p.size}"
-        )
-    if not np.all(np.isfinite(p)):
-        raise UnreachableGoalError(role, f"target position is not finite: {p.tolist()}")
+    p = _finite_vector(target.position, 3, "position (x, y, z in m)", role)
     if target.quaternion is None:
         return p, None
-    try:
-        quat = np.asarray(target.quaternion, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise UnreachableGoalError(role, f"target quaternion is not numeric: {exc}") from exc
-    if quat.shape != (4,):
-        raise UnreachableGoalError(
-            role, f"target quaternion must have 4 entries (w, x, y, z), got {quat.size}"
-        )
-    if not np.all(np.isfinite(quat)):
-        raise UnreachableGoalError(role, f"target quaternion is not finite: {quat.tolist()}")
+    quat = _finite_vector(target.quaternion, 4, "quaternion (w, x, y, z)", role)
     norm = float(np.linalg.norm(quat))
     if norm < 1e-9:
         raise UnreachableGoalError(role, "target quaternion has zero norm")
