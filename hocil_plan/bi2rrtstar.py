@@ -386,9 +386,9 @@ class BI2RRTstar(ob.Planner):
                 if i_last >= 0:
                     self._connect(a, i_last, b)
             self._active = 1 - self._active
-            if self._costs_dirty:
-                self._costs_dirty = False
+            if self._costs_dirty and self._conn_start:
                 improved |= self._update_best()
+            self._costs_dirty = False
             if improved and (
                 self._published_cost == math.inf
                 or time.perf_counter() - self._published_at > self.PUBLISH_PERIOD
