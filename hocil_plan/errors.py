@@ -76,3 +76,34 @@ class UnreachableGoalError(InvalidStateError):
 
 class TimeParameterizationError(HocilError):
     """A path could not be time-parameterised within the limits."""
+
+
+class ControlError(HocilError):
+    """Tracking failed: a fault of the reference, the robot state or the solver.
+
+    Attributes
+    ----------
+    time : float or None
+        Reference time (s) at which the fault occurred, when known.
+    """
+
+    def __init__(self, message: str, time: float | None = None) -> None:
+        self.time = time
+        prefix = f"t = {time:.3f} s: " if time is not None else ""
+        super().__init__(prefix + message)
+
+
+class NonFiniteInputError(ControlError):
+    """A reference, state or QP datum is NaN or infinite."""
+
+
+class SingularJacobianError(ControlError):
+    """The task Jacobian stayed rank deficient while the reference needed the lost direction."""
+
+
+class InfeasibleQPError(ControlError):
+    """A tracking QP has no solution (e.g. an infeasible reference without the slack stage)."""
+
+
+class SimulationUnstableError(ControlError):
+    """The physics simulation diverged (non-finite or exploding state)."""

@@ -1,0 +1,294 @@
+"""Task-space references for the tracker and the sources that produce them.
+
+Every trajectory source (the planner, the thesis' predefined curves, later the
+learned sources of :mod:`hocil_learn`) produces a :class:`TaskTrajectory`:
+the end-effector reference ``r_d(t)``, ``r_dot_d(t)`` sampled at the control
+period, plus, when it has one, the joint-space reference it came from, and
+the configuration the robot starts in.
+
+Predefined curves (thesis Sec. 2.3.5)
+-------------------------------------
+Circle: ``x = 5 sin(2 pi t / T_s)``, ``y = -5 cos(2 pi t / T_s)``, ``z = 1.6``.
+The thesis does not state ``T_s``; we use ``T_s = 40 s`` (0.785 m/s), which
+the base can follow within its wheel limit of 15 rad/s (1.5 m/s), and
+``T_s = 20 s`` (1.57 m/s, 5% too fast) as the deliberately infeasible
+reference of the slack comparison.
+
+'8' curve: ``x = -10 cos(s) / (cos(s)^2 - 2)``,
+``y = 5 tan(s) / (tan(s)^2 + 1/2)``, ``s = 2 pi t / T_s``. The ``y`` formula has
+removable singularities where ``tan`` is infinite; we evaluate the identical
+``y = 5 sin(s) cos(s) / (sin(s)^2 + cos(s)^2 / 2)``. The curve spans
+``x in [-10, 10]``, ``|y| <= 3.54`` m, is 52.4 m long and its peak speed is
+``20 pi / T_s`` m/s; we use ``T_s = 80 s`` (peak 0.785 m/s) and ``T_s = 40 s``
+(peak 1.57 m/s, 5% above the wheel limit) as the infeasible variant.
+
+Initial states: all joints at 0 (thesis), base at ``(0, -5)`` with
+``psi = 0`` for the circle (thesis); for the '8', which the thesis gives no
+start for, at the curve's start ``(10, 0)`` facing its tangent
+(``psi = pi/2``). At the zero pose the arm points straight up, so the
+end effector starts 0.506 m above the reference height; the feedback of
+Eq. (2.103) removes that offset in the first seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from hocil_control.kinematics import ControlledRobot
+
+CIRCLE_PERIOD = 40.0
+CIRCLE_FAST_PERIOD = 20.0
+FIGURE8_PERIOD = 80.0
+FIGURE8_FAST_PERIOD = 40.0
+#: End-effector height of the predefined tasks, m (thesis Sec. 2.3.5).
+PREDEFINED_HEIGHT = 1.6
+
+
+@dataclass
+class TaskTrajectory:
+    """A reference for the tracker, sampled at the control period.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Times, s, ``t[k] = k * dt``.
+    position : ndarray, shape (K, 3)
+        End-effector reference ``r_d``, m.
+    velocity : ndarray, shape (K, 3)
+        ``r_dot_d``, m/s.
+    initial_configuration : ndarray, shape (n_q,)
+        Where the robot starts (planning coordinates).
+    q : ndarray, shape (K, n_q), optional
+        Joint-space reference the task reference came from (planner).
+    qd : ndarray, shape (K, n_q), optional
+        Its velocity.
+    source : str
+        Source name (``planner``, ``circle``, ...).
+    parameters : dict
+        Source parameters, for reports.
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    initial_configuration: np.ndarray
+    q: np.ndarray | None = None
+    qd: np.ndarray | None = None
+    source: str = ""
+    parameters: dict[str, float | str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        k = self.t.shape[0]
+        if k < 2:
+            raise ValueError(f"{self.source} reference needs at least 2 samples, got {k}")
+        for name in ("position", "velocity"):
+            arr = getattr(self, name)
+            if arr.shape != (k, 3):
+                raise ValueError(
+                    f"{self.source} reference: {name} has shape {arr.shape}, expected ({k}, 3)"
+                )
+            bad = ~np.isfinite(arr).all(axis=1)
+            if bad.any():
+                when = self.t[np.argmax(bad)]
+                raise ValueError(
+                    f"{self.source} reference: {name} is NaN or infinite at t = {when:.3f} s"
+                )
+
+    @property
+    def duration(self) -> float:
+        """Length of the reference, s."""
+        return float(self.t[-1])
+
+    @property
+    def period(self) -> float:
+        """Sample period, s."""
+        return float(self.t[1] - self.t[0])
+
+
+class TrajectorySource(Protocol):
+    """Anything that produces a task reference at a given control period."""
+
+    name: str
+
+    def trajectory(self, control_period: float) -> TaskTrajectory:
+        """The reference sampled every ``control_period`` seconds."""
+        ...
+
+
+def _times(duration: float, dt: float) -> np.ndarray:
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"control period must be positive, got {dt}")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be positive, got {duration}")
+    steps = round(duration / dt)
+    return np.arange(steps + 1) * dt
+
+
+@dataclass
+class CurveSource:
+    """A closed-form planar curve at constant height (thesis Sec. 2.3.5).
+
+    Attributes
+    ----------
+    name : str
+        ``circle`` or ``figure8``.
+    curve : callable
+        ``s -> (x, y, dx/ds, dy/ds)`` for arrays ``s = 2 pi t / T_s``.
+    period : float
+        ``T_s``, s.
+    height : float
+        Constant z, m.
+    duration : float
+        Length of the run, s (default one period).
+    base_start : tuple of float
+        Initial ``(x_m, y_m, psi)``.
+    n_q : int
+        Size of the planning configuration (all joints start at 0).
+    """
+
+    name: str
+    curve: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+    period: float
+    height: float
+    duration: float
+    base_start: tuple[float, float, float]
+    n_q: int
+
+    def trajectory(self, control_period: float) -> TaskTrajectory:
+        """Sample the curve every ``control_period`` seconds."""
+        if not (self.period > 0 and math.isfinite(self.period)):
+            raise ValueError(f"{self.name}: period T_s must be positive, got {self.period}")
+        t = _times(self.duration, control_period)
+        omega = 2.0 * math.pi / self.period
+        x, y, dx, dy = self.curve(omega * t)
+        position = np.column_stack([x, y, np.full_like(t, self.height)])
+        velocity = np.column_stack([omega * dx, omega * dy, np.zeros_like(t)])
+        q0 = np.zeros(self.n_q)
+        q0[:3] = self.base_start
+        return TaskTrajectory(
+            t=t,
+            position=position,
+            velocity=velocity,
+            initial_configuration=q0,
+            source=self.name,
+            parameters={"T_s": self.period, "z": self.height, "duration": self.duration},
+        )
+
+
+def circle_curve(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``x = 5 sin s``, ``y = -5 cos s`` and their derivatives in ``s``."""
+    return 5.0 * np.sin(s), -5.0 * np.cos(s), 5.0 * np.cos(s), 5.0 * np.sin(s)
+
+
+def figure8_curve(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The thesis' '8' curve and its derivatives in ``s`` (see the module docstring)."""
+    c, sn = np.cos(s), np.sin(s)
+    den_x = c**2 - 2.0
+    x = -10.0 * c / den_x
+    # d/ds [-10 c / (c^2 - 2)] = -10 (-s (c^2 - 2) - c (-2 c s)) / (c^2 - 2)^2
+    dx = -10.0 * (-sn * den_x + 2.0 * c**2 * sn) / den_x**2
+    den_y = sn**2 + 0.5 * c**2
+    num_y = sn * c
+    y = 5.0 * num_y / den_y
+    d_num = c**2 - sn**2
+    d_den = sn * c  # d/ds (sn^2 + c^2 / 2) = 2 sn c - sn c
+    dy = 5.0 * (d_num * den_y - num_y * d_den) / den_y**2
+    return x, y, dx, dy
+
+
+def circle_source(
+    robot: ControlledRobot,
+    period: float = CIRCLE_PERIOD,
+    duration: float | None = None,
+    height: float = PREDEFINED_HEIGHT,
+) -> CurveSource:
+    """The thesis' circle, starting at ``(0, -5)`` with ``psi = 0``."""
+    _require_mobile(robot, "circle")
+    return CurveSource(
+        "circle", circle_curve, period, height, duration or period, (0.0, -5.0, 0.0), robot.robot.n
+    )
+
+
+def figure8_source(
+    robot: ControlledRobot,
+    period: float = FIGURE8_PERIOD,
+    duration: float | None = None,
+    height: float = PREDEFINED_HEIGHT,
+) -> CurveSource:
+    """The thesis' '8' curve, starting at ``(10, 0)`` facing ``+y``."""
+    _require_mobile(robot, "figure8")
+    return CurveSource(
+        "figure8",
+        figure8_curve,
+        period,
+        height,
+        duration or period,
+        (10.0, 0.0, math.pi / 2.0),
+        robot.robot.n,
+    )
+
+
+def _require_mobile(robot: ControlledRobot, name: str) -> None:
+    if robot.base_kind == "fixed":
+        raise ValueError(
+            f"the {name} reference spans 20 m and needs a mobile base; "
+            f"robot '{robot.robot.name}' has a fixed base"
+        )
+
+
+@dataclass
+class JointTrajectorySource:
+    """Task reference from a joint-space trajectory (the planner's, after TOPPRA).
+
+    The reference is the forward kinematics of the planned configurations,
+    ``r_d = p(q(t))`` and ``r_dot_d = J(q(t)) q_dot(t)``, so a planned path is
+    tracked in the task space exactly as in thesis Sec. 2.3.5; the
+    joint-space reference is kept for reports.
+
+    Attributes
+    ----------
+    robot : ControlledRobot
+        Kinematics.
+    sample : callable
+        ``times -> (q, qd, qdd)`` with shapes (K, n_q) (e.g.
+        :meth:`hocil_plan.timing.Trajectory.sample`).
+    duration : float
+        Trajectory length, s.
+    hold : float
+        Extra time at the final point, s, so the tracker can settle.
+    name : str
+        Source name.
+    """
+
+    robot: ControlledRobot
+    sample: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    duration: float
+    hold: float = 0.5
+    name: str = "planner"
+
+    def trajectory(self, control_period: float) -> TaskTrajectory:
+        """Sample the joint trajectory and map it to the task space."""
+        t = _times(self.duration + self.hold, control_period)
+        q, qd, _ = self.sample(t)
+        state = self.robot.initial_state(q[0])
+        position = np.empty((t.shape[0], 3))
+        velocity = np.empty((t.shape[0], 3))
+        for k in range(t.shape[0]):
+            state.q = q[k]
+            position[k] = self.robot.ee_position(state)
+            velocity[k] = self.robot.configuration_jacobian(state) @ qd[k]
+        return TaskTrajectory(
+            t=t,
+            position=position,
+            velocity=velocity,
+            initial_configuration=q[0].copy(),
+            q=q,
+            qd=qd,
+            source=self.name,
+            parameters={"duration": self.duration, "hold": self.hold},
+        )

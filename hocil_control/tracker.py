@@ -1,0 +1,449 @@
+"""Velocity-level task tracking with the hierarchical QP, one control period at a time.
+
+Thesis Sec. 2.3.3: per period the tracker
+
+1. evaluates the end effector ``r`` and ``J_w`` (Eq. 2.98),
+2. forms ``v_d = -k1 (r - r_d) + r_dot_d`` (Eq. 2.103),
+3. merges the position and velocity limits into one box (Eq. 2.100),
+4. solves stage 1 for the slack ``w`` (Eqs. 2.119–2.120) and stage 2, the
+   infinity-norm QP with that slack (Eqs. 2.121–2.123), or the single QP of
+   Eq. (2.116) when the slack is switched off,
+
+and returns the joint-velocity command. Solving is delegated to a
+:class:`~hocil_control.solvers.StageSolver` (the reference solver or the TNN);
+with ``check`` a second solver solves the same QPs every period and the
+largest disagreement is recorded.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hocil_control.kinematics import ControlledRobot, ControlState
+from hocil_control.limits import merged_velocity_bounds
+from hocil_control.qp import (
+    QPOptions,
+    QuadraticProgram,
+    TrackingProblem,
+    TrackingQPBuilder,
+    TrackingWeights,
+)
+from hocil_control.solvers import QPSolution, StageSolver
+from hocil_plan.errors import InfeasibleQPError, NonFiniteInputError, SingularJacobianError
+
+log = logging.getLogger(__name__)
+#: Widest stage-2 band the tracker tries before reporting a failure, m/s.
+MAX_BAND = 1e-3
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Controller parameters.
+
+    Attributes
+    ----------
+    control_rate : float
+        Control frequency, Hz (1 kHz by default).
+    k1 : float
+        Position feedback gain of Eq. (2.103), 1/s (thesis: 10).
+    beta : float
+        Position-limit gain of Eq. (2.100), 1/s. The thesis gives no value;
+        10 /s starts braking a joint 0.15 rad before its limit at 1.5 rad/s
+        and satisfies ``beta dt <= 1`` for every rate up to 10 Hz.
+    weights : TrackingWeights
+        ``c0, c1, c2`` (thesis: 0.5, 0.4, 0.5).
+    options : QPOptions
+        Infinity norm and slack switches.
+    singular_tolerance : float
+        Smallest singular value of ``J_w`` (m/rad) below which the Jacobian
+        counts as singular.
+    singular_patience : float
+        How long (s) the Jacobian may stay singular while the slack is active
+        before tracking stops with :class:`SingularJacobianError`. A robot
+        passes through singular poses (the zero pose of the thesis' arm is
+        one), so only a persistent loss of rank is a fault.
+    solver_warn_tolerance : float
+        Residual or KKT error of an inexact solver (TNN) above which the
+        tracker logs a warning (once per run, then counts).
+    joint_feedback : float
+        Gain (1/s) of the joint-space reference of a planned trajectory
+        (see :meth:`Tracker.joint_velocity_reference`); unused for task-only
+        references such as the thesis' curves.
+    base_reference_weight : float
+        Weight of the base joints (wheels) relative to the arm's in ``W`` of
+        Eq. (2.101) when following a joint-space reference. The planner
+        certified the base's swept volume, the largest of the robot, so the
+        base follows its plan and the arm absorbs the nonholonomic mismatch.
+    """
+
+    control_rate: float = 1000.0
+    k1: float = 10.0
+    beta: float = 10.0
+    weights: TrackingWeights = field(default_factory=TrackingWeights)
+    options: QPOptions = field(default_factory=QPOptions)
+    singular_tolerance: float = 1e-6
+    singular_patience: float = 0.25
+    solver_warn_tolerance: float = 1e-3
+    joint_feedback: float = 5.0
+    base_reference_weight: float = 100.0
+
+    def __post_init__(self) -> None:
+        for name in ("control_rate", "k1", "beta", "singular_patience"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"TrackerConfig.{name} must be positive and finite, got {value}")
+
+    @property
+    def period(self) -> float:
+        """Control period, s."""
+        return 1.0 / self.control_rate
+
+
+@dataclass
+class StepResult:
+    """What one control period produced.
+
+    Attributes
+    ----------
+    command : ndarray, shape (n,)
+        Joint-velocity command ``theta_dot``, rad/s.
+    varsigma : float
+        The infinity-norm variable (``max |theta_dot_i|`` without it), rad/s.
+    slack : ndarray, shape (m,)
+        Stage-1 slack ``w`` (zeros without the slack stage), m/s.
+    desired_velocity : ndarray, shape (m,)
+        ``v_d``, m/s.
+    ee_position : ndarray, shape (m,)
+        End effector at the start of the period, m.
+    solve_time_s : float
+        Time of both QP solves, s.
+    step_time_s : float
+        Time of the whole period's computation (Jacobian, build, solve), s,
+        without the check solver.
+    residual : float
+        Largest constraint violation of the solver's stage-2 output.
+    kkt_error : float
+        Stage-2 KKT error (NaN if the solver does not report one).
+    agreement : float
+        ``max |theta_dot - theta_dot_check|`` with the check solver, or NaN.
+    iterations : int
+        Solver iterations / network steps of both stages.
+    """
+
+    command: np.ndarray
+    varsigma: float
+    slack: np.ndarray
+    desired_velocity: np.ndarray
+    ee_position: np.ndarray
+    solve_time_s: float
+    step_time_s: float
+    residual: float
+    kkt_error: float
+    agreement: float
+    iterations: int
+
+
+class Tracker:
+    """Per-period tracking controller.
+
+    Parameters
+    ----------
+    robot : ControlledRobot
+        Kinematics of the controlled joints.
+    solver : StageSolver
+        Solver whose output drives the robot.
+    config : TrackerConfig, optional
+        Controller parameters.
+    check : StageSolver, optional
+        A second solver run on the same QPs for comparison (``--check-solver``).
+    """
+
+    def __init__(
+        self,
+        robot: ControlledRobot,
+        solver: StageSolver,
+        config: TrackerConfig | None = None,
+        check: StageSolver | None = None,
+    ) -> None:
+        self.robot = robot
+        self.solver = solver
+        self.check = check
+        self.config = config or TrackerConfig()
+        self.builder = TrackingQPBuilder(self.config.weights, self.config.options)
+        self._singular_since: float | None = None
+        self.warnings = 0
+        self.band_widenings = 0
+        self._reference_weights = np.ones(robot.n)
+        self._reference_weights[: robot.n_base] = self.config.base_reference_weight
+
+    def reset(self) -> None:
+        """Forget the solvers' warm starts and the singularity timer."""
+        self.solver.reset()
+        if self.check is not None:
+            self.check.reset()
+        self._singular_since = None
+        self.warnings = 0
+
+    def joint_velocity_reference(
+        self, state: ControlState, q_ref: np.ndarray, qd_ref: np.ndarray
+    ) -> np.ndarray:
+        """Preferred controlled velocities that follow a planned configuration trajectory.
+
+        The end-effector task stays the constraint; this only steers the
+        redundancy (the ``c0`` term) towards the plan, which matters because
+        the planner certified *its* configurations, not whatever the task QP
+        would pick. The arm gets ``qd_ref + k (q_ref - q)``. For the
+        differential drive the point P_M is fully actuated (``J_m`` of
+        Eq. 2.95 is invertible for ``d != 0``), so the wheels get
+        ``J_m^{-1} (p_dot_ref + k (p_ref - p))``; the heading then follows the
+        path of P_M and cannot track a planned heading independently.
+
+        Parameters
+        ----------
+        state : ControlState
+            Current state.
+        q_ref, qd_ref : ndarray, shape (n_q,)
+            Planned configuration and velocity at this period.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Reference for the controlled velocities, rad/s, clipped to the
+            velocity limits.
+        """
+        robot = self.robot
+        k = self.config.joint_feedback
+        q = state.q
+        error = q_ref - q
+        if robot.is_planar_model:
+            error[2] = (error[2] + np.pi) % (2.0 * np.pi) - np.pi
+        qd = qd_ref + k * error
+        if robot.base_kind == "differential":
+            assert robot.drive is not None
+            J_m = robot.drive.wheel_map(float(q[2]))
+            if robot.drive.mount_offset != 0.0:
+                wheels = np.linalg.solve(J_m[:2], qd[:2])
+            else:
+                wheels = np.linalg.lstsq(J_m, qd[:3], rcond=None)[0]
+            out = np.concatenate([wheels, qd[3:]])
+        else:
+            out = qd
+        return np.clip(out, -robot.velocity_limit, robot.velocity_limit)
+
+    def problem(
+        self,
+        state: ControlState,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        joint_reference: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[TrackingProblem, np.ndarray]:
+        """Build the period's tracking problem.
+
+        Parameters
+        ----------
+        state : ControlState
+            Current robot state.
+        position, velocity : ndarray, shape (3,)
+            ``r_d`` (m) and ``r_dot_d`` (m/s).
+
+        Returns
+        -------
+        TrackingProblem
+            Jacobian, ``v_d`` and merged bounds.
+        ndarray, shape (3,)
+            The current end-effector position.
+        """
+        robot = self.robot
+        ee, J = robot.position_and_jacobian(state)
+        v_d = -self.config.k1 * (ee - position) + velocity  # Eq. (2.103)
+        bounds = merged_velocity_bounds(
+            robot.joint_positions(state),
+            robot.position_lower,
+            robot.position_upper,
+            robot.velocity_limit,
+            self.config.beta,
+        )
+        preferred = weights = None
+        if joint_reference is not None:
+            preferred = self.joint_velocity_reference(state, *joint_reference)
+            weights = self._reference_weights
+        return TrackingProblem(J, v_d, bounds, robot.joint_names, preferred, weights), ee
+
+    def step(
+        self,
+        state: ControlState,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        t: float,
+        joint_reference: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> StepResult:
+        """Compute one period's command.
+
+        ``position`` and ``velocity`` (shape (3,)) are ``r_d`` and
+        ``r_dot_d``; ``joint_reference`` optionally gives the planned
+        ``(q, q_dot)`` (shape (n_q,) each) for the redundancy.
+
+        Raises
+        ------
+        NonFiniteInputError
+            If the state, the reference or the Jacobian is NaN or infinite.
+        InfeasibleQPError
+            If a stage cannot be solved (without the slack stage an
+            infeasible reference makes the equality unsatisfiable).
+        SingularJacobianError
+            If ``J_w`` stays singular for ``singular_patience`` seconds
+            while the slack is active.
+        """
+        start = time.perf_counter()
+        check_data = np.concatenate([state.q, position, velocity])
+        if not np.isfinite(check_data).all():
+            raise NonFiniteInputError(_nonfinite_message(state, position, velocity), time=t)
+        problem, ee = self.problem(state, position, velocity, joint_reference)
+        if not np.isfinite(problem.jacobian).all():
+            raise NonFiniteInputError("the Jacobian is NaN or infinite", time=t)
+        solve_time = 0.0
+        iterations = 0
+        slack = np.zeros(problem.desired_velocity.shape[0])
+        stage1: QPSolution | None = None
+        options = self.config.options
+        if options.slack:
+            qp1 = self.builder.slack_stage(problem)
+            stage1 = self._solve(self.solver, qp1, "slack", t)
+            solve_time += stage1.solve_time_s
+            iterations += stage1.iterations
+            slack = (
+                problem.desired_velocity - problem.jacobian @ stage1.x[: problem.jacobian.shape[1]]
+            )
+            self._watch_singularity(problem.jacobian, slack, t)
+        _, stage2 = self._tracking_stage(problem, slack if options.slack else None, t)
+        solve_time += stage2.solve_time_s
+        iterations += stage2.iterations
+        n = problem.jacobian.shape[1]
+        # Solvers meet the bounds to their tolerance (daqp: 1e-6); the bounds
+        # are physical limits, so the command is clipped into them exactly.
+        command = np.clip(stage2.x[:n], problem.bounds.lower, problem.bounds.upper)
+        varsigma = float(stage2.x[n]) if options.infinity_norm else float(np.abs(command).max())
+        step_time = time.perf_counter() - start  # excludes the check solver
+        agreement = float("nan")
+        if self.check is not None:
+            agreement = self._agreement(problem, stage2, t)
+        residual = stage2.residual
+        kkt = stage2.kkt_error
+        if stage1 is not None and np.isfinite(stage1.residual):
+            residual = max(residual, stage1.residual)
+        tolerance = self.config.solver_warn_tolerance
+        if residual > tolerance or kkt > tolerance:
+            if self.warnings == 0:
+                log.warning(
+                    "t = %.3f s: solver %s residual %.2e, KKT error %.2e exceed %.0e "
+                    "(further warnings are counted in the report)",
+                    t,
+                    self.solver.name,
+                    residual,
+                    kkt,
+                    tolerance,
+                )
+            self.warnings += 1
+        return StepResult(
+            command=command,
+            varsigma=varsigma,
+            slack=slack,
+            desired_velocity=problem.desired_velocity,
+            ee_position=ee,
+            solve_time_s=solve_time,
+            step_time_s=step_time,
+            residual=residual,
+            kkt_error=kkt,
+            agreement=agreement,
+            iterations=iterations,
+        )
+
+    def _tracking_stage(
+        self, problem: TrackingProblem, slack: np.ndarray | None, t: float
+    ) -> tuple[QuadraticProgram, QPSolution]:
+        """Stage 2; if the banded problem is reported infeasible, widen the band.
+
+        The band only exists when the slack is active, and its feasible set
+        always contains the stage-1 solution; a failure there is numerical
+        (the set is thin), so the band is widened tenfold up to 1e-3 m/s
+        before the failure is reported.
+        """
+        band = self.config.options.band
+        qp = self.builder.tracking_stage(problem, slack, band)
+        banded = qp.A.shape[0] == 0 and slack is not None
+        while True:
+            last_try = not banded or band >= MAX_BAND
+            solution = self._solve(self.solver, qp, "tracking", t, raise_on_failure=last_try)
+            if solution.success or last_try:
+                return qp, solution
+            band *= 10.0
+            self.band_widenings += 1
+            qp = self.builder.tracking_stage(problem, slack, band)
+
+    def _solve(
+        self,
+        solver: StageSolver,
+        qp: QuadraticProgram,
+        stage: str,
+        t: float,
+        raise_on_failure: bool = True,
+    ) -> QPSolution:
+        solution = solver.solve(qp, stage)
+        if not np.isfinite(solution.x).all():
+            raise InfeasibleQPError(
+                f"{solver.name} solver returned a non-finite solution for the {stage} QP", time=t
+            )
+        if not solution.success and solver.name == "reference" and raise_on_failure:
+            hint = (
+                " (the reference is infeasible for the joint limits; enable the slack stage)"
+                if stage == "tracking" and not self.config.options.slack
+                else ""
+            )
+            raise InfeasibleQPError(
+                f"the {stage} QP could not be solved: {solution.status}{hint}", time=t
+            )
+        return solution
+
+    def _agreement(self, problem: TrackingProblem, stage2: QPSolution, t: float) -> float:
+        assert self.check is not None
+        options = self.config.options
+        slack = None
+        if options.slack:
+            qp1 = self.builder.slack_stage(problem)
+            first = self._solve(self.check, qp1, "slack", t)
+            n = problem.jacobian.shape[1]
+            slack = problem.desired_velocity - problem.jacobian @ first.x[:n]
+        qp_check = self.builder.tracking_stage(problem, slack)
+        other = self._solve(self.check, qp_check, "tracking", t, raise_on_failure=False)
+        n = problem.jacobian.shape[1]
+        return float(np.abs(other.x[:n] - stage2.x[:n]).max())
+
+    def _watch_singularity(self, J: np.ndarray, slack: np.ndarray, t: float) -> None:
+        if float(np.linalg.norm(slack)) <= self.config.options.slack_tolerance:
+            self._singular_since = None
+            return
+        sigma_min = float(np.sqrt(max(np.linalg.eigvalsh(J @ J.T)[0], 0.0)))
+        if sigma_min >= self.config.singular_tolerance:
+            self._singular_since = None
+            return
+        if self._singular_since is None:
+            self._singular_since = t
+        elif t - self._singular_since >= self.config.singular_patience:
+            raise SingularJacobianError(
+                f"the task Jacobian has been singular (sigma_min = {sigma_min:.1e} m/rad) "
+                f"since t = {self._singular_since:.3f} s while the reference needs the lost "
+                f"direction (slack |w| = {np.linalg.norm(slack):.3g} m/s)",
+                time=t,
+            )
+
+
+def _nonfinite_message(state: ControlState, position: np.ndarray, velocity: np.ndarray) -> str:
+    if not np.isfinite(state.q).all():
+        return f"the robot state is NaN or infinite: q = {np.array2string(state.q, precision=3)}"
+    if not np.isfinite(position).all():
+        return f"the reference position is NaN or infinite: {position}"
+    return f"the reference velocity is NaN or infinite: {velocity}"
