@@ -406,7 +406,11 @@ class TrackingQPBuilder:
         )
 
     def tracking_stage(
-        self, problem: TrackingProblem, slack: np.ndarray | None = None, band: float | None = None
+        self,
+        problem: TrackingProblem,
+        slack: np.ndarray | None = None,
+        band: float | None = None,
+        slack_tolerance: float | None = None,
     ) -> QuadraticProgram:
         """Stage 2 (Eqs. 2.121–2.123), or the single QP of Eq. (2.116) when ``slack`` is None.
 
@@ -419,7 +423,11 @@ class TrackingQPBuilder:
             equality becomes a band of half-width ``options.band``.
         band : float, optional
             Override of ``options.band`` (the tracker widens it when a solver
-            reports the banded problem infeasible).
+            reports the banded problem infeasible, and an inexact solver
+            asks for at least its own accuracy).
+        slack_tolerance : float, optional
+            Override of ``options.slack_tolerance``: the slack norm above
+            which the band replaces the equality.
 
         Returns
         -------
@@ -442,7 +450,8 @@ class TrackingQPBuilder:
         TaskVelocityError(w.c1, J, target, problem.gram).add_to(P, q, n)
         half_width = 0.0
         slack_norm = 0.0 if slack is None else float(np.linalg.norm(slack))
-        if slack_norm > self.options.slack_tolerance:
+        tolerance = self.options.slack_tolerance if slack_tolerance is None else slack_tolerance
+        if slack_norm > tolerance:
             half_width = self.options.band if band is None else band
             half_width = max(half_width, self.options.band_relative * slack_norm)
         A, b, G, h = TaskVelocityConstraint(J, target, half_width).rows(n_vars)

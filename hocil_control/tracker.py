@@ -315,9 +315,7 @@ class Tracker:
             stage1 = self._solve(self.solver, qp1, "slack", t)
             solve_time += stage1.solve_time_s
             iterations += stage1.iterations
-            slack = (
-                problem.desired_velocity - problem.jacobian @ stage1.x[: problem.jacobian.shape[1]]
-            )
+            slack = self._slack(problem, stage1.x)
             self._watch_singularity(problem.jacobian, slack, t)
         _, stage2 = self._tracking_stage(problem, slack if options.slack else None, t)
         solve_time += stage2.solve_time_s
@@ -372,8 +370,8 @@ class Tracker:
         (the set is thin), so the band is widened tenfold up to 1e-3 m/s
         before the failure is reported.
         """
-        band = self.config.options.band
-        qp = self.builder.tracking_stage(problem, slack, band)
+        band, tolerance = self._band_and_tolerance()
+        qp = self.builder.tracking_stage(problem, slack, band, tolerance)
         banded = qp.A.shape[0] == 0 and slack is not None
         while True:
             last_try = not banded or band >= MAX_BAND
@@ -382,7 +380,7 @@ class Tracker:
                 return qp, solution
             band *= 10.0
             self.band_widenings += 1
-            qp = self.builder.tracking_stage(problem, slack, band)
+            qp = self.builder.tracking_stage(problem, slack, band, tolerance)
 
     def _solve(
         self,
@@ -415,15 +413,39 @@ class Tracker:
         if options.slack:
             qp1 = self.builder.slack_stage(problem)
             first = self._solve(self.check, qp1, "slack", t)
-            n = problem.jacobian.shape[1]
-            slack = problem.desired_velocity - problem.jacobian @ first.x[:n]
-        qp_check = self.builder.tracking_stage(problem, slack)
+            slack = self._slack(problem, first.x)
+        # The check solves the QP the tracked solver solved (same band choice).
+        qp_check = self.builder.tracking_stage(problem, slack, *self._band_and_tolerance())
         other = self._solve(self.check, qp_check, "tracking", t, raise_on_failure=False)
         n = problem.jacobian.shape[1]
         return float(np.abs(other.x[:n] - stage2.x[:n]).max())
 
+    def _band_and_tolerance(self) -> tuple[float, float]:
+        """Band half-width and slack tolerance of stage 2 for the tracked solver.
+
+        An inexact solver (the TNN) declares its task-velocity accuracy
+        (``task_accuracy``, m/s): a slack below it cannot be told from zero,
+        and a band thinner than it would make its rows nearly coincide.
+        """
+        accuracy = float(getattr(self.solver, "task_accuracy", 0.0))
+        options = self.config.options
+        return max(options.band, accuracy), max(options.slack_tolerance, accuracy)
+
+    @staticmethod
+    def _slack(problem: TrackingProblem, stage1_x: np.ndarray) -> np.ndarray:
+        """``w = v_d - Lambda x_1`` (Eq. 2.120) with ``x_1`` clipped into the bounds.
+
+        Solvers meet the bounds only to a tolerance; with the clipped ``x_1``
+        the stage-2 target ``v_d - w = Lambda x_1`` is reachable exactly
+        (``x_1`` itself is feasible), so stage 2 is never infeasible by a
+        rounding error.
+        """
+        J = problem.jacobian
+        x1 = np.clip(stage1_x[: J.shape[1]], problem.bounds.lower, problem.bounds.upper)
+        return problem.desired_velocity - J @ x1
+
     def _watch_singularity(self, J: np.ndarray, slack: np.ndarray, t: float) -> None:
-        if float(np.linalg.norm(slack)) <= self.config.options.slack_tolerance:
+        if float(np.linalg.norm(slack)) <= self._band_and_tolerance()[1]:
             self._singular_since = None
             return
         sigma_min = float(np.sqrt(max(np.linalg.eigvalsh(J @ J.T)[0], 0.0)))

@@ -105,5 +105,9 @@ class InfeasibleQPError(ControlError):
     """A tracking QP has no solution (e.g. an infeasible reference without the slack stage)."""
 
 
+class SolverDivergedError(ControlError):
+    """An iterative solver (the TNN) left the finite numbers; lower its step."""
+
+
 class SimulationUnstableError(ControlError):
     """The physics simulation diverged (non-finite or exploding state)."""

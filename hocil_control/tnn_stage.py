@@ -1,0 +1,176 @@
+"""The TNN as the tracker's online stage solver.
+
+Each stage of the slack hierarchy (``"slack"``, ``"tracking"``) keeps its own
+network state. Every control period the network of a stage is warm-started
+from its state of the previous period and integrated for a fixed number of
+network steps (:attr:`TNNConfig.steps_per_period`), which is how the thesis
+runs it alongside the robot (Sec. 2.3.5). The first period of a stage, and
+any period after :meth:`TNNStageSolver.reset`, starts from rest and
+integrates until converged (the network settling before the robot moves).
+
+Prediction
+----------
+Before its steps, the state is extrapolated to first order from the last two
+periods (:func:`extrapolate`), the prediction step of prediction-correction
+methods for time-varying optimisation. Measured on the thesis' circle with the
+default :class:`~hocil_control.tnn.TNNConfig` (60 steps per period): the
+agreement with daqp after warm-up is 1.5e-6 rad/s with the prediction and
+7e-3 rad/s without it at 40 steps. The prediction needs the correction to
+contract strongly per period: with the thesis' ``eps_x = 0.04`` (a slower
+output layer) the predicted network diverged.
+
+When the tracking QP changes shape between periods (the slack engages and the
+task equality ``Lambda x = v_d - w`` becomes its band of inequality rows, or
+back), the state is carried over: ``x`` and ``y`` are kept, the equality
+multipliers ``nu`` map to the band's pair of rows as ``(nu^+, nu^-)`` and back
+as their difference, and the infinity-norm rows keep their multipliers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hocil_control.qp import QuadraticProgram
+from hocil_control.solvers import QPSolution
+from hocil_control.tnn import TNNConfig, TNNDivergedError, TNNResult, TNNSolver, TNNState
+from hocil_plan.errors import SolverDivergedError
+
+
+class TNNStageSolver:
+    """:class:`~hocil_control.solvers.StageSolver` running the TNN online.
+
+    Parameters
+    ----------
+    config : TNNConfig, optional
+    settle_tolerance : float
+        KKT tolerance of the cold start (first period of a stage).
+    """
+
+    name = "tnn"
+    #: Task-velocity accuracy of the online network, m/s: the tracker treats a
+    #: slack below it as zero and makes the stage-2 band at least this wide
+    #: (a band of 1e-5 m/s, fine for daqp, has two nearly coincident rows
+    #: whose large, cancelling multipliers make the network crawl).
+    task_accuracy = 1e-4
+
+    def __init__(
+        self,
+        config: TNNConfig | None = None,
+        settle_tolerance: float = 1e-9,
+        predict: bool = True,
+    ) -> None:
+        self.network = TNNSolver(config)
+        self.settle_tolerance = float(settle_tolerance)
+        self.predict = predict
+        self._states: dict[str, TNNState] = {}
+        self._previous: dict[str, TNNState] = {}
+        self.last: TNNResult | None = None
+
+    @property
+    def config(self) -> TNNConfig:
+        """The network's configuration."""
+        return self.network.config
+
+    def reset(self) -> None:
+        """Forget every stage's network state (the next period starts from rest)."""
+        self._states.clear()
+        self._previous.clear()
+        self.last = None
+
+    def solve(self, qp: QuadraticProgram, stage: str) -> QPSolution:
+        """One control period of the network of ``stage`` on ``qp``."""
+        current = self._states.get(stage)
+        try:
+            if current is None:
+                result = self.network.solve(qp, None, tolerance=self.settle_tolerance)
+            else:
+                start = carry_over(current, qp)
+                older = self._previous.get(stage)
+                candidates: tuple[TNNState, ...] = (start,)
+                if self.predict and older is not None and older.fits(qp):
+                    candidates = (extrapolate(older, start), start)
+                result = self.network.step_online(qp, *candidates)
+        except TNNDivergedError as exc:
+            raise SolverDivergedError(f"{stage} stage: {exc}") from exc
+        if current is not None and current.fits(qp):
+            self._previous[stage] = current
+        else:
+            self._previous.pop(stage, None)
+        self._states[stage] = result.state
+        self.last = result
+        return QPSolution(
+            x=result.x,
+            success=bool(np.isfinite(result.x).all()),
+            status="converged" if result.converged else "online",
+            solve_time_s=result.solve_time_s,
+            residual=result.residual,
+            kkt_error=result.kkt_error,
+            iterations=result.steps,
+            extras={"step_gain": result.step_gain},
+        )
+
+
+def carry_over(state: TNNState, qp: QuadraticProgram) -> TNNState:
+    """Map a network state onto ``qp``'s constraint layout (see the module docstring).
+
+    Parameters
+    ----------
+    state : TNNState
+        The previous period's state.
+    qp : QuadraticProgram
+        This period's QP: same variables; the task rows may have switched
+        between the equality and its band (rows ``[Lambda; -Lambda]`` first
+        in ``G``), the remaining inequality rows are kept in order.
+
+    Returns
+    -------
+    TNNState
+        A state that fits ``qp`` (the input itself if it already does).
+    """
+    if state.fits(qp):
+        return state
+    n, m_eq, m_in = qp.n_variables, qp.A.shape[0], qp.G.shape[0]
+    if state.x.shape[0] != n:
+        return TNNState.zeros(n, m_eq, m_in)
+    new = TNNState.zeros(n, m_eq, m_in)
+    new.x, new.y = state.x.copy(), state.y.copy()
+    new.mu_upper, new.mu_lower = state.mu_upper.copy(), state.mu_lower.copy()
+    old_eq, old_in = state.nu.shape[0], state.mu.shape[0]
+    if old_eq and not m_eq:
+        # Equality -> band: the band rows come first in G.
+        task = np.concatenate([np.maximum(state.nu, 0.0), np.maximum(-state.nu, 0.0)])
+        rest = state.mu
+    elif m_eq and not old_eq:
+        # Band -> equality.
+        band = min(2 * m_eq, old_in)
+        upper, lower = state.mu[: band // 2], state.mu[band // 2 : band]
+        if upper.shape[0] == m_eq:
+            new.nu = upper - lower
+        task, rest = np.zeros(0), state.mu[band:]
+    else:
+        task, rest = np.zeros(0), state.mu
+    keep = min(rest.shape[0], m_in - task.shape[0])
+    new.mu[: task.shape[0]] = task[:m_in]
+    if keep > 0:
+        new.mu[m_in - keep :] = rest[rest.shape[0] - keep :]
+    return new
+
+
+def extrapolate(older: TNNState, current: TNNState) -> TNNState:
+    """First-order prediction ``2 s_k - s_(k-1)`` of the next period's state.
+
+    The prediction step of prediction-correction methods for time-varying
+    optimisation (Simonetto, Mokhtari, Koppel, Leus and Ribeiro, IEEE Trans.
+    Signal Process. 64(17), 2016): the solution of the tracking QP moves
+    smoothly with the robot, so extrapolating the network state leaves the
+    fixed network steps only the second-order change to correct. Inequality
+    multipliers are kept non-negative.
+    """
+    return TNNState(
+        2.0 * current.x - older.x,
+        2.0 * current.y - older.y,
+        2.0 * current.nu - older.nu,
+        np.maximum(2.0 * current.mu - older.mu, 0.0),
+        np.maximum(2.0 * current.mu_upper - older.mu_upper, 0.0),
+        np.maximum(2.0 * current.mu_lower - older.mu_lower, 0.0),
+    )
