@@ -75,12 +75,13 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
 
 from hocil_control.kinematics import WHEEL_JOINTS, ControlledRobot, ControlState
-from hocil_plan.world import Obstacle, World
+from hocil_plan.world import Obstacle
 
 #: Name of the floor geom.
 FLOOR_GEOM = "floor"
@@ -90,6 +91,28 @@ FREE_JOINT = "base_free"
 _FLOOR_BIT, _OBSTACLE_BIT, _ROBOT_BIT = 1, 2, 4
 #: MJCF file names MuJoCo reads itself.
 _MUJOCO_MESH_SUFFIXES = (".stl", ".obj")
+
+
+class Scene(Protocol):
+    """What the MJCF needs of a world: its name and its obstacles (a :class:`World` is one)."""
+
+    @property
+    def name(self) -> str:
+        """Name of the scene (the MJCF model is called ``hocil_<name>``)."""
+        ...
+
+    @property
+    def obstacles(self) -> Sequence[Obstacle]:
+        """Static obstacles."""
+        ...
+
+
+@dataclass(frozen=True)
+class OpenFloor:
+    """A scene without obstacles: the floor only (the predefined curves' scene)."""
+
+    name: str = "open_floor"
+    obstacles: tuple[Obstacle, ...] = ()
 
 
 class MjcfConversionError(ValueError):
@@ -420,7 +443,7 @@ def _inertial(parent: ET.Element, inertia: pin.Inertia) -> None:
 class _Builder:
     def __init__(
         self,
-        world: World,
+        world: Scene,
         robot: ControlledRobot,
         initial: ControlState,
         timestep: float,
@@ -840,7 +863,7 @@ class _Builder:
 
 
 def build_mjcf_model(
-    world: World,
+    world: Scene,
     robot: ControlledRobot,
     initial: ControlState,
     timestep: float = 1e-3,
@@ -850,7 +873,7 @@ def build_mjcf_model(
 
     Parameters
     ----------
-    world : World
+    world : Scene
         The loaded world (its obstacles become static geoms named after them).
     robot : ControlledRobot
         The controlled robot; its planning model (``robot.robot``) is converted.
@@ -877,7 +900,7 @@ def build_mjcf_model(
 
 
 def build_mjcf(
-    world: World,
+    world: Scene,
     robot: ControlledRobot,
     initial: ControlState,
     timestep: float = 1e-3,

@@ -52,9 +52,8 @@ import mujoco
 import numpy as np
 
 from hocil_control.kinematics import ControlledRobot, ControlState
-from hocil_control.mjcf import FLOOR_GEOM, MjcfModel, MjcfOptions, build_mjcf_model
+from hocil_control.mjcf import FLOOR_GEOM, MjcfModel, MjcfOptions, Scene, build_mjcf_model
 from hocil_plan.errors import NonFiniteInputError, SimulationUnstableError
-from hocil_plan.world import World
 
 # Pair categories of the contact lookup table.
 _IGNORE, _OBSTACLE, _SELF, _FLOOR = 0, 1, 2, 3
@@ -177,7 +176,7 @@ class MujocoExecutor:
 
     Parameters
     ----------
-    world : World
+    world : Scene
         The world (obstacles).
     robot : ControlledRobot
         The controlled robot.
@@ -213,7 +212,7 @@ class MujocoExecutor:
 
     def __init__(
         self,
-        world: World,
+        world: Scene,
         robot: ControlledRobot,
         initial: ControlState,
         timestep: float = 1e-3,

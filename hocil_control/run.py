@@ -85,6 +85,8 @@ class RunConfig:
         Steer the redundancy towards the planned configurations (planner
         source only); off, the tracker sees the end-effector reference alone,
         exactly as in the thesis.
+    tnn_steps : int
+        TNN network steps per control period (online mode).
     """
 
     source: str = "planner"
@@ -99,8 +101,11 @@ class RunConfig:
     seed: int | None = None
     warmup: float | None = None
     joint_reference: bool = True
+    tnn_steps: int = 60
 
     def __post_init__(self) -> None:
+        if int(self.tnn_steps) < 1:
+            raise ValueError(f"RunConfig.tnn_steps must be >= 1, got {self.tnn_steps}")
         for name, allowed in (("source", SOURCES), ("solver", SOLVERS), ("executor", EXECUTORS)):
             value = getattr(self, name)
             if value not in allowed:
@@ -180,14 +185,15 @@ class RunOutcome:
     mjcf_xml: str | None = None
 
 
-def make_solver(name: str, diagnostics: bool = False) -> StageSolver:
-    """A stage solver by name (``tnn`` or ``reference``)."""
+def make_solver(name: str, diagnostics: bool = False, tnn_steps: int = 60) -> StageSolver:
+    """A stage solver by name (``tnn`` or ``reference``; ``tnn_steps`` per period)."""
     if name == "reference":
         return ReferenceSolver(diagnostics=diagnostics)
     if name == "tnn":
+        from hocil_control.tnn import TNNConfig
         from hocil_control.tnn_stage import TNNStageSolver
 
-        return TNNStageSolver()
+        return TNNStageSolver(TNNConfig(steps_per_period=int(tnn_steps)))
     raise ValueError(f"unknown solver {name!r}; choose one of {', '.join(SOLVERS)}")
 
 
@@ -198,11 +204,11 @@ def make_executor(
     if name == "kinematic":
         return KinematicExecutor(robot, initial)
     if name == "mujoco":
-        if world is None:
-            raise ValueError("the MuJoCo executor needs a world (for its obstacles)")
+        from hocil_control.mjcf import OpenFloor
         from hocil_control.mujoco_executor import MujocoExecutor
 
-        return MujocoExecutor(world, robot, initial, timestep=min(dt, 1e-3))
+        scene = world if world is not None else OpenFloor()
+        return MujocoExecutor(scene, robot, initial, timestep=min(dt, 1e-3))
     raise ValueError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")
 
 
@@ -363,6 +369,8 @@ def tracking_metrics(
         },
     }
     metrics.update(executor_report)
+    # Contacts between robot and obstacles exist only in the physics executor.
+    metrics["robot_obstacle_contacts"] = executor_report.get("mujoco_robot_obstacle_contacts")
     return metrics
 
 
@@ -429,11 +437,11 @@ def run_trajectory(
 ) -> RunOutcome:
     """Track a task reference with the configured solver and executor."""
     dt = config.tracker.period
-    solver = make_solver(config.solver, diagnostics=False)
+    solver = make_solver(config.solver, diagnostics=False, tnn_steps=config.tnn_steps)
     check = None
     if config.check_solver:
         other = "reference" if config.solver == "tnn" else "tnn"
-        check = make_solver(other, diagnostics=False)
+        check = make_solver(other, diagnostics=False, tnn_steps=config.tnn_steps)
     tracker = Tracker(robot, solver, config.tracker, check=check)
     initial = robot.initial_state(trajectory.initial_configuration)
     executor = make_executor(config.executor, world, robot, initial, dt)

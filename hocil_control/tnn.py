@@ -70,7 +70,8 @@ The thesis gives ``eps_x = 0.04``, ``eps_y = 0.006`` (Sec. 2.3.5) for its
 continuous-time network. We keep ``eps_y = 0.006`` and use
 ``eps_x = 0.012``: the linearised Euler map on tracking QPs of the circle
 task has a slowest mode of about 1500 steps at the thesis' ratio and 400 at
-1/2 (with ``lambda = 3``, ``rho = 0.3``), and online use needs a fast
+1/2 (with ``lambda = 3``, ``rho = 0.3``; 231 with the step rule below),
+and online use needs a fast
 output layer. ``lambda`` (``proximal``) and ``rho`` (``penalty``) were chosen
 on the same spectral-radius grid (``lambda`` in 0.01–100, ``rho`` in
 0.1–3). At the ratio 1 the network still converged, but it is then no longer
@@ -87,10 +88,14 @@ start survives a change of scaling from one control period to the next.
 Step rule
 ---------
 ``L = ||H~||_2 + rho ||C~||_2^2`` bounds the Lipschitz constant of the fast
-layer's primal field; the Euler gain is ``step_scale / L`` with
-``step_scale = 0.5`` by default, below the ``2 / L`` limit of a gradient step
-and measured stable on every test problem. ``||.||_2`` is bounded by the
-Frobenius norm, which is cheap and safe.
+layer's primal field, and ``F_mu`` contracts an inactive multiplier by
+``1 - gain / rho`` per step. The Euler gain is
+``dt / eps_y = step_scale * min(1 / L, rho)`` with ``step_scale = 0.9``: below
+the ``2 / L`` limit of a gradient step and keeping the multiplier decay
+monotone. The norms are bounded by Gershgorin's theorem (row sums), which is
+cheap and safe. On the circle task's QPs this rule makes the slowest mode of
+the linearised Euler map 231 steps, against 404 with the more conservative
+``step_scale / (L + 1 / rho)``.
 
 Convergence test
 ----------------
@@ -309,12 +314,12 @@ class _Scaled:
         # Gershgorin bounds of the spectral norms (exact enough, no eigen-solve).
         H = self.P + np.diag(self.lam_scaled)
         gram = self.C.T @ self.C
-        lipschitz = (
-            float(np.abs(H).sum(axis=1).max(initial=0.0))
-            + self.rho * float(np.abs(gram).sum(axis=1).max(initial=0.0))
-            + 1.0 / self.rho
+        primal = float(np.abs(H).sum(axis=1).max(initial=0.0)) + self.rho * float(
+            np.abs(gram).sum(axis=1).max(initial=0.0)
         )
-        self.gain_y = config.step_scale / lipschitz
+        # The dual layer decays inactive multipliers by (1 - gain / rho) per
+        # step, so the gain must also stay below rho (see "Step rule").
+        self.gain_y = config.step_scale * min(1.0 / primal, self.rho)
         self.gain_x = self.gain_y * config.eps_y / config.eps_x
         self.M = np.concatenate([self.P, self.C])  # one matrix-vector product per step
 

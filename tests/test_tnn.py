@@ -117,12 +117,11 @@ def time_varying_problem(t: float) -> TrackingProblem:
 
 @pytest.mark.parametrize("infinity_norm", [True, False])
 def test_online_mode_tracks_the_reference_solution(infinity_norm: bool) -> None:
-    """Fixed steps per 1 ms period, warm-started: close to daqp after 0.2 s.
+    """Fixed steps per 1 ms period, warm-started: within 1e-4 of daqp after 0.2 s.
 
     This problem moves faster than the robot's (its Jacobian changes by 40 %
-    per second) and its infinity-norm solutions switch active sets often, so
-    the bound is 1e-3 rad/s (measured: 2e-4); the closed-loop circle test
-    below holds the 1e-4 target on the robot's own problem.
+    per second) and its infinity-norm solutions switch active sets often
+    (measured: 1.3e-5 rad/s).
     """
     builder = TrackingQPBuilder(options=QPOptions(infinity_norm=infinity_norm))
     online = TNNStageSolver()
@@ -138,7 +137,7 @@ def test_online_mode_tracks_the_reference_solution(infinity_norm: bool) -> None:
             assert online.last.steps == online.config.steps_per_period
         if k >= 200:
             worst = max(worst, float(np.abs(x - REFERENCE.solve(qp, "tracking").x).max()))
-    assert worst <= 1e-3
+    assert worst <= 1e-4
 
 
 def test_without_warm_start_the_same_steps_do_not_suffice() -> None:
@@ -169,7 +168,7 @@ def test_closed_loop_circle_agrees_with_the_reference() -> None:
     log, fault = track(trajectory, tracker, executor)
     assert fault is None
     steady = log.t >= 5.0
-    assert np.nanmax(log.agreement[steady]) <= 1e-4  # measured: 1e-6
+    assert np.nanmax(log.agreement[steady]) <= 1e-4  # measured: 6e-7
     error = np.linalg.norm(log.ee_actual - log.ee_reference, axis=1)
     assert error[steady].max() <= 1e-3  # measured: 1 um
 
