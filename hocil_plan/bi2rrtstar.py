@@ -237,6 +237,10 @@ class BI2RRTstar(ob.Planner):
         ``state_valid(x)`` on a numpy array; defaults to ``si.isValid``.
     seed : int
         Seed of the planner's ``numpy.random.Generator``; ``clear()`` re-seeds.
+    vertex_shortcuts : bool
+        Shortcut solutions only between their vertices, for a ``motion_valid``
+        under which a part of a valid edge need not be valid (a differential
+        drive's, :class:`hocil_plan.nonholonomic.DriveMotionValidator`).
     """
 
     #: Improved solutions are handed to the ProblemDefinition at most this often, s.
@@ -251,8 +255,10 @@ class BI2RRTstar(ob.Planner):
         state_valid: StateValidFn | None = None,
         seed: int = 0,
         name: str = "BI2RRTstar",
+        vertex_shortcuts: bool = False,
     ) -> None:
         super().__init__(si, name)
+        self._snap = 1.0 if vertex_shortcuts else 0.3
         self._si = si
         self._space = si.getStateSpace()
         self._n = int(self._space.getDimension())
@@ -583,7 +589,9 @@ class BI2RRTstar(ob.Planner):
         else:
             source, attempts, sweeps = self.best_path(), 30, 2
             self._last_improvement = self.stats.iterations
-        short = shortcut_path(source, self._motion_valid, self._rng, attempts=attempts)
+        short = shortcut_path(
+            source, self._motion_valid, self._rng, attempts=attempts, snap_probability=self._snap
+        )
         short = tighten_path(short, self._motion_valid, sweeps=sweeps)
         if path_length(short) < min(self._tree_best, self.shortcut_cost) - 1e-12:
             self._shortcut = short

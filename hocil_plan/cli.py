@@ -14,7 +14,8 @@ Exit codes (also in the README):
 3     invalid world file (the message names the file and the field)
 4     invalid start or goal (out of limits, in collision, unreachable)
 5     no solution within the time limit
-6     the path could not be time-parameterised or certified
+6     the path could not be time-parameterised or certified (including
+      a path the differential drive cannot follow, status "not drivable")
 7     tracking stopped on a fault (singular Jacobian, NaN, infeasible
       QP, unstable simulation); the partial log is written
 8     tracked, but the robot touched an obstacle (MuJoCo executor)
@@ -82,6 +83,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--period", type=float, help="T_s of a predefined curve, s")
     run.add_argument("--duration", type=float, help="run length of a predefined curve, s")
     run.add_argument("--rate", type=float, default=1000.0, help="control rate, Hz (default 1000)")
+    run.add_argument(
+        "--tnn-steps", type=int, default=60, help="TNN network steps per control period"
+    )
     run.add_argument("--no-slack", action="store_true", help="single QP without the slack stage")
     run.add_argument(
         "--no-infinity-norm", action="store_true", help="QP without varsigma (Eq. 2.104)"
@@ -109,6 +113,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
     from hocil_plan.errors import InvalidStateError, TimeParameterizationError, WorldFileError
     from hocil_plan.pipeline import plan_world, save_outputs
+    from hocil_plan.planning import PlanStatus
     from hocil_plan.world import load_world
 
     if args.time is not None and not args.time > 0:
@@ -145,6 +150,14 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         return EXIT_INVALID_QUERY
     except TimeParameterizationError as exc:
         print(f"time parameterisation failed: {exc}", file=sys.stderr)
+        return EXIT_TIMING
+    if outcome.status is PlanStatus.NOT_DRIVABLE:
+        save_outputs(outcome, args.out, plot=False)
+        print(
+            f"the planned path cannot be driven: {outcome.metrics['nonholonomic_error']}; "
+            f"metrics in {args.out}/metrics.json",
+            file=sys.stderr,
+        )
         return EXIT_TIMING
     if not outcome.plan.solved:
         save_outputs(outcome, args.out, plot=False)
@@ -184,6 +197,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         WorldFileError,
     )
     from hocil_plan.pipeline import save_outputs
+    from hocil_plan.planning import PlanStatus
     from hocil_plan.world import load_world
 
     for name in ("time", "period", "duration", "rate"):
@@ -210,6 +224,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             planner=args.planner,
             time_limit=args.time,
             seed=args.seed,
+            tnn_steps=args.tnn_steps,
         )
     except ValueError as exc:
         print(f"hocil run: {exc}", file=sys.stderr)
@@ -244,7 +259,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except NoPlanError as exc:
         save_outputs(exc.plan, args.out, plot=False)
         print(f"no solution: {exc}; metrics in {args.out}/metrics.json", file=sys.stderr)
-        return EXIT_NO_SOLUTION
+        # A path the differential drive cannot follow is a certification failure.
+        drivable = exc.plan.status is not PlanStatus.NOT_DRIVABLE
+        return EXIT_NO_SOLUTION if drivable else EXIT_TIMING
     except InvalidStateError as exc:
         print(f"invalid query: {exc}", file=sys.stderr)
         return EXIT_INVALID_QUERY

@@ -78,6 +78,29 @@ class TimeParameterizationError(HocilError):
     """A path could not be time-parameterised within the limits."""
 
 
+class NonholonomicConversionError(HocilError):
+    """A path cannot be turned into a differential-drive path (bad input or a blocked edge).
+
+    :func:`hocil_plan.nonholonomic.convert_to_drive` reports a blocked edge as
+    a status on its result; :meth:`hocil_plan.nonholonomic.DrivePath.require`
+    raises this error for it, and bad input raises it directly.
+
+    Attributes
+    ----------
+    edge : int or None
+        Index of the offending edge of the planned path (edge k joins
+        waypoints k and k + 1), when there is one.
+    reason : str
+        What went wrong.
+    """
+
+    def __init__(self, reason: str, edge: int | None = None) -> None:
+        self.edge = edge
+        self.reason = reason
+        prefix = f"edge {edge}: " if edge is not None else ""
+        super().__init__(prefix + reason)
+
+
 class ControlError(HocilError):
     """Tracking failed: a fault of the reference, the robot state or the solver.
 

@@ -13,6 +13,13 @@ Python API (the equivalent of ``hocil plan``)::
 Failures of the query (a start in collision, an unreachable goal) raise
 :class:`~hocil_plan.errors.InvalidStateError`; a planner that finds no path in
 time is an expected outcome, reported by ``outcome.status``.
+
+A differential-drive base (``mobile_iiwa``, ``RobotModel.base_motion ==
+"differential"``) cannot follow the planner's holonomic edges, so its
+shortcut path is converted into certified turn-in-place / straight-drive
+segments (:mod:`hocil_plan.nonholonomic`) and each segment is timed rest to
+rest (:func:`~hocil_plan.timing.time_parameterize_segments`). A path that
+cannot be converted is reported as the status ``not drivable``.
 """
 
 from __future__ import annotations
@@ -32,9 +39,24 @@ import numpy as np
 from hocil_plan.collision import CollisionChecker, fine_check_path
 from hocil_plan.errors import InvalidStateError
 from hocil_plan.ik import solve_ik
+from hocil_plan.nonholonomic import (
+    DriveConfig,
+    DrivePath,
+    convert_to_drive,
+    dense_times,
+    lateral_velocity,
+    wheel_rates,
+)
 from hocil_plan.planning import PlannerOptions, PlanningProblem, PlanResult, PlanStatus
 from hocil_plan.shortcut import path_length
-from hocil_plan.timing import TimingReport, Trajectory, limits_from_robot, time_parameterize
+from hocil_plan.timing import (
+    TimingLimits,
+    TimingReport,
+    Trajectory,
+    limits_from_robot,
+    time_parameterize,
+    time_parameterize_segments,
+)
 from hocil_plan.world import Query, World
 
 log = logging.getLogger(__name__)
@@ -43,6 +65,8 @@ log = logging.getLogger(__name__)
 MAX_REPLANS = 2
 #: Period of the saved trajectory samples, s.
 SAMPLE_PERIOD = 0.01
+#: Sampling period of the nonholonomic-constraint and wheel-speed metrics, s.
+NONHOLONOMIC_CHECK_PERIOD = 0.001
 
 
 @dataclass
@@ -58,9 +82,15 @@ class PlanOutcome:
     plan : PlanResult
         The planner's raw result.
     path : ndarray, shape (K, n)
-        The shortcut path that was time-parameterised (empty if unsolved).
+        The shortcut path (empty if unsolved); for a holonomic or fixed base
+        the path that was time-parameterised.
     trajectory : Trajectory or None
+        For a differential drive a :class:`~hocil_plan.timing.PiecewiseTrajectory`.
     timing : TimingReport or None
+    checker : CollisionChecker or None
+    drive : DrivePath or None
+        The differential-drive conversion of ``path`` that was
+        time-parameterised (None for other bases or before conversion).
     metrics : dict
         The content of ``metrics.json``.
     """
@@ -75,6 +105,7 @@ class PlanOutcome:
     timing: TimingReport | None = None
     checker: CollisionChecker | None = None
     metrics: dict[str, Any] = field(default_factory=dict)
+    drive: DrivePath | None = None
 
     @property
     def solved(self) -> bool:
@@ -157,10 +188,13 @@ def plan_world(
     start = resolve_query(world, checker, world.start, "start", rng)
     goal = resolve_query(world, checker, world.goal, "goal", rng, reference=start)
     resolution = settings.motion_resolution
+    limits = limits_from_robot(world.robot, world.timing)
+    base = world.robot.drive
+    drive_config = _drive_config(base.mount_offset, limits) if base is not None else None
     checker.reset_counter()
     replans = 0
     while True:
-        problem = PlanningProblem(checker, resolution)
+        problem = PlanningProblem(checker, resolution, drive=drive_config)
         result = problem.solve(
             start,
             goal,
@@ -178,7 +212,7 @@ def plan_world(
         )
         # A check at a resolution can miss a grazing contact between two checked
         # states (NOTES.md); the conservative-advancement certificate cannot.
-        certified = result.solved and checker.certify_path(result.path)[0]
+        certified = result.solved and problem.certify_path(result.path)
         if not result.solved or certified or replans >= MAX_REPLANS:
             break
         replans += 1
@@ -208,6 +242,7 @@ def plan_world(
         "start": start.tolist(),
         "goal": goal.tolist(),
         "joint_names": list(world.robot.joint_names),
+        "base_motion": world.robot.base_motion,
     }
     outcome.metrics = metrics
     if not result.solved:
@@ -218,22 +253,63 @@ def plan_world(
     metrics["path_cost"]["shortcut"] = path_length(path)
     metrics["waypoints"] = len(path)
     metrics["path_certified"] = certified
-    fine_ok, _ = fine_check_path(checker, path, resolution=0.005)
-    metrics["path_fine_check_ok"] = fine_ok
-    limits = limits_from_robot(world.robot, world.timing)
     tolerance = certificate_tolerance(checker, SAMPLE_PERIOD, limits.acceleration)
+    drive: DrivePath | None = None
+    if drive_config is not None:
+        t0 = time.perf_counter()
+        drive = convert_to_drive(path, checker, drive_config)
+        outcome.drive = drive
+        metrics.update(
+            {
+                "drive_conversion_s": time.perf_counter() - t0,
+                "drive_subdivided_edges": drive.subdivided_edges,
+                "drive_reversed_edges": drive.reversed_edges,
+            }
+        )
+        if not drive.ok:
+            log.warning("%s", drive.message)
+            outcome.status = PlanStatus.NOT_DRIVABLE
+            metrics["status"] = PlanStatus.NOT_DRIVABLE.value
+            metrics["nonholonomic_error"] = drive.message
+            metrics["collision_checks_total"] = checker.calls
+            return outcome
+        metrics["path_cost"]["drive"] = drive.length
+        metrics["drive_segments"] = len(drive.segments)
+        metrics["drive_segment_kinds"] = list(drive.kinds)
+        metrics["drive_waypoints"] = len(drive.waypoints)
+    # The independent check covers the waypoints that are timed: for a
+    # differential drive its turns and drives, not the planner's straight edges.
+    followed = drive.waypoints if drive is not None else path
+    fine_ok, _ = fine_check_path(checker, followed, resolution=0.005)
+    metrics["path_fine_check_ok"] = fine_ok
 
     t0 = time.perf_counter()
-    trajectory, report = time_parameterize(
-        path,
-        limits,
-        world.robot.joint_names,
-        is_valid_batch=checker.check_batch,
-        gridpoints=world.timing.gridpoints,
-        sample_period=SAMPLE_PERIOD,
-    )
+    trajectory: Trajectory
+    if drive is not None:
+        trajectory, report = time_parameterize_segments(
+            drive.segments,
+            limits,
+            world.robot.joint_names,
+            is_valid_batch=checker.check_batch,
+            gridpoints=world.timing.gridpoints,
+            sample_period=SAMPLE_PERIOD,
+        )
+    else:
+        trajectory, report = time_parameterize(
+            path,
+            limits,
+            world.robot.joint_names,
+            is_valid_batch=checker.check_batch,
+            gridpoints=world.timing.gridpoints,
+            sample_period=SAMPLE_PERIOD,
+        )
     metrics["time_parameterization_s"] = time.perf_counter() - t0
     outcome.trajectory, outcome.timing = trajectory, report
+    if base is not None:
+        q, qd, _ = trajectory.sample(dense_times(trajectory, NONHOLONOMIC_CHECK_PERIOD))
+        lateral = lateral_velocity(q, qd, base.mount_offset)
+        metrics["nonholonomic_violation_max_m_s"] = float(np.max(np.abs(lateral)))
+        metrics["wheel_velocity_max_rad_s"] = float(np.max(np.abs(wheel_rates(q, qd, base))))
     metrics.update(_verify_trajectory(checker, trajectory, tolerance))
     metrics.update(
         {
@@ -252,6 +328,13 @@ def plan_world(
 
 def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
+
+
+def _drive_config(mount_offset: float, limits: TimingLimits) -> DriveConfig:
+    """Drive settings (planning check and conversion); a turn's arm share follows its min. time."""
+    speed = limits.base_linear_velocity
+    weight = speed / float(limits.velocity[2]) if speed is not None else 1.0
+    return DriveConfig(mount_offset=mount_offset, rotation_weight=weight)
 
 
 def certificate_tolerance(
@@ -322,15 +405,18 @@ def save_outputs(outcome: PlanOutcome, out_dir: str | Path, plot: bool = True) -
                 )
         written["csv"] = csv_path
         npz_path = out / "trajectory.npz"
-        np.savez(
-            npz_path,
-            t=traj.t,
-            q=traj.q,
-            qd=traj.qd,
-            qdd=traj.qdd,
-            joint_names=np.array(names),
-            path=outcome.path,
-        )
+        arrays = {
+            "t": traj.t,
+            "q": traj.q,
+            "qd": traj.qd,
+            "qdd": traj.qdd,
+            "joint_names": np.array(names),
+            "path": outcome.path,
+        }
+        if outcome.drive is not None:
+            # The waypoints that were timed: the turn/drive conversion of ``path``.
+            arrays["drive_path"] = outcome.drive.waypoints
+        np.savez(npz_path, **arrays)  # type: ignore[arg-type]
         written["npz"] = npz_path
     metrics_path = out / "metrics.json"
     metrics_path.write_text(json.dumps(outcome.metrics, indent=2, default=_json_default) + "\n")

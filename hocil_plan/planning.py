@@ -6,6 +6,12 @@ resolution: OMPL's ``DiscreteMotionValidator`` splits an edge into
 ``ceil(|b - a| / resolution)`` segments and checks the states at their ends,
 and :class:`BatchMotionValidator` checks exactly the same states, in one
 batched call.
+
+For a differential-drive base (``PlanningProblem(..., drive=DriveConfig())``)
+an edge is valid only if the turn-in-place / straight-drive motion that
+follows it is (:class:`~hocil_plan.nonholonomic.DriveMotionValidator`, for
+BI²RRT* directly and for OMPL's planners through :class:`_DriveMotionValidator`),
+and shortcuts join vertices only, so that the planned path can be driven.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from ompl import geometric as og
 
 from hocil_plan.bi2rrtstar import BI2RRTstar
 from hocil_plan.collision import CollisionChecker
+from hocil_plan.nonholonomic import DriveConfig, DriveMotionValidator, convert_to_drive
 from hocil_plan.shortcut import path_length, shortcut_path
 
 log = logging.getLogger(__name__)
@@ -56,6 +63,10 @@ class PlanStatus(enum.Enum):
     INVALID_GOAL = "invalid goal"
     CRASH = "crash"
     UNKNOWN = "unknown"
+    #: Not from OMPL: the planner's path cannot be followed by the robot's
+    #: differential drive (a turn in place or a drive collides, see
+    #: :mod:`hocil_plan.nonholonomic`); set by :func:`hocil_plan.pipeline.plan_world`.
+    NOT_DRIVABLE = "not drivable"
 
 
 _STATUS_FROM_OMPL = {
@@ -121,6 +132,24 @@ class BatchMotionValidator:
             if not np.all(self.checker.check_batch(a + t * (b - a))):
                 return False
         return True
+
+
+class _DriveMotionValidator(ob.MotionValidator):
+    """OMPL motion validator that runs a :class:`DriveMotionValidator` (for OMPL's planners)."""
+
+    def __init__(self, si: ob.SpaceInformation, check: DriveMotionValidator, n: int) -> None:
+        super().__init__(si)
+        self._check = check
+        self._n = n
+
+    def checkMotion(self, s1: ob.State, s2: ob.State, *last_valid: Any) -> bool:
+        """True if the drive motion from ``s1`` to ``s2`` is valid (OMPL's signature).
+
+        The overload with a ``lastValid`` output is answered like the plain one
+        and leaves ``lastValid`` unset (none of :data:`OMPL_PLANNERS` uses it;
+        an exception here would abort inside OMPL's C++).
+        """
+        return self._check(np.array(s1[0 : self._n]), np.array(s2[0 : self._n]))
 
 
 @dataclass(frozen=True)
@@ -193,10 +222,20 @@ class PlanningProblem:
     checker : CollisionChecker
     resolution : float
         Motion-check resolution, configuration units per check.
+    drive : DriveConfig, optional
+        Plan for a differential drive (planar base only): edges and shortcuts
+        are valid only if their turn-in-place / straight-drive motion is (see
+        :mod:`hocil_plan.nonholonomic`).
     """
 
-    def __init__(self, checker: CollisionChecker, resolution: float = 0.02) -> None:
+    def __init__(
+        self,
+        checker: CollisionChecker,
+        resolution: float = 0.02,
+        drive: DriveConfig | None = None,
+    ) -> None:
         self.checker = checker
+        self.drive = drive
         robot = checker.robot
         self.n = robot.n
         self.lower = robot.limits.lower.copy()
@@ -217,7 +256,14 @@ class PlanningProblem:
         self.setup.setStateValidityChecker(lambda s: is_valid(np.array(s[0:n])))
         self.si.setStateValidityCheckingResolution(resolution / self.si.getMaximumExtent())
         self.setup.setOptimizationObjective(ob.PathLengthOptimizationObjective(self.si))
-        self.motion_validator = BatchMotionValidator(checker, resolution)
+        self.motion_validator: BatchMotionValidator | DriveMotionValidator
+        if drive is None:
+            self.motion_validator = BatchMotionValidator(checker, resolution)
+        else:
+            self.motion_validator = DriveMotionValidator(checker, resolution, drive)
+            # Kept on self: OMPL holds the validator, Python must keep it alive.
+            self._ompl_validator = _DriveMotionValidator(self.si, self.motion_validator, n)
+            self.si.setMotionValidator(self._ompl_validator)
 
     def state(self, x: np.ndarray) -> ob.State:
         """An OMPL state holding ``x`` (shape (n,))."""
@@ -242,6 +288,7 @@ class PlanningProblem:
                 motion_valid=self.motion_validator,
                 state_valid=self.checker.is_valid,
                 seed=seed,
+                vertex_shortcuts=self.drive is not None,
             )
             for param, value in (
                 ("range", opts.range),
@@ -392,17 +439,43 @@ class PlanningProblem:
             collision_checks=self.checker.calls - calls0,
         )
 
+    def certify_path(self, path: np.ndarray) -> bool:
+        """True if a planned path is certified collision-free.
+
+        Holonomic: conservative advancement along its edges. Differential
+        drive: every edge converts into certified drive pieces
+        (:func:`~hocil_plan.nonholonomic.convert_to_drive`).
+        """
+        if self.drive is None:
+            return self.checker.certify_path(path)[0]
+        return convert_to_drive(path, self.checker, self.drive).ok
+
     def simplify(self, path: np.ndarray, seed: int = 0, attempts: int = 300) -> np.ndarray:
         """Shortcut a path (seeded, deterministic) keeping it certified.
 
         A shortcut is accepted only if it passes the planner's motion check and
-        the checker's conservative-advancement certificate, so a certified input
-        path stays certified: every other piece is part of an input segment.
+        the certificate (the checker's conservative advancement, or for a
+        differential drive the certified conversion of the new edge), so a
+        certified input path stays certified: every other piece is part of an
+        input segment, or for a differential drive (whose shortcuts join
+        vertices) an input edge.
         """
         discrete = self.motion_validator
-        certify = self.checker.certify_motion
+        certify: Callable[[np.ndarray, np.ndarray], bool]
+        if isinstance(discrete, DriveMotionValidator):
+            certify = discrete.certify
+            snap = 1.0
+        else:
+            certify = self.checker.certify_motion
+            snap = 0.3
 
         def certified_motion(a: np.ndarray, b: np.ndarray) -> bool:
             return discrete(a, b) and certify(a, b)
 
-        return shortcut_path(path, certified_motion, np.random.default_rng(seed), attempts=attempts)
+        return shortcut_path(
+            path,
+            certified_motion,
+            np.random.default_rng(seed),
+            attempts=attempts,
+            snap_probability=snap,
+        )

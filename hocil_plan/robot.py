@@ -128,6 +128,14 @@ class RobotModel:
         Position, velocity and acceleration limits, shape (n,) each.
     is_planar : bool
         True if the first three coordinates are ``(base_x, base_y, base_yaw)``.
+    base_motion : str
+        How the base can move: ``"differential"`` (``mobile_iiwa``: a
+        differential drive whose point P_0 moves only along the heading,
+        thesis Eqs. 2.91-2.95), ``"holonomic"`` (a URDF robot with
+        ``base: planar``) or ``"fixed"``.
+    drive : BaseParameters or None
+        Geometry of a differential-drive base (wheel radius, half track,
+        mount offset d), None otherwise.
     allowed_pairs : set of tuple of str
         Geometry pairs excluded from self-collision checking.
     named_configurations : dict of str to ndarray
@@ -168,6 +176,14 @@ class RobotModel:
         _check_urdf_links_unique(urdf_xml)
         self.urdf_xml = urdf_xml
         self.is_planar = is_planar
+        # The planner treats every planar base as holonomic (x, y, yaw joints);
+        # the pipeline needs to know which bases cannot move sideways.
+        self.drive: mobile_iiwa.BaseParameters | None = (
+            mobile_iiwa.BASE_PARAMETERS if spec.builtin == "mobile_iiwa" else None
+        )
+        self.base_motion = (
+            "differential" if self.drive is not None else "holonomic" if is_planar else "fixed"
+        )
         try:
             self.model = pin.buildModelFromXML(urdf_xml)
             self.collision_model = pin.buildGeomFromUrdfString(

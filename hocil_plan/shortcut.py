@@ -35,6 +35,7 @@ def shortcut_path(
     rng: np.random.Generator,
     attempts: int = 100,
     max_failures: int | None = None,
+    snap_probability: float = 0.3,
 ) -> np.ndarray:
     """Shorten a collision-free piecewise-linear path by random shortcuts.
 
@@ -48,6 +49,12 @@ def shortcut_path(
         Shortcut attempts.
     max_failures : int, optional
         Stop after this many consecutive failed attempts (default ``attempts // 4``).
+    snap_probability : float
+        Probability that each end of a shortcut is moved to a vertex. With 1
+        every shortcut joins two vertices, so the kept edges are edges of the
+        input; that is needed when the validity of a part of an edge does not
+        follow from that of the edge (a differential drive's motion,
+        :class:`hocil_plan.nonholonomic.DriveMotionValidator`).
 
     Returns
     -------
@@ -66,9 +73,9 @@ def shortcut_path(
             break
         s1, s2 = np.sort(rng.uniform(0.0, total, 2))
         # Snap to a vertex with some probability, so vertices can be removed outright.
-        if rng.random() < 0.3:
+        if rng.random() < snap_probability:
             s1 = float(cum[np.searchsorted(cum, s1, side="right") - 1])
-        if rng.random() < 0.3:
+        if rng.random() < snap_probability:
             s2 = float(cum[min(len(cum) - 1, np.searchsorted(cum, s2, side="left"))])
         k1, p1 = _point_at(path, cum, s1)
         k2, p2 = _point_at(path, cum, s2)

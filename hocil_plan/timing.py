@@ -28,6 +28,15 @@ The planar base speed bound is exact at the gridpoints: along the path
 They are given to TOPPRA through one
 :class:`toppra.constraint.JointVelocityConstraintVarying` that also carries the
 per-joint limits (element-wise minimum).
+
+Rest-to-rest segments
+---------------------
+:func:`time_parameterize_segments` times several paths that must each start
+and end at rest (a differential drive's turns in place and straight drives,
+:mod:`hocil_plan.nonholonomic`) one by one with :func:`time_parameterize` and
+plays them back to back as a :class:`PiecewiseTrajectory`, which has the
+interface of :class:`Trajectory`. No spline is fitted across a segment
+boundary, so the corners between segments are not rounded.
 """
 
 from __future__ import annotations
@@ -56,6 +65,10 @@ TARGET_RATIO = 1.0
 MAX_RATIO = 1.01
 #: Maximum number of TOPPRA runs for the margin search.
 MAX_TOPPRA_RUNS = 6
+#: A segment slower than this factor times its bang-bang bound (plus
+#: ``STALL_SLACK`` s) is re-timed on other grids (:func:`time_parameterize_segments`).
+STALL_FACTOR = 4.0
+STALL_SLACK = 0.5
 #: Consecutive waypoints closer than this (Euclidean, rad or m mixed) are merged;
 #: a path shorter than this stays put (TOPPRA fails on paths of ~1e-8).
 DUPLICATE_TOLERANCE = 1e-6
@@ -237,6 +250,76 @@ class Trajectory:
             q = np.repeat(self.q[:1], len(t), axis=0)
             return q, np.zeros_like(q), np.zeros_like(q)
         return self.timed_path(t)
+
+
+@dataclass
+class PiecewiseTrajectory(Trajectory):
+    """Rest-to-rest trajectories played one after the other.
+
+    A path that must stop at some of its waypoints (a differential drive
+    turning in place at a corner, :mod:`hocil_plan.nonholonomic`) is timed
+    piece by piece, each piece with :func:`time_parameterize`, and the pieces
+    are concatenated here. Every piece starts and ends at rest, so the whole
+    trajectory is C1 (positions and velocities continuous) with bounded,
+    piecewise continuous accelerations, like a single :class:`Trajectory`.
+    The inherited sampled arrays and :meth:`sample` cover the whole
+    trajectory, so this is a drop-in replacement for :class:`Trajectory`.
+
+    Attributes
+    ----------
+    pieces : tuple of Trajectory
+        The rest-to-rest pieces, in order, each with its own time starting at
+        0 (pieces of zero duration are dropped).
+    start_times : ndarray, shape (P,)
+        Time at which each piece starts, s; ``start_times[0] = 0`` and
+        ``start_times[k + 1] = start_times[k] + pieces[k].duration``.
+    """
+
+    pieces: tuple[Trajectory, ...] = ()
+    start_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Evaluate the continuous trajectory.
+
+        At a boundary between two pieces both are at rest at the same
+        configuration; the later piece is evaluated there.
+
+        Parameters
+        ----------
+        times : ndarray, shape (M,)
+            Times, s. Before 0 and after ``duration`` the robot rests at the
+            first / last configuration (zero velocity and acceleration).
+
+        Returns
+        -------
+        q : ndarray, shape (M, n)
+            Positions, rad or m.
+        qd : ndarray, shape (M, n)
+            Velocities, rad/s or m/s.
+        qdd : ndarray, shape (M, n)
+            Accelerations, rad/s^2 or m/s^2.
+        """
+        t = np.asarray(times, dtype=float).reshape(-1)
+        if not self.pieces:
+            return super().sample(t)
+        return _sample_pieces(self.pieces, self.start_times, t)
+
+
+def _sample_pieces(
+    pieces: Sequence[Trajectory], start_times: np.ndarray, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Evaluate consecutive rest-to-rest pieces at times ``t`` (s, shape (M,))."""
+    n = pieces[0].q.shape[1]
+    q = np.empty((len(t), n))
+    qd = np.empty((len(t), n))
+    qdd = np.empty((len(t), n))
+    which = np.clip(np.searchsorted(start_times, t, side="right") - 1, 0, len(pieces) - 1)
+    for k in np.unique(which):
+        mask = which == k
+        # Outside its own [0, T_k] a piece rests at its end points, which is
+        # right for t < 0 (first piece) and t > duration (last piece).
+        q[mask], qd[mask], qdd[mask] = pieces[k].sample(t[mask] - start_times[k])
+    return q, qd, qdd
 
 
 @dataclass(frozen=True)
@@ -563,6 +646,13 @@ def _dense_ratios(
     return v_ratio, a_ratio, len(idx)
 
 
+def _bang_bang_time(distance: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> np.ndarray:
+    """Rest-to-rest time (s) of each coordinate moving ``distance`` alone at its limits."""
+    d = np.asarray(distance, dtype=float)
+    cruise = d >= vel**2 / acc
+    return np.where(cruise, d / vel + vel / acc, 2.0 * np.sqrt(d / acc))
+
+
 def _sample_times(duration: float, sample_period: float) -> np.ndarray:
     t = np.arange(0.0, duration, sample_period)
     t = t[t < duration - 1e-9 * max(1.0, duration)]
@@ -716,5 +806,153 @@ def time_parameterize(
         runs,
         v_ratio,
         a_ratio,
+    )
+    return trajectory, report
+
+
+def time_parameterize_segments(
+    segments: Sequence[np.ndarray],
+    limits: TimingLimits,
+    joint_names: Sequence[str],
+    *,
+    is_valid_batch: ValidityFunction | None = None,
+    gridpoints: int = 600,
+    dense_factor: int = 20,
+    max_refinements: int = 6,
+    sample_period: float = 0.01,
+    check_resolution: float = 0.01,
+) -> tuple[PiecewiseTrajectory, TimingReport]:
+    """Time-optimal trajectory that comes to rest at the end of every segment.
+
+    Each segment is parameterised rest-to-rest with :func:`time_parameterize`
+    (so no spline is fitted across a segment boundary, and a corner between
+    two segments is traversed exactly, at rest), and the pieces are played one
+    after the other as a :class:`PiecewiseTrajectory`.
+
+    TOPPRA 0.6.10 occasionally returns a nearly stalled profile for one grid
+    (measured: a 2.35 rad turn in place took 199 s instead of 3.9 s at 100
+    gridpoints, ``sd`` = 2.6e-4 at the gridpoint before the end, while 80 or
+    120 gridpoints were fine). A segment that takes more than
+    :data:`STALL_FACTOR` times the rest-to-rest bang-bang time of its largest
+    coordinate displacement is therefore parameterised again on other grids,
+    and the fastest result is kept.
+
+    Parameters
+    ----------
+    segments : sequence of ndarray, shape (M_k, n)
+        Piecewise-linear paths, M_k >= 2; each starts where the previous one
+        ends.
+    limits : TimingLimits
+        Velocity and acceleration limits, shape (n,) each.
+    joint_names : sequence of str
+        Coordinate names, length n.
+    is_valid_batch : callable, optional
+        As for :func:`time_parameterize`; the concatenated samples are checked too.
+    gridpoints : int
+        Points of the uniform TOPPRA grid of each segment (fewer lose time
+        optimality on short, curved segments: 5.6 s instead of 3.9 s for a
+        turn at 60 points).
+    dense_factor, max_refinements, sample_period, check_resolution
+        As for :func:`time_parameterize`.
+
+    Returns
+    -------
+    trajectory : PiecewiseTrajectory
+        Samples at ``sample_period`` over the whole duration (plus the final
+        time) and the continuous pieces.
+    report : TimingReport
+        Over all segments: the maximum dense ratios, the total numbers of
+        dense samples, gridpoints, refinements and TOPPRA runs, and the
+        smallest margins.
+
+    Raises
+    ------
+    TimeParameterizationError
+        No segments, segments that do not join up, or any failure of
+        :func:`time_parameterize` on a segment (the message names the segment).
+    """
+    names = tuple(str(j) for j in joint_names)
+    if len(segments) == 0:
+        raise TimeParameterizationError("no segments to time-parameterise")
+    if gridpoints < 2:
+        raise TimeParameterizationError(f"need gridpoints >= 2, got {gridpoints}")
+    wps = [_validate_waypoints(seg, names) for seg in segments]
+    for k in range(1, len(wps)):
+        gap = float(np.max(np.abs(wps[k][0] - wps[k - 1][-1])))
+        if gap > 1e-9:
+            raise TimeParameterizationError(
+                f"segment {k} starts {gap:.3g} away from the end of segment {k - 1}"
+            )
+    vel, acc = _validate_limits(limits, wps[0].shape[1])
+    pieces: list[Trajectory] = []
+    reports: list[TimingReport] = []
+    for k, wp in enumerate(wps):
+        bound = float(np.max(_bang_bang_time(np.abs(wp[-1] - wp[0]), vel, acc)))
+        best: tuple[Trajectory, TimingReport] | None = None
+        for grid in (gridpoints, gridpoints + gridpoints // 3 + 1, 2 * gridpoints + 3):
+            try:
+                candidate = time_parameterize(
+                    wp,
+                    limits,
+                    names,
+                    is_valid_batch=is_valid_batch,
+                    gridpoints=grid,
+                    dense_factor=dense_factor,
+                    max_refinements=max_refinements,
+                    sample_period=sample_period,
+                    check_resolution=check_resolution,
+                )
+            except TimeParameterizationError as exc:
+                raise TimeParameterizationError(f"segment {k} of {len(wps)}: {exc}") from exc
+            if best is None or candidate[0].duration < best[0].duration:
+                best = candidate
+            if best[0].duration <= STALL_FACTOR * bound + STALL_SLACK:
+                break
+            logger.debug(
+                "segment %d: %.3f s at %d gridpoints, bang-bang bound %.3f s: another grid",
+                k,
+                candidate[0].duration,
+                grid,
+                bound,
+            )
+        assert best is not None
+        piece, report = best
+        reports.append(report)
+        if piece.duration > 0.0:
+            pieces.append(piece)
+    if not pieces:
+        pieces = [time_parameterize(wps[0], limits, names)[0]]
+    durations = np.array([p.duration for p in pieces])
+    starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
+    duration = float(durations.sum())
+    t = _sample_times(duration, sample_period) if duration > 0 else np.zeros(1)
+    q, qd, qdd = _sample_pieces(pieces, starts, t)
+    if is_valid_batch is not None:
+        ok = _check_validity(is_valid_batch, q)
+        if not ok.all():
+            i = int(np.argmin(ok))
+            raise TimeParameterizationError(
+                f"the timed trajectory is invalid at t={t[i]:.4g} s (sample {i} of {len(t)})"
+            )
+    trajectory = PiecewiseTrajectory(
+        t, q, qd, qdd, names, duration, None, pieces=tuple(pieces), start_times=starts
+    )
+    report = TimingReport(
+        max_velocity_ratio=max(r.max_velocity_ratio for r in reports),
+        max_acceleration_ratio=max(r.max_acceleration_ratio for r in reports),
+        dense_samples=sum(r.dense_samples for r in reports),
+        gridpoints=sum(r.gridpoints for r in reports),
+        refinements=sum(r.refinements for r in reports),
+        velocity_margin=min(r.velocity_margin for r in reports),
+        acceleration_margin=min(r.acceleration_margin for r in reports),
+        toppra_runs=sum(r.toppra_runs for r in reports),
+    )
+    logger.info(
+        "time parameterisation of %d segments: %.3f s, %d gridpoints, ratios v=%.4f a=%.4f",
+        len(wps),
+        duration,
+        report.gridpoints,
+        report.max_velocity_ratio,
+        report.max_acceleration_ratio,
     )
     return trajectory, report
