@@ -75,7 +75,10 @@ and online use needs a fast
 output layer. ``lambda`` (``proximal``) and ``rho`` (``penalty``) were chosen
 on the same spectral-radius grid (``lambda`` in 0.01–100, ``rho`` in
 0.1–3). At the ratio 1 the network still converged, but it is then no longer
-a two-timescale network.
+a two-timescale network. With the thesis' values (``TNNConfig(eps_x=0.04)``)
+the online network meets the 1e-4 rad/s agreement target on the circle with
+200 steps per period (measured 8.7e-7 rad/s) but not with 60 (9e-2 rad/s);
+the default ``eps_x = 0.012`` meets it with 60 (6e-7 rad/s).
 
 Conditioning
 ------------

@@ -14,6 +14,7 @@ Usage::
 
     python tools/bench_control.py                       # both curves, full period
     python tools/bench_control.py --duration 20 --curves circle
+    python tools/bench_control.py --duration 20 --executors mujoco
 
 This is a benchmark, not a test: absolute times depend on the machine's load;
 compare the ratios.
@@ -42,57 +43,64 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--solvers", nargs="+", default=["reference", "tnn"])
     parser.add_argument("--duration", type=float, help="seconds per curve (default: one period)")
     parser.add_argument("--warmup", type=float, default=5.0, help="steady state starts here, s")
+    parser.add_argument(
+        "--executors", nargs="+", default=["kinematic"], choices=["kinematic", "mujoco"]
+    )
     args = parser.parse_args(argv)
     robot = ControlledRobot(RobotModel(RobotSpec(builtin="mobile_iiwa")))
     header = [
-        "curve", "solver", "step median us", "step p99 us", "solve median us",
+        "curve", "executor", "solver", "step median us", "step p99 us", "solve median us",
         "steps/period", "steady max mm", "steady rms mm", "agreement max rad/s", "wall s",
     ]  # fmt: skip
     widths = [max(len(h), 9) for h in header]
     rows = []
-    step_medians: dict[tuple[str, str], float] = {}
-    for curve in args.curves:
-        for solver in args.solvers:
-            config = RunConfig(
-                source=curve,
-                solver=solver,
-                duration=args.duration,
-                warmup=args.warmup,
-                check_solver=solver == "tnn",
-            )
-            trajectory = source_for(config, robot).trajectory(config.tracker.period)
-            start = time.perf_counter()
-            outcome = run_trajectory(trajectory, robot, config)
-            wall = time.perf_counter() - start
-            m = outcome.metrics
-            if not m["tracked"]:
-                print(f"{curve}/{solver}: tracking stopped: {m['fault']}", file=sys.stderr)
-            # The tracker stops its step timer before running the check solver.
-            step_us = outcome.log.step_time * 1e6
-            step_medians[(curve, solver)] = float(np.median(step_us))
-            agreement = m["solver_agreement_steady_max_rad_s"]
-            rows.append(
-                [
-                    curve,
-                    solver,
-                    f"{np.median(step_us):.1f}",
-                    f"{np.percentile(step_us, 99):.1f}",
-                    f"{m['solver_time_median_us']:.1f}",
-                    f"{m['solver_iterations_median']:.0f}",
-                    f"{m['ee_error_steady_max_m'] * 1e3:.4f}",
-                    f"{m['ee_error_steady_rms_m'] * 1e3:.4f}",
-                    "n/a" if agreement is None else f"{agreement:.2e}",
-                    f"{wall:.1f}",
-                ]
-            )
+    step_medians: dict[tuple[str, str, str], float] = {}
+    runs = [(c, e, s) for c in args.curves for e in args.executors for s in args.solvers]
+    for curve, executor, solver in runs:
+        config = RunConfig(
+            source=curve,
+            solver=solver,
+            executor=executor,
+            duration=args.duration,
+            warmup=args.warmup,
+            check_solver=solver == "tnn",
+        )
+        trajectory = source_for(config, robot).trajectory(config.tracker.period)
+        start = time.perf_counter()
+        outcome = run_trajectory(trajectory, robot, config)
+        wall = time.perf_counter() - start
+        m = outcome.metrics
+        if not m["tracked"]:
+            print(f"{curve}/{solver}: tracking stopped: {m['fault']}", file=sys.stderr)
+        # The tracker stops its step timer before running the check solver.
+        step_us = outcome.log.step_time * 1e6
+        step_medians[(curve, executor, solver)] = float(np.median(step_us))
+        agreement = m["solver_agreement_steady_max_rad_s"]
+        rows.append(
+            [
+                curve,
+                executor,
+                solver,
+                f"{np.median(step_us):.1f}",
+                f"{np.percentile(step_us, 99):.1f}",
+                f"{m['solver_time_median_us']:.1f}",
+                f"{m['solver_iterations_median']:.0f}",
+                f"{m['ee_error_steady_max_m'] * 1e3:.4f}",
+                f"{m['ee_error_steady_rms_m'] * 1e3:.4f}",
+                "n/a" if agreement is None else f"{agreement:.2e}",
+                f"{wall:.1f}",
+            ]
+        )
     print(_row(header, widths))
     print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
     for row in rows:
         print(_row(row, widths))
     for curve in args.curves:
-        if (curve, "tnn") in step_medians and (curve, "reference") in step_medians:
-            ratio = step_medians[(curve, "tnn")] / step_medians[(curve, "reference")]
-            print(f"{curve}: TNN step / reference step = {ratio:.2f}")
+        for executor in args.executors:
+            tnn, ref = (curve, executor, "tnn"), (curve, executor, "reference")
+            if tnn in step_medians and ref in step_medians:
+                ratio = step_medians[tnn] / step_medians[ref]
+                print(f"{curve} ({executor}): TNN step / reference step = {ratio:.2f}")
     command = "python tools/bench_control.py " + " ".join(argv or sys.argv[1:])
     print(f"reproduce: {command.strip()}")
     return 0
