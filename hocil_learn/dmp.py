@@ -1,0 +1,1062 @@
+"""Dynamic movement primitives: classic, enhanced (goal adaptation), GMM-based; obstacle coupling.
+
+Thesis Secs. 3.1.3 and 3.2.2. All primitives share one API (scikit-learn /
+movement_primitives style)::
+
+    dmp = EnhancedDMP(n_basis=30).fit(demos)      # or .imitate(t, x)
+    dmp.configure(start=x0, goal=g)               # optional: tau=..., coupling=...
+    t, x, xd, xdd = dmp.rollout(dt=1e-3, duration=2.0)
+
+Learned attributes end in ``_`` (``weights_``, ``tau_``, ``start_``,
+``goal_``); the shape weights are the flat parameter vector of
+:class:`hocil_learn.params.Parametric`, so PI² (:mod:`hocil_learn.pi2`) and
+xNES optimise any primitive through ``get_params`` / ``set_params``.
+
+Temporal scaling
+----------------
+The thesis writes every transformation system in seconds with no time
+constant. We add the usual one, ``tau`` (s, default: the demonstrations'
+mean duration), in the standard way: ``x_ddot`` is multiplied by ``tau^2``,
+``x_dot`` by ``tau`` and the phase runs on ``t / tau``. The thesis' equations
+are the case ``tau = 1 s``; the gains are then per unit of normalised time
+(``stiffness = 100`` is a natural frequency of ``10 / tau`` rad/s).
+
+Models
+------
+:class:`DMP` — classic DMP, Eqs. (3.17)-(3.20) (= Eq. 3.1)::
+
+    tau^2 x_ddot = K_p (g - x) - K_d tau x_dot + (g - x_0) f(s)
+    f(s) = sum_j phi_j(s) rho_j / sum_j phi_j(s) * s,   tau s_dot = -lambda s,
+    phi_j(s) = exp(-(s - c_j)^2 / (2 d_j)).
+
+Typos corrected: Eq. (3.1) prints ``s_dot = alpha_s s``, a growing phase,
+while the text says ``s`` decays from 1 to 0; we use ``s_dot = -alpha_s s``
+as in Eq. (3.19). The denominator of ``h_t`` in Eq. (3.1) carries a stray
+``_t``. The product ``(g - x_0) f`` is per coordinate (diagonal). Where a
+coordinate of the demonstrations returns to its start (``|g - x_0| <
+min_amplitude``), Eq. (3.17) would divide by 0 when it is inverted for
+fitting; that coordinate's forcing term is learned and replayed unscaled.
+
+:class:`EnhancedDMP` — goal adaptation, Eqs. (3.21)-(3.26)::
+
+    tau^2 x_ddot = K_p (g - x) - K_d tau x_dot - K_p (g - x_0) s + K_p f(s)
+    tau s_dot = -lambda_1  while s > 0, then 0   (s = max(0, 1 - lambda_1 t / tau)).
+
+Eq. (3.21) prints the switch as ``s >= 0`` / ``s < 0``, which would let ``s``
+run below 0 (it only stops once negative); the phase must stop at 0, so the
+condition is ``s > 0``. Eq. (3.22), ``w = a + 1``, defines symbols used
+nowhere and is ignored. The forcing term is not scaled by ``g - x_0``, so a
+new goal translates the learned shape instead of stretching or mirroring it,
+and the spring starts relaxed (``K_p (g - x) - K_p (g - x_0) s = 0`` at
+``x = x_0, s = 1``), so a changed goal causes no initial jerk.
+
+Fitting (Eqs. 3.24-3.26): the demonstration is inverted for the forcing
+target (Eq. 3.24 for the enhanced DMP; the analogous inversion of Eq. 3.17
+for the classic one) and each ``rho_j`` is fitted by locally weighted
+regression (Eq. 3.25). Eq. (3.25) fits a local line ``rho_j s + b_j``, but
+the forcing term of Eq. (3.18) that is rolled out has no ``b_j``; with one,
+``f(0) = sum phi_j b_j / sum phi_j != 0`` would move the equilibrium off the
+goal and break Proof 3. We therefore solve Eq. (3.26) with ``b_j = 0``,
+i.e. ``rho_j = R_sy / R_s2`` (a small ridge keeps kernels that see no data at
+0). Velocities and accelerations of the demonstrations come from a scipy
+spline (quintic interpolation, or a smoothing spline for noisy data).
+
+:class:`GMMDMP` — GMM-based DMP, Eq. (3.2)::
+
+    x_ddot = sum_k h_k(s) (K_p (mu_k^X - x) - K_v x_dot + F)
+
+A GMM (:mod:`hocil_learn.gmm`, Eqs. 3.3-3.6) encodes time and position of
+all demonstrations, ``(u, x)`` with ``u = t / tau_i`` (normalised per
+demonstration). With the gains shared by the components and the component
+means replaced by their conditional means given ``u`` (Eq. 3.8) the
+attractor term is ``K_p (x_hat(u) - x)``, where ``x_hat`` is the GMR of
+Eq. (3.10); ``sum_k h_k = 1`` takes ``F`` out of the sum::
+
+    tau^2 x_ddot = K_p (x_hat(u) + (g - g_hat) min(u, 1) - x) - K_d tau x_dot + f(s),
+
+with ``u = t / tau``, the exponential phase of Eq. (3.19) and ``f`` the
+basis-function forcing term of Eq. (3.18) (unscaled), fitted by LWR to what
+the spring-damper alone misses; ``f`` holds the shape parameters PI² adapts
+(Sec. 3.1.3, Eq. 3.12). A new goal shifts the attractor gradually
+(``min(u, 1)``); the start is not blended in, so from any start the motion is
+pulled onto the demonstrated path (it passes the demonstrated RCM point,
+Fig. 3.4).
+
+Obstacle coupling (Eqs. 3.27-3.35)
+----------------------------------
+:class:`ObstacleCoupling` adds ``P(x, x_dot)`` (m/s²) to the acceleration
+of any primitive (Eq. 3.27 with the enhanced DMP)::
+
+    P = mu sum_i R_i x_dot theta_i exp(-alpha theta_i),
+    theta_i = arccos((M_i - x)^T x_dot / (|M_i - x| |x_dot|)),
+
+``R_i`` the rotation by ``pi/2`` about ``(M_i - x) x x_dot``. Rotating a
+vector perpendicular to the axis by ``pi/2`` is a cross product, which
+expands (for any dimension, 2-D included) to
+``R_i x_dot = (v (r.v) - r |v|^2) / |r x v|`` with ``r = M_i - x``: it
+points away from the obstacle, perpendicular to the velocity, with
+``|R_i x_dot| = |x_dot|``.
+
+*exp(-alpha theta) vs exp(-alpha |theta|).* Eq. (3.28) writes
+``exp(-alpha |theta|)`` and Eqs. (3.30)/(3.31)/(3.34) ``exp(-alpha theta)``.
+The absolute value comes from the planar steering law with a *signed* angle
+in ``(-pi, pi]``, whose sign picks the turning direction. Here the turning
+direction is carried by the rotation axis and ``theta`` is an ``arccos``, so
+``theta in [0, pi]`` and ``|theta| = theta``: the two forms are the same
+function, and the code evaluates ``exp(-alpha |theta|)`` of Eq. (3.28).
+``P`` is 0 when ``x_dot = 0`` and tends to 0 as ``theta -> 0`` (heading
+straight at the obstacle, an unstable equilibrium of the steering law: an
+obstacle exactly on a straight path is not avoided).
+
+*The goal is still reached (Proof 3, corrected).* With
+``V = 1/2 (g - x)^T K_p (g - x) + 1/2 tau^2 x_dot^T x_dot``,
+``tau V_dot = -K_d tau^2 |x_dot|^2 + tau x_dot^T (-K_p (g - x_0) s + K_p f(s))
++ tau^3 x_dot^T P``. The last term is 0 because ``R_i x_dot`` is
+perpendicular to ``x_dot``: the coupling does no work. (Eq. 3.33 writes the
+second term with ``(X_g - X) s``; it is ``(X_g - X_0) s`` from Eq. 3.31.)
+For the enhanced DMP the phase is exactly 0 for ``t >= tau / lambda_1``, and
+``f(0) = 0``, so from then on the system is autonomous and
+``tau V_dot = -K_d tau^2 |x_dot|^2 <= 0``; ``V`` is radially unbounded and
+``P = 0`` whenever ``x_dot = 0``, so by LaSalle the motion converges to the
+largest invariant set in ``{x_dot = 0}``, where
+``x_ddot = K_p (g - x) / tau^2 = 0``: ``x = g``. (Sketch for the exponential
+phase: the forcing decays exponentially, so ``V`` stays bounded and the
+same conclusion follows asymptotically.) The argument excludes ``x = M_i``
+(undefined angle), which a trajectory that avoids the obstacle never
+reaches. The tests check the property on random obstacle sets.
+
+Defaults ``mu = 1000`` 1/s and ``alpha = 20 / pi`` 1/rad (the thesis gives
+none) are the steering-law constants of Hoffmann et al. (2009), whose term
+Eq. (3.30) is. ``ObstacleCoupling(distance_scale=...)`` is an optional,
+documented extension that makes the avoidance local.
+
+Integration
+-----------
+The linear part of every transformation system is integrated *exactly* for
+inputs held constant over a step (zero-order hold): per coordinate
+``z_{k+1} = A z_k + B u_k`` with ``z = (x, x_dot)``, ``A = expm(M dt)`` and
+``B = M^{-1} (A - I) (0, 1 / tau^2)``, both in closed form
+(:func:`zoh_second_order`). The phase, the attractor path
+and the forcing term are sampled on the whole time grid at once
+(vectorised basis functions), so without coupling the recursion is a linear
+filter: by Cayley-Hamilton each output obeys
+``y_{k+2} = tr(A) y_{k+1} - det(A) y_k + c^T B u_{k+1} + c^T (A - tr(A) I) B u_k``,
+evaluated by :func:`scipy.signal.lfilter` (no Python loop). With a coupling
+term the same discrete system is stepped in a loop, the coupling evaluated
+at the start of each step. The returned acceleration is the right-hand side
+at each sample.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from scipy.interpolate import make_interp_spline, make_smoothing_spline
+from scipy.signal import lfilter, lfiltic
+
+from hocil_learn.demos import Demonstration, as_demonstrations
+from hocil_learn.params import check_params
+
+__all__ = [
+    "DMP",
+    "GMMDMP",
+    "Coupling",
+    "EnhancedDMP",
+    "ObstacleCoupling",
+    "min_clearance",
+    "reproduction_rms",
+    "zoh_second_order",
+]
+
+#: A coupling term: ``(x (d,), x_dot (d,)) -> acceleration (d,)``, m/s².
+Coupling = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+Rollout = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass
+class ObstacleCoupling:
+    """Steering-angle obstacle avoidance, Eqs. (3.28)-(3.30) and (3.34)-(3.35).
+
+    See the module docstring for the formula, the ``|theta|`` question and
+    why the goal is still reached.
+
+    Parameters
+    ----------
+    centers : ndarray, shape (O, d)
+        Obstacle positions ``M_i``, m; d is 2 or 3.
+    gain : float
+        ``mu`` of Eq. (3.28), 1/s (> 0).
+    alpha : float
+        ``alpha`` of Eq. (3.28), 1/rad (> 0); the push is strongest at
+        ``theta = 1 / alpha``.
+    radii : ndarray, shape (O,), optional
+        Obstacle radii, m, for :func:`min_clearance` and plots only (the
+        thesis' coupling treats obstacles as points).
+    distance_scale : float, optional
+        Extension, not in the thesis (None, the default, is Eq. 3.34 as
+        printed): multiply obstacle i's term by ``exp(-|M_i - x| /
+        distance_scale)`` (m). The printed term depends on the bearing
+        angle only, so an obstacle steers the motion from any distance and
+        the detours are large (measured in ``tools/experiments/
+        exp3_dmp_obstacles.py``); the factor makes the avoidance local. It is
+        a positive scalar per obstacle, so the term stays perpendicular to
+        the velocity and the convergence argument is unchanged.
+    """
+
+    centers: np.ndarray
+    gain: float = 1000.0
+    alpha: float = 20.0 / math.pi
+    radii: np.ndarray | None = None
+    distance_scale: float | None = None
+    _eps: float = field(default=1e-12, repr=False)
+
+    def __post_init__(self) -> None:
+        self.centers = np.atleast_2d(np.asarray(self.centers, dtype=float))
+        if self.centers.ndim != 2 or self.centers.shape[1] not in (2, 3):
+            raise ValueError(
+                f"ObstacleCoupling.centers must have shape (O, 2) or (O, 3), "
+                f"got {self.centers.shape}"
+            )
+        if not np.isfinite(self.centers).all():
+            raise ValueError("ObstacleCoupling.centers must be finite")
+        for name in ("gain", "alpha"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ObstacleCoupling.{name} must be positive, got {value}")
+        if self.distance_scale is not None:
+            scale = float(self.distance_scale)
+            if not (math.isfinite(scale) and scale > 0):
+                raise ValueError(
+                    f"ObstacleCoupling.distance_scale must be positive or None, got {scale}"
+                )
+        if self.radii is None:
+            self.radii = np.zeros(self.centers.shape[0])
+        else:
+            self.radii = np.broadcast_to(
+                np.asarray(self.radii, dtype=float), (self.centers.shape[0],)
+            ).copy()
+            if (self.radii < 0).any() or not np.isfinite(self.radii).all():
+                raise ValueError("ObstacleCoupling.radii must be finite and >= 0")
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``P(x, x_dot)``, shape (d,), m/s² (Eq. 3.34)."""
+        rel = self.centers - x  # M_i - x, (O, d)
+        speed2 = float(xd @ xd)
+        if speed2 <= self._eps:
+            return np.zeros_like(x)
+        dot = rel @ xd  # (O,)
+        dist2 = np.einsum("od,od->o", rel, rel)
+        cross2 = np.maximum(dist2 * speed2 - dot**2, 0.0)  # |(M - x) x x_dot|^2
+        cross = np.sqrt(cross2)
+        theta = np.arctan2(cross, dot)  # = arccos(dot / (|rel| |xd|)), robust near 0 and pi
+        # R_i x_dot = ((M - x) x x_dot) x x_dot / |(M - x) x x_dot|
+        valid = cross > self._eps * np.sqrt(dist2 * speed2)
+        scale = np.where(
+            valid,
+            self.gain * theta * np.exp(-self.alpha * np.abs(theta)) / np.where(valid, cross, 1.0),
+            0.0,
+        )
+        if self.distance_scale is not None:
+            scale = scale * np.exp(-np.sqrt(dist2) / self.distance_scale)
+        perp = xd[None, :] * dot[:, None] - rel * speed2
+        return np.asarray(scale @ perp)
+
+    def from_lists(self, x: list[float], xd: list[float]) -> list[float]:
+        """:meth:`__call__` on Python lists (the same formula; used by the stepped roll-out)."""
+        d = len(x)
+        speed2 = sum(v * v for v in xd)
+        out = [0.0] * d
+        if speed2 <= self._eps:
+            return out
+        for centre in self.centers.tolist():
+            rel = [centre[j] - x[j] for j in range(d)]
+            dot = sum(rel[j] * xd[j] for j in range(d))
+            dist2 = sum(r * r for r in rel)
+            cross = math.sqrt(max(dist2 * speed2 - dot * dot, 0.0))
+            if cross <= self._eps * math.sqrt(dist2 * speed2):
+                continue
+            theta = math.atan2(cross, dot)
+            scale = self.gain * theta * math.exp(-self.alpha * abs(theta)) / cross
+            if self.distance_scale is not None:
+                scale *= math.exp(-math.sqrt(dist2) / self.distance_scale)
+            for j in range(d):
+                out[j] += scale * (xd[j] * dot - rel[j] * speed2)
+        return out
+
+
+def min_clearance(x: np.ndarray, coupling: ObstacleCoupling) -> float:
+    """Smallest ``|x_k - M_i| - r_i`` over a path ``x`` (shape (K, d)), m."""
+    assert coupling.radii is not None  # set in __post_init__
+    dist = np.linalg.norm(x[:, None, :] - coupling.centers[None], axis=2) - coupling.radii
+    return float(dist.min())
+
+
+# --------------------------------------------------------------------- helpers
+def _positive(value: float, name: str) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be positive and finite, got {value}")
+    return v
+
+
+def _vector(value: Any, d: int, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (d,):
+        raise ValueError(f"{name} must have shape ({d},), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite, got {arr}")
+    return arr.copy()
+
+
+def _derivatives(
+    demo: Demonstration, smoothing: float | Literal["gcv"] | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration of a demonstration at its samples (scipy splines)."""
+    t = demo.t - demo.t[0]
+    if smoothing is None:
+        k = min(5, demo.n_samples - 1)
+        spline = make_interp_spline(t, demo.x, k=k, axis=0)
+        return spline(t), spline(t, 1), spline(t, 2)
+    lam = None if smoothing == "gcv" else float(smoothing)
+    cols = [make_smoothing_spline(t, demo.x[:, j], lam=lam) for j in range(demo.n_dims)]
+    x = np.column_stack([c(t) for c in cols])
+    xd = np.column_stack([c.derivative(1)(t) for c in cols])
+    xdd = np.column_stack([c.derivative(2)(t) for c in cols])
+    return x, xd, xdd
+
+
+def zoh_second_order(a: float, b: float, c: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation of ``x_ddot = -a x - b x_dot + c u``.
+
+    With ``z = (x, x_dot)``, ``M = [[0, 1], [-a, -b]]``: ``A = expm(M dt)`` and
+    ``B = M^{-1} (A - I) (0, c)``, so ``z_{k+1} = A z_k + B u_k`` is exact for
+    ``u`` constant over the step. The exponential is evaluated in closed form
+    (no :func:`scipy.linalg.expm`, whose BLAS calls are slow and erratic for
+    3 x 3 matrices on a loaded machine): with ``mu = -b / 2`` and
+    ``N = M - mu I``, ``N^2 = q I`` where ``q = b^2 / 4 - a``, so
+    ``expm(M t) = exp(mu t) (C(t) I + S(t) N)`` with ``C = cosh(sqrt(q) t)``,
+    ``S = sinh(sqrt(q) t) / sqrt(q)`` (``cos``/``sin`` for ``q < 0``; their
+    Taylor series near ``q t^2 = 0``, which includes critical damping).
+
+    Parameters
+    ----------
+    a : float
+        Stiffness per unit mass, 1/s² (> 0).
+    b : float
+        Damping per unit mass, 1/s (>= 0).
+    c : float
+        Input gain.
+    dt : float
+        Step, s.
+
+    Returns
+    -------
+    A : ndarray, shape (2, 2)
+    B : ndarray, shape (2,)
+    """
+    mu = -0.5 * b
+    q = 0.25 * b * b - a
+    r = q * dt * dt
+    if abs(r) < 1e-3:
+        # C = sum r^k / (2k)!, S = dt sum r^k / (2k + 1)!; the next terms are < 1e-15.
+        C = 1.0 + r / 2.0 + r * r / 24.0 + r**3 / 720.0 + r**4 / 40320.0
+        S = dt * (1.0 + r / 6.0 + r * r / 120.0 + r**3 / 5040.0 + r**4 / 362880.0)
+    elif q > 0:
+        g = math.sqrt(q)
+        C, S = math.cosh(g * dt), math.sinh(g * dt) / g
+    else:
+        w = math.sqrt(-q)
+        C, S = math.cos(w * dt), math.sin(w * dt) / w
+    e = math.exp(mu * dt)
+    N = np.array([[-mu, 1.0], [-a, mu]])
+    A = e * (C * np.eye(2) + S * N)
+    M_inv = np.array([[-b / a, -1.0 / a], [1.0, 0.0]])
+    B = M_inv @ ((A - np.eye(2)) @ np.array([0.0, c]))
+    return A, B
+
+
+def _simulate_linear(
+    A: np.ndarray, B: np.ndarray, z0: np.ndarray, u: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``z_{k+1} = A z_k + B u_k`` for k < n as two IIR filters (Cayley-Hamilton).
+
+    Parameters
+    ----------
+    A : ndarray, shape (2, 2)
+    B : ndarray, shape (2,)
+    z0 : ndarray, shape (2,)
+        ``(x_0, v_0)``.
+    u : ndarray, shape (n,)
+        Inputs of the n steps.
+
+    Returns
+    -------
+    x, v : ndarray, shape (n + 1,)
+    """
+    n = u.shape[0]
+    z1 = A @ z0 + B * u[0]
+    trace = A[0, 0] + A[1, 1]
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    den = np.array([1.0, -trace, det])
+    out = []
+    residual = A @ B - trace * B  # (A - tr(A) I) B
+    for c in (0, 1):
+        y = np.empty(n + 1)
+        y[0], y[1] = z0[c], z1[c]
+        if n > 1:
+            num = np.array([B[c], residual[c]])
+            zi = lfiltic(num, den, y=[z1[c], z0[c]], x=[u[0]])
+            y[2:], _ = lfilter(num, den, u[1:n], zi=zi)
+        out.append(y)
+    return out[0], out[1]
+
+
+class _PrimitiveBase:
+    """Shared machinery: basis functions, LWR fit, exact ZOH rollout, Parametric."""
+
+    #: ``"exponential"`` (Eq. 3.19) or ``"linear"`` (Eq. 3.21).
+    _phase_kind: str = "exponential"
+    _default_decay: float = math.log(100.0)
+
+    def __init__(
+        self,
+        n_basis: int = 50,
+        stiffness: float | Sequence[float] = 100.0,
+        damping: float | Sequence[float] | None = None,
+        decay: float | None = None,
+        width: float = 0.35,
+        smoothing: float | Literal["gcv"] | None = None,
+        regularization: float = 1e-8,
+    ) -> None:
+        if isinstance(n_basis, bool) or int(n_basis) != n_basis or n_basis < 2:
+            raise ValueError(f"n_basis must be an integer >= 2, got {n_basis!r}")
+        self.n_basis = int(n_basis)
+        self.stiffness = stiffness
+        self.damping = damping
+        self.decay = _positive(self._default_decay if decay is None else decay, "decay")
+        self.width = _positive(width, "width")
+        if smoothing is not None and smoothing != "gcv":
+            _positive(float(smoothing), "smoothing")
+        self.smoothing = smoothing
+        if not (math.isfinite(regularization) and regularization >= 0):
+            raise ValueError(f"regularization must be finite and >= 0, got {regularization}")
+        self.regularization = float(regularization)
+        self.coupling: Coupling | None = None
+        self.weights_: np.ndarray | None = None
+        self._cache: dict[tuple[Any, ...], Any] = {}
+
+    # ------------------------------------------------------------ basis / phase
+    def _setup_basis(self) -> None:
+        n = self.n_basis
+        if self._phase_kind == "exponential":
+            # Centres equally spaced in time over [0, tau].
+            self.centers_ = np.exp(-self.decay * np.linspace(0.0, 1.0, n))
+        else:
+            self.centers_ = np.linspace(1.0, 0.0, n)
+        spacing = np.abs(np.diff(self.centers_))
+        spacing = np.append(spacing, spacing[-1])
+        #: Kernel variances d_j of Eq. (3.20).
+        self.variances_ = (self.width * spacing) ** 2
+
+    def phase(self, t: np.ndarray, tau: float | None = None) -> np.ndarray:
+        """Canonical system at times ``t`` (s), shape like ``t``: Eq. (3.19) or (3.21)."""
+        tau = self._tau if tau is None else tau
+        r = np.asarray(t, dtype=float) / tau
+        if self._phase_kind == "exponential":
+            return np.asarray(np.exp(-self.decay * r))
+        return np.asarray(np.maximum(0.0, 1.0 - self.decay * r))
+
+    def _features(self, s: np.ndarray) -> np.ndarray:
+        """``phi_j(s) / sum_j phi_j(s)``, shape (K, N) (Eqs. 3.18, 3.20)."""
+        phi = np.exp(-0.5 * (s[:, None] - self.centers_[None]) ** 2 / self.variances_[None])
+        total = phi.sum(axis=1, keepdims=True)
+        # Far outside every kernel phi underflows; fall back to the nearest kernel.
+        tiny = total[:, 0] < 1e-300
+        if tiny.any():
+            phi[tiny] = 0.0
+            nearest = np.argmin(np.abs(s[tiny, None] - self.centers_[None]), axis=1)
+            phi[np.flatnonzero(tiny), nearest] = 1.0
+            total[tiny] = 1.0
+        return np.asarray(phi / total)
+
+    def forcing(self, s: np.ndarray) -> np.ndarray:
+        """``f(s, rho)`` of Eq. (3.18), shape (K, d)."""
+        self._check_fitted()
+        s = np.asarray(s, dtype=float)
+        assert self.weights_ is not None
+        return np.asarray((self._features(s) @ self.weights_.T) * s[:, None])
+
+    # ----------------------------------------------------------------- fitting
+    def fit(self, demos: Demonstration | Sequence[Demonstration]) -> Any:
+        """Fit the shape parameters to demonstrations by LWR (Eqs. 3.24-3.26).
+
+        Parameters
+        ----------
+        demos : Demonstration or sequence of Demonstration
+            All of the same dimension d.
+
+        Returns
+        -------
+        self
+        """
+        items = as_demonstrations(demos, owner=f"{type(self).__name__}.fit")
+        d = items[0].n_dims
+        self.n_dims_ = d
+        self._kp = self._gain(self.stiffness, d, "stiffness")
+        self._kd = (
+            2.0 * np.sqrt(self._kp)
+            if self.damping is None
+            else self._gain(self.damping, d, "damping")
+        )
+        self._setup_basis()
+        self.tau_ = float(np.mean([demo.duration for demo in items]))
+        self.start_ = np.mean([demo.x[0] for demo in items], axis=0)
+        self.goal_ = np.mean([demo.x[-1] for demo in items], axis=0)
+        self._prepare_fit(items)
+        phases, targets = [], []
+        for demo in items:
+            x, xd, xdd = _derivatives(demo, self.smoothing)
+            t = demo.t - demo.t[0]
+            s = self.phase(t, demo.duration)
+            keep = s > 0.0
+            target = self._forcing_target(t, x, xd, xdd, demo.duration, demo.x[0], demo.x[-1])
+            phases.append(s[keep])
+            targets.append(target[keep])
+        s_all = np.concatenate(phases)
+        f_all = np.concatenate(targets)
+        self.weights_ = self._lwr(s_all, f_all)
+        self._cache = {}
+        self.coupling = None
+        self.start_velocity = np.zeros(d)
+        self.configure(start=self.start_, goal=self.goal_, tau=self.tau_)
+        return self
+
+    def imitate(self, t: np.ndarray, x: np.ndarray) -> Any:
+        """Fit from arrays: ``t`` (K,) or (n, K) and ``x`` (K, d) or (n, K, d)."""
+        t_arr, x_arr = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
+        if t_arr.ndim == 1:
+            return self.fit(Demonstration(t_arr, x_arr, name="imitate"))
+        if x_arr.ndim != 3 or x_arr.shape[:2] != t_arr.shape:
+            raise ValueError(
+                f"imitate: t of shape (n, K) needs x of shape (n, K, d), "
+                f"got t {t_arr.shape}, x {x_arr.shape}"
+            )
+        return self.fit(
+            [
+                Demonstration(ti, xi, name=f"imitate demo {i}")
+                for i, (ti, xi) in enumerate(zip(t_arr, x_arr, strict=True))
+            ]
+        )
+
+    def _lwr(self, s: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """Per-kernel weighted least squares of ``f ~ rho_j s`` (Eqs. 3.25-3.26, ``b_j = 0``).
+
+        Returns ``rho``, shape (d, N).
+        """
+        phi = np.exp(-0.5 * (s[:, None] - self.centers_[None]) ** 2 / self.variances_[None])
+        r_sy = (phi * s[:, None]).T @ f  # (N, d)
+        r_s2 = phi.T @ (s**2)  # (N,)
+        ridge = self.regularization * max(float(r_s2.max()), 1e-300)
+        return np.asarray((r_sy / (r_s2 + ridge)[:, None]).T)
+
+    def _prepare_fit(self, demos: list[Demonstration]) -> None:
+        """Hook for subclasses that need more than the LWR (GMMDMP's GMM)."""
+
+    def _forcing_target(
+        self,
+        t: np.ndarray,
+        x: np.ndarray,
+        xd: np.ndarray,
+        xdd: np.ndarray,
+        tau: float,
+        x0: np.ndarray,
+        g: np.ndarray,
+    ) -> np.ndarray:
+        raise NotImplementedError
+
+    def _inputs(self, t: np.ndarray, s: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """``u`` such that ``tau^2 x_ddot = u - K_p x - K_d tau x_dot``, shape (K, d)."""
+        raise NotImplementedError
+
+    @staticmethod
+    def _gain(value: float | Sequence[float], d: int, name: str) -> np.ndarray:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (d,)).copy()
+        if not (np.isfinite(arr).all() and (arr > 0).all()):
+            raise ValueError(f"{name} must be positive and finite, got {value}")
+        return arr
+
+    # ------------------------------------------------------------ configuration
+    def configure(
+        self,
+        start: np.ndarray | None = None,
+        goal: np.ndarray | None = None,
+        tau: float | None = None,
+        start_velocity: np.ndarray | None = None,
+        coupling: Coupling | None = None,
+    ) -> Any:
+        """Set the start, goal, time constant, initial velocity or a coupling term.
+
+        Arguments left as None keep their current value (after :meth:`fit`:
+        the demonstrations' mean start and goal, their mean duration, rest
+        and no coupling). Remove a coupling with ``model.coupling = None``.
+
+        Parameters
+        ----------
+        start, goal : ndarray, shape (d,), optional
+            m.
+        tau : float, optional
+            Time constant, s (> 0).
+        start_velocity : ndarray, shape (d,), optional
+            m/s.
+        coupling : callable, optional
+            ``(x, x_dot) -> acceleration`` added to the transformation
+            system, e.g. :class:`ObstacleCoupling` (Eq. 3.27).
+
+        Returns
+        -------
+        self
+        """
+        self._check_fitted()
+        d = self.n_dims_
+        if start is not None:
+            self.start = _vector(start, d, "start")
+        if goal is not None:
+            self.goal = _vector(goal, d, "goal")
+        if tau is not None:
+            self._tau = _positive(tau, "tau")
+        if start_velocity is not None:
+            self.start_velocity = _vector(start_velocity, d, "start_velocity")
+        if coupling is not None:
+            if not callable(coupling):
+                raise TypeError("coupling must be callable as coupling(x, x_dot)")
+            self.coupling = coupling
+        return self
+
+    @property
+    def tau(self) -> float:
+        """Current time constant, s."""
+        self._check_fitted()
+        return self._tau
+
+    # ------------------------------------------------------------------ rollout
+    def _grid(self, dt: float, duration: float | None, n_steps: int | None) -> int:
+        dt = _positive(dt, "dt")
+        if n_steps is not None:
+            if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
+                raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
+            if duration is not None:
+                raise ValueError("give duration or n_steps, not both")
+            return int(n_steps)
+        length = self._tau if duration is None else _positive(duration, "duration")
+        return max(1, round(length / dt))
+
+    def _discretisation(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact ZOH matrices per coordinate: A (d, 2, 2), B (d, 2); see zoh_second_order."""
+        key = ("zoh", dt, self._tau)
+        if key not in self._cache:
+            tau = self._tau
+            A = np.empty((self.n_dims_, 2, 2))
+            B = np.empty((self.n_dims_, 2))
+            for j in range(self.n_dims_):
+                A[j], B[j] = zoh_second_order(
+                    self._kp[j] / tau**2, self._kd[j] / tau, 1.0 / tau**2, dt
+                )
+            self._cache[key] = (A, B)
+        value: tuple[np.ndarray, np.ndarray] = self._cache[key]
+        return value
+
+    def _grid_features(self, dt: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Times, phase and normalised features on the rollout grid (cached)."""
+        key = ("grid", dt, n, self._tau)
+        if key not in self._cache:
+            t = np.arange(n + 1) * dt
+            s = self.phase(t)
+            self._cache[key] = (t, s, self._features(s))
+            # Only the latest grid of each kind is worth keeping.
+            for old in [k for k in self._cache if k[0] == "grid" and k != key]:
+                del self._cache[old]
+        value: tuple[np.ndarray, np.ndarray, np.ndarray] = self._cache[key]
+        return value
+
+    def rollout(
+        self, dt: float, duration: float | None = None, n_steps: int | None = None
+    ) -> Rollout:
+        """Integrate the configured primitive from its start.
+
+        Parameters
+        ----------
+        dt : float
+            Step, s.
+        duration : float, optional
+            Length, s (default ``tau``); the grid has ``round(duration / dt)``
+            steps.
+        n_steps : int, optional
+            Number of steps instead of a duration.
+
+        Returns
+        -------
+        t : ndarray, shape (n + 1,)
+            ``k dt``, s.
+        x, xd, xdd : ndarray, shape (n + 1, d)
+            Position (m), velocity (m/s), acceleration (m/s²).
+        """
+        self._check_fitted()
+        n = self._grid(dt, duration, n_steps)
+        dt = float(dt)
+        t, s, h = self._grid_features(dt, n)
+        u = self._inputs(t, s, h)
+        A, B = self._discretisation(dt)
+        tau2 = self._tau**2
+        d = self.n_dims_
+        x = np.empty((n + 1, d))
+        xd = np.empty((n + 1, d))
+        coupling_acc = None
+        if self.coupling is None:
+            for j in range(d):
+                z0 = np.array([self.start[j], self.start_velocity[j]])
+                x[:, j], xd[:, j] = _simulate_linear(A[j], B[j], z0, u[:n, j])
+        else:
+            coupling_acc = self._stepped(A, B, u, n, x, xd)
+        xdd = (u - self._kp * x - self._kd * self._tau * xd) / tau2
+        if coupling_acc is not None:
+            xdd += coupling_acc
+        return t, x, xd, xdd
+
+    def _stepped(
+        self,
+        A: np.ndarray,
+        B: np.ndarray,
+        u: np.ndarray,
+        n: int,
+        x: np.ndarray,
+        xd: np.ndarray,
+    ) -> np.ndarray:
+        """Step the ZOH system with the coupling; fill ``x``, ``xd``; return ``P`` (n + 1, d).
+
+        A coupling with a ``from_lists`` method (such as :class:`ObstacleCoupling`)
+        is evaluated on Python floats: for d <= 3 and a few obstacles that is
+        several times faster per step than numpy on arrays this small.
+        """
+        assert self.coupling is not None
+        tau2 = self._tau**2
+        d = self.n_dims_
+        coupling_acc = np.zeros((n + 1, d))
+        fast = getattr(self.coupling, "from_lists", None)
+        if callable(fast):
+            a11, a12, a21, a22 = (A[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+            b1, b2 = B[:, 0].tolist(), B[:, 1].tolist()
+            uu = u.tolist()
+            xs, vs, ps = [self.start.tolist()], [self.start_velocity.tolist()], []
+            xk, vk = xs[0], vs[0]
+            dims = range(d)
+            for k in range(n):
+                p = fast(xk, vk)
+                ps.append(p)
+                uk = [uu[k][j] + tau2 * p[j] for j in dims]
+                xk, vk = (
+                    [a11[j] * xk[j] + a12[j] * vk[j] + b1[j] * uk[j] for j in dims],
+                    [a21[j] * xk[j] + a22[j] * vk[j] + b2[j] * uk[j] for j in dims],
+                )
+                xs.append(xk)
+                vs.append(vk)
+            ps.append(fast(xk, vk))
+            x[:] = xs
+            xd[:] = vs
+            coupling_acc[:] = ps
+            return coupling_acc
+        coupling = self.coupling
+        a11, a12, a21, a22 = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+        b1, b2 = B[:, 0], B[:, 1]
+        xa, va = self.start.copy(), self.start_velocity.copy()
+        x[0], xd[0] = xa, va
+        for k in range(n):
+            pa = np.asarray(coupling(xa, va), dtype=float)
+            coupling_acc[k] = pa
+            ua = u[k] + tau2 * pa
+            xa, va = a11 * xa + a12 * va + b1 * ua, a21 * xa + a22 * va + b2 * ua
+            x[k + 1], xd[k + 1] = xa, va
+        coupling_acc[n] = coupling(xa, va)
+        return coupling_acc
+
+    def parameter_activations(
+        self, dt: float, duration: float | None = None, n_steps: int | None = None
+    ) -> np.ndarray:
+        """How active each parameter is at each rollout sample, shape (n + 1, n_params).
+
+        The normalised kernel activations ``phi_j / sum phi`` of Eq. (3.18),
+        repeated per coordinate in the order of :meth:`get_params`; PI² uses
+        them as the time weights ``w_{j, t_i}`` of Eq. (3.15).
+        """
+        self._check_fitted()
+        n = self._grid(dt, duration, n_steps)
+        _, _, h = self._grid_features(float(dt), n)
+        return np.tile(h, (1, self.n_dims_))
+
+    # --------------------------------------------------------------- Parametric
+    @property
+    def n_params(self) -> int:
+        """``d * n_basis`` shape weights."""
+        self._check_fitted()
+        return self.n_dims_ * self.n_basis
+
+    def get_params(self) -> np.ndarray:
+        """Shape weights ``rho``, flattened coordinate by coordinate, shape (d * n_basis,)."""
+        self._check_fitted()
+        assert self.weights_ is not None
+        return self.weights_.ravel().copy()
+
+    def set_params(self, theta: np.ndarray) -> None:
+        """Replace the shape weights (see :meth:`get_params` for the order)."""
+        arr = check_params(theta, self.n_params, type(self).__name__)
+        self.weights_ = arr.reshape(self.n_dims_, self.n_basis)
+
+    def _check_fitted(self) -> None:
+        if self.weights_ is None:
+            raise RuntimeError(f"{type(self).__name__} is not fitted; call fit(demos) first")
+
+
+class DMP(_PrimitiveBase):
+    """Classic DMP, Eqs. (3.17)-(3.20) (Eq. 3.1); see the module docstring.
+
+    Parameters
+    ----------
+    n_basis : int
+        Number of Gaussian kernels N (Eq. 3.18).
+    stiffness : float or sequence of float
+        ``K_p`` (diagonal), per unit of normalised time squared.
+    damping : float or sequence of float, optional
+        ``K_d``; default ``2 sqrt(K_p)`` (critical damping).
+    decay : float, optional
+        ``lambda`` of Eq. (3.19); default ``ln 100`` (``s(tau) = 0.01``).
+    width : float
+        Kernel standard deviation as a fraction of the spacing of the centres.
+    smoothing : float or "gcv", optional
+        None: interpolate the demonstrations with a quintic spline; a float
+        or "gcv": :func:`scipy.interpolate.make_smoothing_spline` (its
+        ``lam``, or chosen by generalised cross-validation).
+    regularization : float
+        Relative ridge of the LWR denominators.
+    min_amplitude : float
+        Coordinates whose demonstrated ``|g - x_0|`` is below this (m) have an
+        unscaled forcing term.
+
+    Attributes
+    ----------
+    weights_ : ndarray, shape (d, n_basis)
+        Shape parameters ``rho`` (of the normalised forcing term).
+    tau_ : float
+        Mean demonstration duration, s.
+    start_, goal_ : ndarray, shape (d,)
+        Mean demonstrated start and goal, m.
+    n_dims_ : int
+        d.
+    centers_, variances_ : ndarray, shape (n_basis,)
+        ``c_j`` and ``d_j`` of Eq. (3.20).
+    """
+
+    _phase_kind = "exponential"
+    _default_decay = math.log(100.0)
+
+    def __init__(
+        self,
+        n_basis: int = 50,
+        stiffness: float | Sequence[float] = 100.0,
+        damping: float | Sequence[float] | None = None,
+        decay: float | None = None,
+        width: float = 0.35,
+        smoothing: float | Literal["gcv"] | None = None,
+        regularization: float = 1e-8,
+        min_amplitude: float = 1e-3,
+    ) -> None:
+        super().__init__(n_basis, stiffness, damping, decay, width, smoothing, regularization)
+        self.min_amplitude = _positive(min_amplitude, "min_amplitude")
+
+    def _prepare_fit(self, demos: list[Demonstration]) -> None:
+        spans = np.array([np.abs(demo.x[-1] - demo.x[0]) for demo in demos])
+        #: Coordinates fitted without the (g - x_0) scaling.
+        self.unscaled_ = spans.min(axis=0) < self.min_amplitude
+
+    def _amplitude(self, x0: np.ndarray, g: np.ndarray) -> np.ndarray:
+        return np.where(self.unscaled_, 1.0, g - x0)
+
+    def _forcing_target(
+        self,
+        t: np.ndarray,
+        x: np.ndarray,
+        xd: np.ndarray,
+        xdd: np.ndarray,
+        tau: float,
+        x0: np.ndarray,
+        g: np.ndarray,
+    ) -> np.ndarray:
+        # Eq. (3.17) solved for f.
+        rhs = tau**2 * xdd - self._kp * (g - x) + self._kd * tau * xd
+        return np.asarray(rhs / self._amplitude(x0, g))
+
+    def _inputs(self, t: np.ndarray, s: np.ndarray, h: np.ndarray) -> np.ndarray:
+        assert self.weights_ is not None
+        f = (h @ self.weights_.T) * s[:, None]
+        return np.asarray(self._kp * self.goal + self._amplitude(self.start, self.goal) * f)
+
+
+class EnhancedDMP(_PrimitiveBase):
+    """Enhanced DMP for goal adaptation, Eqs. (3.21)-(3.26); see the module docstring.
+
+    Parameters are those of :class:`DMP` except ``decay``, here
+    ``lambda_1`` of Eq. (3.21) (default 1: the phase reaches 0 at
+    ``t = tau``), and there is no ``min_amplitude``. The forcing term and
+    ``weights_`` are in metres (Eq. 3.23 multiplies ``f`` by ``K_p``).
+    """
+
+    _phase_kind = "linear"
+    _default_decay = 1.0
+
+    def _forcing_target(
+        self,
+        t: np.ndarray,
+        x: np.ndarray,
+        xd: np.ndarray,
+        xdd: np.ndarray,
+        tau: float,
+        x0: np.ndarray,
+        g: np.ndarray,
+    ) -> np.ndarray:
+        # Eq. (3.24) with the time constant.
+        s = self.phase(t, tau)[:, None]
+        spring = self._kp * (g - x) - self._kd * tau * xd - self._kp * (g - x0) * s
+        return np.asarray((tau**2 * xdd - spring) / self._kp)
+
+    def _inputs(self, t: np.ndarray, s: np.ndarray, h: np.ndarray) -> np.ndarray:
+        assert self.weights_ is not None
+        f = (h @ self.weights_.T) * s[:, None]
+        g, x0 = self.goal, self.start
+        return np.asarray(self._kp * g - self._kp * (g - x0) * s[:, None] + self._kp * f)
+
+
+class GMMDMP(_PrimitiveBase):
+    """GMM-based DMP, Eq. (3.2): spring-damper to the GMR path plus a forcing term.
+
+    See the module docstring for the derivation from Eq. (3.2).
+
+    Parameters
+    ----------
+    n_components : int
+        Number of Gaussian components K (Sec. 3.1.4 uses 10).
+    rng : numpy.random.Generator
+        For the GMM's k-means++ initialisation (required).
+    reg_covar : float
+        Covariance ridge of the GMM, in squared data units.
+    max_iter, tol
+        EM settings (see :class:`hocil_learn.gmm.GaussianMixture`).
+    n_basis, stiffness, damping, decay, width, smoothing, regularization
+        As in :class:`DMP`.
+
+    Attributes
+    ----------
+    gmm_ : GaussianMixture
+        Fitted on ``(u, x)``, u = normalised time.
+    weights_ : ndarray, shape (d, n_basis)
+        Shape parameters of the additive forcing term, m (times ``K_p``
+        per unit normalised time squared).
+    tau_, start_, goal_, n_dims_
+        As in :class:`DMP`.
+    """
+
+    _phase_kind = "exponential"
+    _default_decay = math.log(100.0)
+
+    def __init__(
+        self,
+        n_components: int = 10,
+        rng: np.random.Generator | None = None,
+        reg_covar: float = 1e-6,
+        max_iter: int = 200,
+        tol: float = 1e-5,
+        n_basis: int = 50,
+        stiffness: float | Sequence[float] = 100.0,
+        damping: float | Sequence[float] | None = None,
+        decay: float | None = None,
+        width: float = 0.35,
+        smoothing: float | Literal["gcv"] | None = None,
+        regularization: float = 1e-8,
+    ) -> None:
+        super().__init__(n_basis, stiffness, damping, decay, width, smoothing, regularization)
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError("GMMDMP: rng must be an explicit numpy.random.Generator")
+        self.n_components = int(n_components)
+        self.rng = rng
+        self.reg_covar = float(reg_covar)
+        self.max_iter = int(max_iter)
+        self.tol = float(tol)
+
+    def _prepare_fit(self, demos: list[Demonstration]) -> None:
+        from hocil_learn.gmm import GaussianMixture
+
+        data = np.concatenate(
+            [np.column_stack([(demo.t - demo.t[0]) / demo.duration, demo.x]) for demo in demos]
+        )
+        self.gmm_ = GaussianMixture(
+            self.n_components,
+            reg_covar=self.reg_covar,
+            max_iter=self.max_iter,
+            tol=self.tol,
+            rng=self.rng,
+        ).fit(data)
+        self.goal_path_ = self.attractor(np.array([1.0]))[0]
+
+    def attractor(self, u: np.ndarray) -> np.ndarray:
+        """GMR path ``x_hat(u)``, shape (K, d), at normalised times ``u`` (Eq. 3.10)."""
+        from hocil_learn.gmm import gmr
+
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        d = self.gmm_.means_.shape[1] - 1
+        mean, _ = gmr(self.gmm_, [0], list(range(1, d + 1)), u[:, None])
+        return mean
+
+    def _forcing_target(
+        self,
+        t: np.ndarray,
+        x: np.ndarray,
+        xd: np.ndarray,
+        xdd: np.ndarray,
+        tau: float,
+        x0: np.ndarray,
+        g: np.ndarray,
+    ) -> np.ndarray:
+        spring = self._kp * (self.attractor(t / tau) - x) - self._kd * tau * xd
+        return np.asarray(tau**2 * xdd - spring)
+
+    def _inputs(self, t: np.ndarray, s: np.ndarray, h: np.ndarray) -> np.ndarray:
+        assert self.weights_ is not None
+        key = ("attractor", t.shape[0], float(t[-1]), self._tau)
+        if key not in self._cache:
+            for old in [k for k in self._cache if k[0] == "attractor"]:
+                del self._cache[old]
+            self._cache[key] = self.attractor(t / self._tau)
+        u = np.minimum(t / self._tau, 1.0)[:, None]
+        path = self._cache[key] + (self.goal - self.goal_path_) * u
+        f = (h @ self.weights_.T) * s[:, None]
+        return np.asarray(self._kp * path + f)
+
+
+def reproduction_rms(model: _PrimitiveBase, demo: Demonstration, dt: float = 1e-3) -> float:
+    """RMS distance between a demonstration and the model configured to its start, goal, duration.
+
+    The rollout is interpolated (linearly, at ``dt``) onto the demonstration's
+    sample times. The model's configuration is changed.
+
+    Returns
+    -------
+    float
+        m.
+    """
+    model.configure(start=demo.x[0], goal=demo.x[-1], tau=demo.duration)
+    t, x, _, _ = model.rollout(dt, duration=demo.duration)
+    times = demo.t - demo.t[0]
+    rep = np.column_stack([np.interp(times, t, x[:, j]) for j in range(x.shape[1])])
+    return float(np.sqrt(np.mean(np.sum((rep - demo.x) ** 2, axis=1))))

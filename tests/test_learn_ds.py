@@ -1,0 +1,187 @@
+"""Stable GMM dynamical system (Theorem 3, Eqs. 4.40-4.43): seeded property tests."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hocil_learn.ds import GMMDynamicalSystem, UnstableModelError, stable_matrix
+from hocil_learn.policy import DSPolicy
+from hocil_learn.xnes import StableDSNoiseShaper
+
+
+def _spiral_demos(rng: np.random.Generator, n: int = 4) -> list[tuple[np.ndarray, np.ndarray]]:
+    # Curved 2-D motions towards (1, -1) that a single linear system cannot fit.
+    t = np.linspace(0.0, 3.0, 150)
+    demos = []
+    for _ in range(n):
+        r0 = 1.0 + 0.1 * rng.standard_normal()
+        ang = 2.5 * (1 - t / 3.0) ** 2 + 0.1 * rng.standard_normal()
+        rad = r0 * (1 - t / 3.0)
+        x = np.column_stack([1.0 + rad * np.cos(ang), -1.0 + rad * np.sin(ang)])
+        demos.append((t, x))
+    return demos
+
+
+@pytest.fixture(scope="module")
+def fitted() -> tuple[GMMDynamicalSystem, GMMDynamicalSystem]:
+    rng = np.random.default_rng(0)
+    demos = _spiral_demos(rng)
+    stable = GMMDynamicalSystem(4, stable=True, rng=np.random.default_rng(1)).fit(demos)
+    plain = GMMDynamicalSystem(4, stable=False, rng=np.random.default_rng(1)).fit(demos)
+    return stable, plain
+
+
+def test_fitted_model_satisfies_eq_4_40(
+    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
+) -> None:
+    ds, _ = fitted
+    rep = ds.check_stability(raise_on_failure=True)
+    assert rep.ok
+    sym = 0.5 * (ds.A_ + np.swapaxes(ds.A_, 1, 2))
+    assert np.all(np.linalg.eigvalsh(sym) <= -ds.stability_margin * (1 - 1e-9))
+    np.testing.assert_allclose(ds.velocity(ds.attractor_), 0.0, atol=1e-12)
+
+
+def test_lyapunov_derivative_is_negative_everywhere(
+    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
+) -> None:
+    ds, _ = fitted
+    rng = np.random.default_rng(5)
+    x = ds.attractor_ + rng.uniform(-20.0, 20.0, size=(5000, 2))
+    vdot = np.sum((x - ds.attractor_) * ds.velocity(x), axis=1)  # dV/dt, Eq. (4.41)
+    assert np.all(vdot < 0.0)
+
+
+def test_rollouts_converge_from_random_starts(
+    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
+) -> None:
+    ds, _ = fitted
+    rng = np.random.default_rng(11)
+    starts = ds.attractor_ + rng.uniform(-3.0, 3.0, size=(200, 2))
+    # Worst case contraction is the margin (0.1 1/s): 150 s shrink 3 -> 1e-6.
+    _, x, _, _ = ds.rollout_batch(starts, dt=0.02, max_duration=150.0, tol=1e-2)
+    assert np.all(np.linalg.norm(x[-1] - ds.goal, axis=1) < 1e-2)
+    # Distances to the goal never increase along a roll-out (Lyapunov function).
+    dist = np.linalg.norm(x - ds.goal, axis=2)
+    assert np.all(np.diff(dist, axis=0) <= 1e-12)
+
+
+def test_translated_goal_keeps_convergence(
+    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
+) -> None:
+    ds, _ = fitted
+    goal = np.array([3.0, 2.0])
+    ds.configure(start=np.array([0.0, 0.0]), goal=goal)
+    try:
+        t, x, xd = ds.rollout(dt=0.02, max_duration=150.0, tol=1e-2)
+        assert np.linalg.norm(x[-1] - goal) < 1e-2
+        assert x.shape == xd.shape and t.shape == (x.shape[0],)
+    finally:
+        ds.configure(goal=ds.attractor_)
+
+
+def test_stable_fit_is_close_to_the_demonstrations(
+    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
+) -> None:
+    ds, plain = fitted
+    # The constraint costs accuracy but not an order of magnitude on this data.
+    assert ds.fit_info_.mse_final < 10 * plain.fit_info_.mse_final + 1e-3
+
+
+def test_unconstrained_model_is_flagged(
+    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
+) -> None:
+    _, plain = fitted
+    rep = plain.check_stability()
+    # GMR (Eqs. 4.7-4.8) does not impose d_k = -Lambda_k x*.
+    assert not rep.attractor_ok
+    with pytest.raises(UnstableModelError, match="VIOLATED"):
+        plain.check_stability(raise_on_failure=True)
+
+
+def test_parametric_roundtrip_and_violation(
+    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
+) -> None:
+    ds, _ = fitted
+    theta = ds.get_params()
+    assert theta.shape == (ds.n_params,) == (4 * (4 + 2),)
+    ds.set_params(theta)
+    np.testing.assert_array_equal(ds.get_params(), theta)
+    bad = theta.copy()
+    bad[0] = 50.0  # Lambda_0[0, 0] > 0: symmetric part no longer negative definite
+    ds.set_params(bad)
+    try:
+        assert not ds.check_stability().negative_definite
+    finally:
+        ds.set_params(theta)
+    with pytest.raises(ValueError, match="shape"):
+        ds.set_params(theta[:-1])
+
+
+def test_gradient_matches_finite_differences() -> None:
+    rng = np.random.default_rng(2)
+    ds = GMMDynamicalSystem(3, stable=True, rng=rng, max_iter=1)
+    demos = _spiral_demos(rng, 2)
+    ds.fit(demos)
+    Y = rng.normal(size=(60, 2))
+    V = rng.normal(size=(60, 2))
+    p = rng.normal(scale=0.3, size=3 * (1 + 2 + 3 + 3 + 1))
+    _, g = ds._objective(p, Y, V)
+    eye = np.eye(p.size)
+    fd = np.array(
+        [
+            (ds._objective(p + 1e-6 * e, Y, V)[0] - ds._objective(p - 1e-6 * e, Y, V)[0]) / 2e-6
+            for e in eye
+        ]
+    )
+    np.testing.assert_allclose(g, fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
+
+
+def test_stable_matrix_property() -> None:
+    rng = np.random.default_rng(4)
+    L = rng.normal(scale=3.0, size=(100, 3, 3))
+    S = rng.normal(scale=3.0, size=(100, 3, 3))
+    A = stable_matrix(L, S, 1e-3)
+    assert np.all(np.linalg.eigvalsh(0.5 * (A + np.swapaxes(A, 1, 2))) <= -1e-3 + 1e-12)
+
+
+def test_shaped_noise_keeps_stability(
+    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
+) -> None:
+    ds, _ = fitted
+    policy = DSPolicy(ds)
+    shaper = policy.stability_shaper()
+    assert isinstance(shaper, StableDSNoiseShaper)
+    theta = policy.get_params()
+    assert shaper.is_stable(theta)
+    rng = np.random.default_rng(9)
+    Z = shaper.shape_samples(theta, 5.0 * rng.standard_normal((200, theta.size)))
+    assert all(shaper.is_stable(theta + z) for z in Z)
+    # The raw noise would have broken Eq. (4.40) for most samples.
+    raw = 5.0 * rng.standard_normal((200, theta.size))
+    assert sum(shaper.is_stable(theta + z) for z in raw) < 100
+    # Policy features reproduce the DS velocity (Eqs. 4.9-4.11 with f = 0).
+    x = ds.attractor_ + rng.normal(size=(7, 2))
+    np.testing.assert_allclose(policy.features(x) @ theta, ds.velocity(x), atol=1e-10)
+    np.testing.assert_allclose(policy.velocity(x), ds.velocity(x), atol=1e-10)
+
+
+def test_bad_demos_errors() -> None:
+    rng = np.random.default_rng(0)
+    ds = GMMDynamicalSystem(2, rng=rng)
+    t = np.linspace(0, 1, 20)
+    with pytest.raises(ValueError, match="non-empty"):
+        ds.fit([])
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        ds.fit([(t[:1], np.zeros((1, 2)))])
+    with pytest.raises(ValueError, match="finite"):
+        ds.fit([(t, np.full((20, 2), np.nan))])
+    with pytest.raises(ValueError, match="strictly increasing"):
+        ds.fit([(t[::-1], np.zeros((20, 2)))])
+    with pytest.raises(ValueError, match="dimension"):
+        ds.fit([(t, np.zeros((20, 2))), (t, np.zeros((20, 3)))])
+    with pytest.raises(TypeError, match="rng"):
+        GMMDynamicalSystem(2)
+    with pytest.raises(RuntimeError, match="not fitted"):
+        ds.velocity(np.zeros(2))
