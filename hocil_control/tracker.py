@@ -431,18 +431,25 @@ class Tracker:
         options = self.config.options
         return max(options.band, accuracy), max(options.slack_tolerance, accuracy)
 
-    @staticmethod
-    def _slack(problem: TrackingProblem, stage1_x: np.ndarray) -> np.ndarray:
+    def _slack(self, problem: TrackingProblem, stage1_x: np.ndarray) -> np.ndarray:
         """``w = v_d - Lambda x_1`` (Eq. 2.120) with ``x_1`` clipped into the bounds.
 
         Solvers meet the bounds only to a tolerance; with the clipped ``x_1``
         the stage-2 target ``v_d - w = Lambda x_1`` is reachable exactly
         (``x_1`` itself is feasible), so stage 2 is never infeasible by a
-        rounding error.
+        rounding error. For an inexact solver a slack within its
+        ``task_accuracy`` is its own error, not a property of the reference,
+        and is set to zero: otherwise stage 2 would chase the network's stage-1
+        error instead of ``v_d`` (measured on the '8': agreement with daqp
+        1e-3 rad/s where ``J`` is poorly conditioned).
         """
         J = problem.jacobian
         x1 = np.clip(stage1_x[: J.shape[1]], problem.bounds.lower, problem.bounds.upper)
-        return problem.desired_velocity - J @ x1
+        slack = problem.desired_velocity - J @ x1
+        accuracy = float(getattr(self.solver, "task_accuracy", 0.0))
+        if accuracy > 0.0 and float(np.linalg.norm(slack)) <= accuracy:
+            slack[:] = 0.0
+        return slack
 
     def _watch_singularity(self, J: np.ndarray, slack: np.ndarray, t: float) -> None:
         if float(np.linalg.norm(slack)) <= self._band_and_tolerance()[1]:
