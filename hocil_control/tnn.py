@@ -149,6 +149,12 @@ class TNNConfig:
         Fast-layer Euler gain times ``L`` (see the module docstring), in (0, 1].
     steps_per_period : int
         Network steps per control period in online mode.
+    online_tolerance : float
+        KKT residual above which an online period integrates further blocks
+        of ``steps_per_period`` steps (at kinks of the solution path, such as
+        a change of the joint that attains the infinity norm).
+    online_extra_blocks : int
+        Most extra blocks per period (0: always exactly ``steps_per_period``).
     tolerance : float
         Stopping tolerance of :meth:`TNNSolver.solve` (KKT residual, infinity norm).
     max_steps : int
@@ -163,6 +169,8 @@ class TNNConfig:
     penalty: float = 0.3
     step_scale: float = 0.9
     steps_per_period: int = 60
+    online_tolerance: float = 2e-5
+    online_extra_blocks: int = 3
     tolerance: float = 1e-9
     max_steps: int = 200_000
     check_every: int = 50
@@ -176,6 +184,10 @@ class TNNConfig:
             raise TNNError(
                 f"TNNConfig: the hidden layer must be the fast one (eps_y <= eps_x), "
                 f"got eps_x = {self.eps_x}, eps_y = {self.eps_y}"
+            )
+        if int(self.online_extra_blocks) < 0:
+            raise TNNError(
+                f"TNNConfig.online_extra_blocks must be >= 0, got {self.online_extra_blocks!r}"
             )
         if not 0 < self.step_scale <= 1:
             raise TNNError(f"TNNConfig.step_scale must be in (0, 1], got {self.step_scale!r}")
@@ -402,11 +414,22 @@ class TNNSolver:
         ``alternatives`` are further candidate warm starts (e.g. a predicted
         state); the network starts from the candidate whose vector field is
         smallest (closest to equilibrium), see :meth:`field_norm`.
-        ``converged`` then tells whether the KKT residual is within
+        If the KKT residual is then above ``config.online_tolerance``, up to
+        ``config.online_extra_blocks`` further blocks of steps follow.
+        ``converged`` tells whether the KKT residual is within
         ``config.tolerance``; the tracker compares residual and KKT error with
         its own warning tolerance.
         """
-        return self._integrate(qp, state, self.config.steps_per_period, None, alternatives)
+        config = self.config
+        result = self._integrate(qp, state, config.steps_per_period, None, alternatives)
+        for _ in range(config.online_extra_blocks):
+            if result.kkt_error <= config.online_tolerance:
+                break
+            more = self._integrate(qp, result.state, config.steps_per_period, None)
+            more.steps += result.steps
+            more.solve_time_s += result.solve_time_s
+            result = more
+        return result
 
     def field_norm(self, qp: QuadraticProgram, state: TNNState) -> float:
         """Infinity norm of the network's Euler increment at ``state`` (scaled units)."""

@@ -7,6 +7,13 @@ network steps (:attr:`TNNConfig.steps_per_period`), which is how the thesis
 runs it alongside the robot (Sec. 2.3.5). The first period of a stage, and
 any period after :meth:`TNNStageSolver.reset`, starts from rest and
 integrates until converged (the network settling before the robot moves).
+At kinks of the solution path (the joint attaining the infinity norm changes,
+a bound becomes active) a period whose KKT residual stays above
+:attr:`TNNConfig.online_tolerance` integrates up to
+:attr:`TNNConfig.online_extra_blocks` further blocks of steps; on the '8'
+that happens in 0.004 % of the periods and lowers the worst agreement with
+daqp from 6.4e-4 to 2.7e-5 rad/s. ``TNNConfig(online_extra_blocks=0)`` is
+the strictly fixed-step network.
 
 Prediction
 ----------

@@ -115,29 +115,37 @@ def time_varying_problem(t: float) -> TrackingProblem:
     return TrackingProblem(J, v, VelocityBounds(lower, vmax), NAMES)
 
 
+@pytest.mark.parametrize("extra_blocks", [0, 3])
 @pytest.mark.parametrize("infinity_norm", [True, False])
-def test_online_mode_tracks_the_reference_solution(infinity_norm: bool) -> None:
+def test_online_mode_tracks_the_reference_solution(infinity_norm: bool, extra_blocks: int) -> None:
     """Fixed steps per 1 ms period, warm-started: within 1e-4 of daqp after 0.2 s.
 
     This problem moves faster than the robot's (its Jacobian changes by 40 %
     per second) and its infinity-norm solutions switch active sets often
-    (measured: 1.3e-5 rad/s).
+    (measured: 1.3e-5 rad/s with exactly 60 steps per period). With extra
+    blocks allowed, they are used only at a few periods.
     """
     builder = TrackingQPBuilder(options=QPOptions(infinity_norm=infinity_norm))
-    online = TNNStageSolver()
+    config = TNNConfig(online_extra_blocks=extra_blocks)
+    online = TNNStageSolver(config)
+    K = config.steps_per_period
     worst = 0.0
+    extended = 0
     for k in range(600):
         problem = time_varying_problem(1e-3 * k)
         qp = builder.tracking_stage(problem)
         x = online.solve(qp, "tracking").x
+        assert online.last is not None
         if k == 0:
-            assert online.last is not None and online.last.converged  # settled from rest
-        else:
-            assert online.last is not None
-            assert online.last.steps == online.config.steps_per_period
+            assert online.last.converged  # settled from rest
+            continue
+        steps = online.last.steps
+        assert steps % K == 0 and K <= steps <= (1 + extra_blocks) * K
+        extended += steps > K
         if k >= 200:
             worst = max(worst, float(np.abs(x - REFERENCE.solve(qp, "tracking").x).max()))
     assert worst <= 1e-4
+    assert extended <= 30
 
 
 def test_without_warm_start_the_same_steps_do_not_suffice() -> None:
