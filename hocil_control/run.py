@@ -1,6 +1,6 @@
 """Plan (or generate), track and execute: the pipeline behind ``hocil run``.
 
-World -> TrajectorySource (planner, predefined curve, ...) -> TaskTrajectory
+World -> TrajectorySource (planner, predefined curve, learned model) -> TaskTrajectory
 -> Tracker (hierarchical QP + solver) -> Executor (kinematic or MuJoCo)
 -> report (``tracking.csv``, ``metrics.json``, plots).
 
@@ -13,6 +13,17 @@ Python API::
     outcome = run_world(world, RunConfig(solver="reference", executor="kinematic"))
     save_run(outcome, "out/default")
     print(outcome.metrics["ee_error_max_m"])
+
+Learned sources (``source="dmp"`` or ``"ds"``, :mod:`hocil_learn`): a DMP or
+a GMM dynamical system, fitted on the fly to demonstration files
+(``demos=...``), loaded from a model file (``model_file=...``) or given
+fitted (``model=...``), is configured to start at the end effector of the
+world's start configuration and to end at the world's goal end-effector
+position (the forward kinematics of a goal configuration), and rolled out by
+:class:`hocil_learn.source.LearnedSource`::
+
+    config = RunConfig(source="dmp", demos=("demos.csv",), solver="reference")
+    outcome = run_world(load_world("worlds/empty_room.yaml"), config)
 """
 
 from __future__ import annotations
@@ -45,7 +56,11 @@ from hocil_plan.world import World
 
 log = logging.getLogger(__name__)
 
-SOURCES = ("planner", "circle", "figure8")
+SOURCES = ("planner", "circle", "figure8", "dmp", "ds")
+#: Sources that roll out a learned model (:mod:`hocil_learn`).
+LEARNED_SOURCES = ("dmp", "ds")
+#: The model kind fitted to ``RunConfig.demos`` when ``learner`` is not given.
+DEFAULT_LEARNER = {"dmp": "enhanced-dmp", "ds": "stable-ds"}
 SOLVERS = ("tnn", "reference")
 EXECUTORS = ("kinematic", "mujoco")
 #: Time after which the error counts as steady state for the predefined
@@ -62,7 +77,8 @@ class RunConfig:
     Attributes
     ----------
     source : str
-        ``planner``, ``circle`` or ``figure8``.
+        ``planner``, ``circle``, ``figure8``, or a learned source: ``dmp``
+        (a DMP) or ``ds`` (a GMM dynamical system).
     solver : str
         ``tnn`` or ``reference``.
     executor : str
@@ -75,7 +91,9 @@ class RunConfig:
     curve_period : float, optional
         ``T_s`` of a predefined curve, s (default: the documented one).
     duration : float, optional
-        Run length for a predefined curve, s (default ``T_s``).
+        Run length for a predefined curve, s (default ``T_s``), or the
+        roll-out length of a learned source, s (default: until it settles
+        at the goal, see :mod:`hocil_learn.source`).
     planner, time_limit, seed : optional
         Overrides of the world's planner settings (source ``planner``).
     warmup : float, optional
@@ -87,6 +105,21 @@ class RunConfig:
         exactly as in the thesis.
     tnn_steps : int
         TNN network steps per control period (online mode).
+    demos : tuple of path
+        Learned sources: demonstration files (:mod:`hocil_learn.demos`
+        format, 3-D end-effector positions in world coordinates, m) to fit
+        the model to.
+    model_file : path, optional
+        Learned sources: a model file saved by ``hocil learn`` or
+        :func:`hocil_learn.io.save_model`, instead of ``demos``.
+    model : object, optional
+        Learned sources: an already fitted model, instead of ``demos``.
+    learner : str, optional
+        The model kind fitted to ``demos`` (:data:`hocil_learn.io.MODEL_KINDS`;
+        default :data:`DEFAULT_LEARNER`).
+    n_components, n_kernels : int, optional
+        GMM components and DMP kernels of that fit (default per kind); the
+        GMM's EM initialisation uses ``seed`` (default 0).
     """
 
     source: str = "planner"
@@ -102,6 +135,12 @@ class RunConfig:
     warmup: float | None = None
     joint_reference: bool = True
     tnn_steps: int = 60
+    demos: tuple[str | Path, ...] = ()
+    model_file: str | Path | None = None
+    model: Any = field(default=None, compare=False, repr=False)
+    learner: str | None = None
+    n_components: int | None = None
+    n_kernels: int | None = None
 
     def __post_init__(self) -> None:
         if int(self.tnn_steps) < 1:
@@ -112,6 +151,60 @@ class RunConfig:
                 raise ValueError(
                     f"RunConfig.{name} = {value!r}; choose one of {', '.join(allowed)}"
                 )
+        self._check_learned()
+
+    def _check_learned(self) -> None:
+        """Validate the learned-source fields (all unset unless the source is learned)."""
+        demos = (self.demos,) if isinstance(self.demos, (str, Path)) else tuple(self.demos)
+        object.__setattr__(self, "demos", demos)
+        fit_options = {
+            "learner": self.learner,
+            "n_components": self.n_components,
+            "n_kernels": self.n_kernels,
+        }
+        if self.source not in LEARNED_SOURCES:
+            given = [k for k in ("demos", "model_file", "model") if getattr(self, k)]
+            given += [k for k, v in fit_options.items() if v is not None]
+            if given:
+                raise ValueError(
+                    f"RunConfig.{given[0]} applies only to the learned sources "
+                    f"({', '.join(LEARNED_SOURCES)}), not to source {self.source!r}"
+                )
+            return
+        origins = [k for k, v in (("demos", self.demos), ("model_file", self.model_file)) if v] + (
+            ["model"] if self.model is not None else []
+        )
+        if len(origins) != 1:
+            raise ValueError(
+                f"source {self.source!r} needs exactly one of demos (demonstration files), "
+                f"model_file (a saved model) or model (a fitted one); got "
+                f"{', '.join(origins) or 'none'}"
+            )
+        if origins[0] != "demos":
+            given = [k for k, v in fit_options.items() if v is not None]
+            if given:
+                raise ValueError(
+                    f"RunConfig.{given[0]} applies only when fitting to demos, "
+                    f"not to a {origins[0]}"
+                )
+        from hocil_learn.io import MODEL_KINDS
+
+        if self.learner is not None:
+            if self.learner not in MODEL_KINDS:
+                raise ValueError(
+                    f"RunConfig.learner = {self.learner!r}; choose one of {', '.join(MODEL_KINDS)}"
+                )
+            family = MODEL_KINDS[self.learner].family
+            if family != self.source:
+                choices = [k for k, v in MODEL_KINDS.items() if v.family == self.source]
+                raise ValueError(
+                    f"learner {self.learner!r} is not a {self.source} learner; "
+                    f"source {self.source!r} fits one of {', '.join(choices)}"
+                )
+        for name in ("n_components", "n_kernels"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or int(value) != value or value < 1):
+                raise ValueError(f"RunConfig.{name} must be an integer >= 1, got {value!r}")
 
 
 @dataclass
@@ -410,9 +503,19 @@ def executed_clearance(
 
 
 def source_for(
-    config: RunConfig, robot: ControlledRobot, plan_trajectory: Any = None
+    config: RunConfig,
+    robot: ControlledRobot,
+    plan_trajectory: Any = None,
+    world: World | None = None,
 ) -> TrajectorySource:
-    """The trajectory source a run config names."""
+    """The trajectory source a run config names (a learned source needs ``world``)."""
+    if config.source in LEARNED_SOURCES:
+        if world is None:
+            raise ValueError(
+                f"source {config.source!r} needs a world: the learned motion starts at the "
+                "end effector of its start configuration and ends at its goal"
+            )
+        return learned_source(config, world, robot)
     if config.source == "circle":
         kwargs: dict[str, Any] = {"duration": config.duration}
         if config.curve_period is not None:
@@ -426,6 +529,121 @@ def source_for(
     if plan_trajectory is None:
         raise ValueError("the planner source needs a planned trajectory")
     return JointTrajectorySource(robot, plan_trajectory.sample, plan_trajectory.duration)
+
+
+def learned_model(config: RunConfig) -> Any:
+    """The model of a learned source: given, loaded from a model file, or fitted to demos.
+
+    Raises
+    ------
+    hocil_learn.io.ModelFileError
+        If the model file is unusable.
+    hocil_learn.demos.DemonstrationError
+        If a demonstration file is unusable, or not 3-D.
+    ValueError
+        If the model is of the wrong family for the source (a DMP for
+        ``ds``, a dynamical system for ``dmp``) or not 3-D, or the
+        demonstrations cannot be fitted.
+    """
+    from hocil_learn.demos import DemonstrationError, load_demonstrations
+    from hocil_learn.io import MODEL_KINDS, ModelFileError, fit_model, kind_of, load_model
+
+    if config.model is not None:
+        model, origin = config.model, "the given model"
+    elif config.model_file is not None:
+        model, origin = load_model(config.model_file), str(config.model_file)
+    else:
+        demos = load_demonstrations(list(config.demos))
+        files = ", ".join(str(f) for f in config.demos)
+        if demos[0].n_dims != 3:
+            raise DemonstrationError(
+                f"{files}: the demonstrations are {demos[0].n_dims}-D; source "
+                f"{config.source!r} needs 3-D end-effector positions (m, world frame)"
+            )
+        kind = config.learner or DEFAULT_LEARNER[config.source]
+        seed = 0 if config.seed is None else config.seed
+        try:
+            model = fit_model(
+                kind,
+                demos,
+                np.random.default_rng(seed),
+                n_components=config.n_components,
+                n_kernels=config.n_kernels,
+            )
+        except DemonstrationError:
+            raise
+        except ValueError as exc:  # data the learner cannot fit, e.g. too few samples
+            raise DemonstrationError(f"{files}: cannot fit {kind}: {exc}") from None
+        origin = files
+    try:
+        kind = kind_of(model)
+    except TypeError as exc:
+        raise ValueError(f"source {config.source!r}: {exc}") from None
+    if MODEL_KINDS[kind].family != config.source:
+        wanted = [k for k, v in MODEL_KINDS.items() if v.family == config.source]
+        message = (
+            f"holds a model of kind {kind} ({type(model).__name__}); source "
+            f"{config.source!r} runs {', '.join(wanted)}"
+        )
+        if config.model_file is not None:
+            raise ModelFileError(config.model_file, message)
+        raise ValueError(f"{origin} {message}")
+    n_dims = getattr(model, "n_dims_", getattr(model, "n_features_in_", None))
+    if n_dims != 3:
+        message = f"the model is {n_dims}-D; source {config.source!r} needs 3-D positions"
+        if config.model_file is not None:
+            raise ModelFileError(config.model_file, message)
+        raise ValueError(message)
+    return model
+
+
+def world_goal_position(world: World, robot: ControlledRobot) -> np.ndarray:
+    """The world's goal end-effector position, shape (3,), m (FK of a goal configuration)."""
+    goal = world.goal
+    if goal.target is not None:
+        return np.asarray(goal.target.position, dtype=float).copy()
+    assert goal.configuration is not None  # a Query is a configuration or a target
+    return robot.ee_position(robot.initial_state(np.asarray(goal.configuration, dtype=float)))
+
+
+def learned_source(config: RunConfig, world: World, robot: ControlledRobot) -> Any:
+    """A :class:`hocil_learn.source.LearnedSource` from the world's start to its goal.
+
+    The start configuration is the world's (validated, or solved by IK as
+    the planner does, with ``config.seed`` or the world's seed); the model
+    starts at its end effector and is configured to end at
+    :func:`world_goal_position`.
+    """
+    from hocil_learn.source import LearnedSource
+    from hocil_plan.pipeline import make_checker, resolve_query
+
+    model = learned_model(config)
+    seed = int(config.seed if config.seed is not None else world.planner.seed)
+    start = resolve_query(
+        world, make_checker(world), world.start, "start", np.random.default_rng(seed)
+    )
+    return LearnedSource(
+        model,
+        start,
+        robot,
+        goal=world_goal_position(world, robot),
+        duration=config.duration,
+        name=config.source,
+    )
+
+
+def _learned_report(config: RunConfig, source: Any) -> dict[str, Any]:
+    """``metrics["learned"]``: which model the learned source ran and where it came from."""
+    from hocil_learn.io import kind_of
+
+    return {
+        "kind": kind_of(source.model),
+        "model": type(source.model).__name__,
+        "model_file": None if config.model_file is None else str(config.model_file),
+        "demos": [str(f) for f in config.demos],
+        "start_position": source.start_position(),
+        "goal_position": source.goal,
+    }
 
 
 def run_trajectory(
@@ -501,12 +719,14 @@ def run_world(
             raise NoPlanError(plan)
         source = source_for(config, robot, plan.trajectory)
     else:
-        source = source_for(config, robot)
+        source = source_for(config, robot, world=world)
     trajectory = source.trajectory(config.tracker.period)
     outcome = run_trajectory(trajectory, robot, config, world, progress)
     outcome.plan = plan
     if plan is not None:
         outcome.metrics = {**plan.metrics, **outcome.metrics}
+    if config.source in LEARNED_SOURCES:
+        outcome.metrics["learned"] = _learned_report(config, source)
     return outcome
 
 
@@ -608,11 +828,17 @@ def _jsonable(value: Any) -> Any:
 
 
 __all__ = [
+    "DEFAULT_LEARNER",
+    "LEARNED_SOURCES",
     "RunConfig",
     "RunOutcome",
     "TrackingLog",
+    "learned_model",
+    "learned_source",
     "run_trajectory",
     "run_world",
     "save_run",
+    "source_for",
     "track",
+    "world_goal_position",
 ]

@@ -16,6 +16,19 @@ Numerics: densities are evaluated through Cholesky factors of the covariances
 normalised with log-sum-exp, so points far from every component do not
 underflow to 0/0.
 
+Speed (EM on 7 demonstrations x 1000 points of time + 3-D position, K = 10,
+about 100 iterations; ``python tools/bench_learn_ds.py --skip-lasa``): EM works
+in a component-major layout (data (D, N), responsibilities (K, N)), with one
+product ``(K D, D) @ (D, N)`` per iteration for all Mahalanobis distances,
+one ``exp`` of the log-densities that serves both the likelihood (the
+E-step's normaliser) and the responsibilities, and K GEMMs over N for the
+covariances. Responsibilities below ``exp(-500)`` (about 7e-218) are set
+to exactly 0: ``exp`` of arguments below -708 (subnormal or underflowing
+results) and arithmetic on subnormal numbers are 10-100 times slower than on
+normal ones, and far-away components produce many of them; the change to any
+sum is below 1e-200 relative. Measured 0.95-1.0 s before and 0.25 s after on
+a loaded 2-core machine; the results agree to 1e-12 (same iteration count).
+
 Two corrections to the thesis text, both documented where they are used:
 
 1. **Stopping rule (Eq. 3.6).** The thesis stops when
@@ -45,6 +58,9 @@ import numpy as np
 __all__ = ["GaussianMixture", "gmr", "kmeans_plusplus", "log_gaussian_density"]
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
+#: Log-responsibilities below this are treated as exactly 0 responsibility
+#: (see the module docstring: avoids subnormal numbers, ~7e-218).
+_LOG_TINY = -500.0
 
 
 def _as_data(X: np.ndarray, name: str = "X") -> np.ndarray:
@@ -107,22 +123,46 @@ def log_gaussian_density(
         Log densities.
     """
     L = _cholesky(covariances) if chol is None else chol
-    d = means.shape[1]
+    XT = np.ascontiguousarray(np.asarray(X, dtype=float).T)
+    return np.ascontiguousarray(_log_density_t(XT, means, L).T)
+
+
+def _log_density_t(XT: np.ndarray, means: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """Log densities in component-major layout.
+
+    Parameters
+    ----------
+    XT : ndarray, shape (D, N)
+        Points, one per column (C-contiguous).
+    means : ndarray, shape (K, D)
+    L : ndarray, shape (K, D, D)
+        Lower Cholesky factors of the covariances.
+
+    Returns
+    -------
+    ndarray, shape (K, N)
+        ``log N(x_n; mu_k, Sigma_k)``.
+    """
+    k, d = means.shape
     # Mahalanobis distance through L^{-1}: ||L_k^{-1}(x - mu_k)||^2. Inverting
-    # the small triangular factor once per component is cheaper than N solves.
+    # the small triangular factors once is cheaper than N solves, and all K
+    # components then need one product, (K D, D) @ (D, N). With the long axis
+    # N last, einsum's vectorised loop takes ~0.3 ms for N = 7000, K = 10,
+    # D = 4 (3-4x faster than the (N, D) @ (D, K D) layout); BLAS is avoided
+    # on purpose: for an inner dimension of D its threaded GEMM spent up to
+    # 15 ms per call waking threads on a loaded 2-core machine.
     L_inv = np.linalg.inv(L)  # (K, D, D)
-    k = means.shape[0]
-    # One GEMM for all components: columns k*D..(k+1)*D hold L_k^{-T}.
-    W = np.swapaxes(L_inv, 1, 2).transpose(1, 0, 2).reshape(d, k * d)
-    offset = np.einsum("kij,kj->ki", L_inv, means).reshape(1, k * d)
-    # einsum rather than BLAS: with an inner dimension of D (2-7) a threaded
-    # GEMM spends more time waking threads than computing (measured 4 ms
-    # against 0.6 ms for N=7000, K=10, D=4 on a loaded 2-core machine).
-    z = np.einsum("na,ab->nb", X, W) - offset
+    z = np.einsum("ba,an->bn", L_inv.reshape(k * d, d), XT)  # rows kD..(k+1)D: L_k^{-1} x
+    # Contiguous means: einsum's summation order depends on the strides, and
+    # the same model must give the same densities whatever its arrays' layout
+    # (a model loaded from a file has contiguous arrays, a fitted one may not).
+    z -= np.einsum("kij,kj->ki", L_inv, np.ascontiguousarray(means)).reshape(k * d, 1)
     z *= z
-    maha = z.reshape(-1, k, d).sum(axis=2)  # (N, K)
+    maha = z.reshape(k, d, -1).sum(axis=1)  # (K, N)
     log_det = 2.0 * np.log(np.diagonal(L, axis1=1, axis2=2)).sum(axis=1)  # (K,)
-    return -0.5 * (d * _LOG_2PI + log_det[None, :] + maha)
+    maha += d * _LOG_2PI + log_det[:, None]
+    maha *= -0.5
+    return maha
 
 
 def kmeans_plusplus(
@@ -161,17 +201,23 @@ def kmeans_plusplus(
         centers[c] = X[idx]
         d2 = np.minimum(d2, ((X - centers[c]) ** 2).sum(axis=1))
     labels = np.zeros(n, dtype=int)
+    XT = np.ascontiguousarray(X.T)
     for it in range(n_iter):
-        dist = ((X[:, None, :] - centers[None, :, :]) ** 2).sum(axis=2)
-        new_labels = dist.argmin(axis=1)
+        # Squared distances (K, N), summed over D in the same order as
+        # ((X[:, None] - centers[None]) ** 2).sum(axis=2), so bit-identical.
+        dist_t = np.square(XT[0][None, :] - centers[:, 0:1])
+        for a in range(1, XT.shape[0]):
+            dist_t += np.square(XT[a][None, :] - centers[:, a : a + 1])
+        new_labels = dist_t.argmin(axis=0)
         if it > 0 and np.array_equal(new_labels, labels):
             break
         labels = new_labels
         counts = np.bincount(labels, minlength=n_clusters)
-        sums = np.zeros_like(centers)
-        np.add.at(sums, labels, X)
+        sums = np.column_stack(
+            [np.bincount(labels, weights=col, minlength=n_clusters) for col in XT]
+        )
         for c_empty in np.flatnonzero(counts == 0):
-            far = int(dist[np.arange(n), labels].argmax())
+            far = int(dist_t[labels, np.arange(n)].argmax())
             sums[c_empty], counts[c_empty] = X[far], 1
             labels[far] = c_empty
         centers = sums / counts[:, None]
@@ -336,22 +382,30 @@ class GaussianMixture:
         k = self.n_components
         if n < k:
             raise ValueError(f"X has {n} samples, fewer than n_components={k}")
-        self._m_step(X, self._initial_responsibilities(X))
+        XT = np.ascontiguousarray(X.T)  # EM runs component-major, (D, N)
+        self._m_step_t(XT, np.ascontiguousarray(self._initial_responsibilities(X).T))
         history: list[float] = []
         converged = False
         n_iter = 0
         while True:
             # The E-step's normaliser is the likelihood of the current
-            # parameters, so each iteration costs one density evaluation.
-            log_prob = self._weighted_log_prob(X)
-            log_norm = _logsumexp_rows(log_prob)
-            history.append(float(log_norm.mean()))
+            # parameters, so each iteration costs one density evaluation and
+            # one exp, shared by the likelihood and the responsibilities.
+            log_prob = self._weighted_log_prob_t(XT)  # (K, N)
+            peak = log_prob.max(axis=0)
+            peak = np.where(np.isfinite(peak), peak, 0.0)
+            log_prob -= peak[None, :]
+            resp = np.zeros_like(log_prob)
+            np.exp(log_prob, out=resp, where=log_prob > _LOG_TINY)
+            total = resp.sum(axis=0)
+            history.append(float((peak + np.log(total)).mean()))
             if len(history) > 1 and abs(history[-1] - history[-2]) < self.tol:
                 converged = True
                 break
             if n_iter == self.max_iter:
                 break
-            self._m_step(X, np.exp(log_prob - log_norm[:, None]))
+            resp /= total[None, :]
+            self._m_step_t(XT, resp)
             n_iter += 1
         self.converged_ = converged
         self.n_iter_ = n_iter
@@ -373,13 +427,19 @@ class GaussianMixture:
         return resp
 
     def _m_step(self, X: np.ndarray, resp: np.ndarray) -> None:
-        d = X.shape[1]
+        """M-step from data (N, D) and responsibilities (N, K)."""
+        self._m_step_t(np.ascontiguousarray(X.T), np.ascontiguousarray(resp.T))
+
+    def _m_step_t(self, XT: np.ndarray, resp_t: np.ndarray) -> None:
+        """M-step in component-major layout: data (D, N), responsibilities (K, N)."""
+        d = XT.shape[0]
         # Guard against empty components (E_k = 0) without changing others.
-        nk = resp.sum(axis=0) + 10.0 * np.finfo(float).eps
-        means = (resp.T @ X) / nk[:, None]
-        diff = X[None, :, :] - means[:, None, :]  # (K, N, D)
-        weighted = diff * resp.T[:, :, None]
-        cov = np.matmul(np.swapaxes(weighted, 1, 2), diff) / nk[:, None, None]
+        nk = resp_t.sum(axis=1) + 10.0 * np.finfo(float).eps
+        means = (resp_t @ XT.T) / nk[:, None]
+        diff = XT[None, :, :] - means[:, :, None]  # (K, D, N)
+        weighted = diff * resp_t[:, None, :]
+        cov = np.matmul(weighted, np.swapaxes(diff, 1, 2))  # K GEMMs over N
+        cov /= nk[:, None, None]
         cov += self.reg_covar * np.eye(d)[None]
         self.weights_ = nk / nk.sum()
         self.means_ = means
@@ -398,9 +458,16 @@ class GaussianMixture:
         return X
 
     def _weighted_log_prob(self, X: np.ndarray) -> np.ndarray:
+        """``log lambda_k + log N(x_n; mu_k, Sigma_k)``, shape (N, K)."""
+        return np.ascontiguousarray(self._weighted_log_prob_t(np.ascontiguousarray(X.T)).T)
+
+    def _weighted_log_prob_t(self, XT: np.ndarray) -> np.ndarray:
+        """The same in component-major layout: data (D, N) -> (K, N)."""
         with np.errstate(divide="ignore"):
             log_w = np.log(self.weights_)
-        return log_gaussian_density(X, self.means_, self.covariances_) + log_w[None, :]
+        out = _log_density_t(XT, self.means_, _cholesky(self.covariances_))
+        out += log_w[:, None]
+        return out
 
     def _mean_log_likelihood(self, X: np.ndarray) -> float:
         return float(_logsumexp_rows(self._weighted_log_prob(X)).mean())

@@ -3,7 +3,11 @@
 ``hocil plan WORLD [--out DIR] [--planner NAME] [--time SECONDS] [--seed N]``
 
 ``hocil run [WORLD] [--out DIR] [--solver tnn|reference] [--check-solver]
-[--executor kinematic|mujoco] [--source planner|circle|figure8] ...``
+[--executor kinematic|mujoco] [--source planner|circle|figure8|dmp|ds]
+[--demos FILE ... | --model FILE] ...``
+
+``hocil learn KIND (DEMOS ... | --from-world WORLD) --out MODEL [--components K]
+[--kernels N] [--seed S]``
 
 Exit codes (also in the README):
 
@@ -18,7 +22,11 @@ Exit codes (also in the README):
       a path the differential drive cannot follow, status "not drivable")
 7     tracking stopped on a fault (singular Jacobian, NaN, infeasible
       QP, unstable simulation); the partial log is written
-8     tracked, but the robot touched an obstacle (MuJoCo executor)
+8     tracked, but the robot touched an obstacle (MuJoCo executor; for
+      the learned sources dmp and ds also executed configurations in
+      collision, since a learned reference ignores obstacles)
+9     invalid demonstration or model file, or demonstrations the model
+      cannot be fitted to (the message names the file and the problem)
 ====  ==========================================================
 """
 
@@ -26,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -40,9 +49,11 @@ EXIT_NO_SOLUTION = 5
 EXIT_TIMING = 6
 EXIT_TRACKING_FAULT = 7
 EXIT_CONTACT = 8
+EXIT_INVALID_INPUT = 9
 
 
 def _parser() -> argparse.ArgumentParser:
+    from hocil_learn.io import MODEL_KINDS
     from hocil_plan.planning import PLANNERS
 
     parser = argparse.ArgumentParser(
@@ -72,7 +83,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("world", type=Path, nargs="?", help="world file (YAML)")
     run.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out)")
-    run.add_argument("--source", choices=("planner", "circle", "figure8"), default="planner")
+    run.add_argument(
+        "--source",
+        choices=("planner", "circle", "figure8", "dmp", "ds"),
+        default="planner",
+        help="reference: the planner's path, a predefined curve, or a learned DMP or dynamical "
+        "system (with --demos or --model) from the world's start to its goal",
+    )
     run.add_argument("--solver", choices=("tnn", "reference"), default="tnn")
     run.add_argument(
         "--check-solver",
@@ -81,7 +98,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--executor", choices=("kinematic", "mujoco"), default="kinematic")
     run.add_argument("--period", type=float, help="T_s of a predefined curve, s")
-    run.add_argument("--duration", type=float, help="run length of a predefined curve, s")
+    run.add_argument(
+        "--duration",
+        type=float,
+        help="run length of a predefined curve, or roll-out length of a learned source "
+        "(default: until it settles at the goal), s",
+    )
     run.add_argument("--rate", type=float, default=1000.0, help="control rate, Hz (default 1000)")
     run.add_argument(
         "--tnn-steps", type=int, default=60, help="TNN network steps per control period"
@@ -94,6 +116,75 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--time", type=float, help="planning time limit, s")
     run.add_argument("--seed", type=int, help="random seed (planner and IK)")
     run.add_argument("--no-plot", action="store_true", help="do not write the plots")
+    learned = run.add_argument_group("learned sources (--source dmp or ds)")
+    learned.add_argument(
+        "--demos",
+        type=Path,
+        nargs="+",
+        metavar="FILE",
+        help="demonstration files (CSV or NPZ, 3-D end-effector positions in m) to fit to",
+    )
+    learned.add_argument("--model", type=Path, metavar="FILE", help="a model saved by hocil learn")
+    learned.add_argument(
+        "--learner",
+        choices=tuple(MODEL_KINDS),
+        help="model kind fitted to --demos (default: enhanced-dmp for dmp, stable-ds for ds)",
+    )
+    learned.add_argument("--components", type=int, metavar="K", help="GMM components of the fit")
+    learned.add_argument("--kernels", type=int, metavar="N", help="DMP kernels per coordinate")
+
+    learn = sub.add_parser(
+        "learn",
+        help="fit a DMP or dynamical system to demonstrations and save it",
+        description="Fit a learner to demonstration files (or to synthetic kinesthetic "
+        "demonstrations of a world's planned path) and save it as a model file "
+        "(hocil_learn.io). Kinds: "
+        + "; ".join(f"{k.name}: {k.description}" for k in MODEL_KINDS.values())
+        + ".",
+    )
+    learn.add_argument("kind", choices=tuple(MODEL_KINDS), help="the learner")
+    learn.add_argument(
+        "demos",
+        type=Path,
+        nargs="*",
+        metavar="DEMOS",
+        help="demonstration files (CSV or NPZ, format in hocil_learn/demos.py)",
+    )
+    learn.add_argument("--out", type=Path, required=True, help="model file to write (.npz)")
+    learn.add_argument(
+        "--components", type=int, metavar="K", help="GMM components (gmm-dmp: 10, ds: 6)"
+    )
+    learn.add_argument(
+        "--kernels", type=int, metavar="N", help="DMP kernels per coordinate (default 50)"
+    )
+    learn.add_argument(
+        "--seed",
+        type=int,
+        help="random seed: EM initialisation, synthetic demonstrations (and their planner)",
+    )
+    synth = learn.add_argument_group("synthetic demonstrations")
+    synth.add_argument(
+        "--from-world",
+        type=Path,
+        metavar="WORLD",
+        help="plan WORLD and demonstrate its end-effector path instead of reading DEMOS",
+    )
+    synth.add_argument(
+        "--demos-count", type=int, metavar="N", help="number of demonstrations (default 5)"
+    )
+    synth.add_argument(
+        "--noise",
+        type=float,
+        metavar="STD",
+        help="RMS of each demonstration's smooth deviation from the path, m (default 0.01)",
+    )
+    synth.add_argument("--time", type=float, help="planning time limit, s (default: the world's)")
+    synth.add_argument(
+        "--save-demos",
+        type=Path,
+        metavar="FILE",
+        help="also write the synthetic demonstrations (.csv or .npz)",
+    )
     return parser
 
 
@@ -186,10 +277,41 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _learned_usage(args: argparse.Namespace) -> str | None:
+    """The usage error of the learned-source options of ``hocil run``, if any."""
+    learned = args.source in ("dmp", "ds")
+    fit = {"--learner": args.learner, "--components": args.components, "--kernels": args.kernels}
+    if not learned:
+        given = [
+            flag
+            for flag, value in {"--demos": args.demos, "--model": args.model, **fit}.items()
+            if value is not None
+        ]
+        if given:
+            return f"{given[0]} applies only to --source dmp or ds"
+        return None
+    if args.demos is not None and args.model is not None:
+        return "give --demos or --model, not both"
+    if args.demos is None and args.model is None:
+        return f"--source {args.source} needs --demos FILE ... or --model FILE"
+    if args.model is not None:
+        given = [flag for flag, value in fit.items() if value is not None]
+        if given:
+            return f"{given[0]} applies only when fitting to --demos, not to a saved --model"
+    for flag in ("components", "kernels"):
+        value = getattr(args, flag)
+        if value is not None and value < 1:
+            return f"--{flag} must be >= 1"
+    return None
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from hocil_control.qp import QPOptions
     from hocil_control.run import NoPlanError, RunConfig, run_trajectory, run_world, save_run
     from hocil_control.tracker import TrackerConfig
+    from hocil_learn.demos import DemonstrationError
+    from hocil_learn.ds import UnstableModelError
+    from hocil_learn.io import ModelFileError
     from hocil_plan.errors import (
         InvalidStateError,
         RobotModelError,
@@ -205,8 +327,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if value is not None and not value > 0:
             print(f"hocil run: --{name} must be positive", file=sys.stderr)
             return EXIT_USAGE
-    if args.world is None and args.source == "planner":
-        print("hocil run: a WORLD file is needed with --source planner", file=sys.stderr)
+    if args.world is None and args.source in ("planner", "dmp", "ds"):
+        print(f"hocil run: a WORLD file is needed with --source {args.source}", file=sys.stderr)
+        return EXIT_USAGE
+    usage = _learned_usage(args)
+    if usage is not None:
+        print(f"hocil run: {usage}", file=sys.stderr)
         return EXIT_USAGE
     try:
         tracker = TrackerConfig(
@@ -225,6 +351,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             time_limit=args.time,
             seed=args.seed,
             tnn_steps=args.tnn_steps,
+            demos=tuple(args.demos or ()),
+            model_file=args.model,
+            learner=args.learner,
+            n_components=args.components,
+            n_kernels=args.kernels,
         )
     except ValueError as exc:
         print(f"hocil run: {exc}", file=sys.stderr)
@@ -268,6 +399,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except TimeParameterizationError as exc:
         print(f"time parameterisation failed: {exc}", file=sys.stderr)
         return EXIT_TIMING
+    except DemonstrationError as exc:
+        print(f"invalid demonstrations: {exc}", file=sys.stderr)
+        return EXIT_INVALID_INPUT
+    except ModelFileError as exc:
+        print(f"invalid model file: {exc}", file=sys.stderr)
+        return EXIT_INVALID_INPUT
+    except UnstableModelError as exc:
+        print(f"cannot fit a stable dynamical system: {exc}", file=sys.stderr)
+        return EXIT_INVALID_INPUT
     except (ValueError, RobotModelError) as exc:
         print(f"hocil run: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -293,10 +433,169 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"solver agreement: max {m['solver_agreement_max_rad_s']:.2e} rad/s, "
             f"steady state {m['solver_agreement_steady_max_rad_s']:.2e} rad/s"
         )
+    learned = m.get("learned")
+    if learned is not None:
+        reference = m.get("reference", {})
+        origin = learned["model_file"] or ", ".join(learned["demos"]) or "the given model"
+        print(
+            f"learned reference: {learned['kind']} ({learned['model']}) from {origin}; "
+            f"{reference.get('duration', float('nan')):.2f} s, "
+            f"settled at the goal: {reference.get('settled', 'n/a')}, "
+            f"goal error {mm(reference.get('goal_error_m'))}"
+        )
     contacts = m.get("robot_obstacle_contacts")
     if contacts:
         print(f"FAILURE: {contacts} robot-obstacle contact(s) in MuJoCo", file=sys.stderr)
         return EXIT_CONTACT
+    if m.get("executed_collision_free") is False:
+        # The executed configurations are checked for every source: a learned
+        # reference ignores obstacles, and tracking errors can cut corners.
+        what = "the learned reference took" if learned is not None else "the execution took"
+        print(
+            f"FAILURE: {what} the robot into collision "
+            f"({' - '.join(m['executed_min_clearance_pair'])} at "
+            f"t = {m['executed_min_clearance_t_s']:.2f} s)",
+            file=sys.stderr,
+        )
+        return EXIT_CONTACT
+    return EXIT_OK
+
+
+def _learn_usage(args: argparse.Namespace) -> str | None:
+    """The usage error of ``hocil learn``, if any."""
+    from hocil_learn.io import MODEL_KINDS
+
+    spec = MODEL_KINDS[args.kind]
+    if args.demos and args.from_world is not None:
+        return "give DEMOS files or --from-world WORLD, not both"
+    if not args.demos and args.from_world is None:
+        return "no demonstrations: give DEMOS files or --from-world WORLD"
+    if args.from_world is None:
+        synthetic = {"--demos-count": args.demos_count, "--noise": args.noise, "--time": args.time}
+        synthetic["--save-demos"] = args.save_demos
+        given = [flag for flag, value in synthetic.items() if value is not None]
+        if given:
+            return f"{given[0]} applies only with --from-world"
+    for flag, value, default in (
+        ("--components", args.components, spec.default_components),
+        ("--kernels", args.kernels, spec.default_kernels),
+    ):
+        if value is not None and default is None:
+            return f"{flag} does not apply to {args.kind}"
+        if value is not None and value < 1:
+            return f"{flag} must be >= 1"
+    if args.seed is not None and args.seed < 0:
+        return "--seed must be >= 0"
+    if args.demos_count is not None and args.demos_count < 1:
+        return "--demos-count must be >= 1"
+    if args.noise is not None and not (args.noise >= 0 and math.isfinite(args.noise)):
+        return "--noise must be finite and >= 0"
+    if args.time is not None and not args.time > 0:
+        return "--time must be positive"
+    return None
+
+
+def _cmd_learn(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from hocil_learn.demos import (
+        DemonstrationError,
+        demos_from_world,
+        load_demonstrations,
+        save_demonstrations,
+    )
+    from hocil_learn.ds import UnstableModelError
+    from hocil_learn.io import FORMAT, VERSION, ModelFileError, fit_model, fit_summary, save_model
+    from hocil_plan.errors import InvalidStateError, TimeParameterizationError, WorldFileError
+    from hocil_plan.world import load_world
+
+    usage = _learn_usage(args)
+    if usage is not None:
+        print(f"hocil learn: {usage}", file=sys.stderr)
+        return EXIT_USAGE
+    seed = 0 if args.seed is None else args.seed
+    rng = np.random.default_rng(seed)
+    provenance: dict[str, object]
+    if args.from_world is not None:
+        count = 5 if args.demos_count is None else args.demos_count
+        noise = 0.01 if args.noise is None else args.noise
+        try:
+            world = load_world(args.from_world)
+        except WorldFileError as exc:
+            print(f"invalid world file: {exc}", file=sys.stderr)
+            return EXIT_INVALID_WORLD
+        print(f"{world.name}: planning, then {count} demonstrations of its path", file=sys.stderr)
+        try:
+            demos = demos_from_world(world, count, noise, rng, time_limit=args.time, seed=args.seed)
+        except InvalidStateError as exc:
+            print(f"invalid query: {exc}", file=sys.stderr)
+            return EXIT_INVALID_QUERY
+        except TimeParameterizationError as exc:
+            print(f"time parameterisation failed: {exc}", file=sys.stderr)
+            return EXIT_TIMING
+        except DemonstrationError as exc:
+            print(f"no solution: {exc}", file=sys.stderr)
+            return EXIT_NO_SOLUTION
+        provenance = {"from_world": str(args.from_world), "demos_count": count, "noise_m": noise}
+        if args.save_demos is not None:
+            try:
+                args.save_demos.parent.mkdir(parents=True, exist_ok=True)
+                written = save_demonstrations(args.save_demos, demos)
+            except (DemonstrationError, OSError) as exc:
+                print(f"cannot write the demonstrations: {exc}", file=sys.stderr)
+                return EXIT_INVALID_INPUT
+            print(f"  wrote {written}")
+            provenance["saved_demos"] = str(written)
+        what = f"the demonstrations of {args.from_world}"
+    else:
+        try:
+            demos = load_demonstrations(args.demos)
+        except DemonstrationError as exc:
+            print(f"invalid demonstrations: {exc}", file=sys.stderr)
+            return EXIT_INVALID_INPUT
+        provenance = {"demos": [str(p) for p in args.demos]}
+        what = ", ".join(str(p) for p in args.demos)
+    import hocil_learn.dmp  # noqa: F401  (imported before the fit is timed)
+
+    start = time.perf_counter()
+    try:
+        model = fit_model(
+            args.kind, demos, rng, n_components=args.components, n_kernels=args.kernels
+        )
+    except UnstableModelError as exc:
+        print(f"cannot fit {args.kind} to {what}: {exc}", file=sys.stderr)
+        return EXIT_INVALID_INPUT
+    except ValueError as exc:  # DemonstrationError included
+        print(f"cannot fit {args.kind} to {what}: {exc}", file=sys.stderr)
+        return EXIT_INVALID_INPUT
+    fit_time = time.perf_counter() - start
+    summary = fit_summary(model, demos, fit_time)
+    try:
+        path = save_model(model, args.out, metadata={**provenance, "seed": seed, **summary})
+    except ModelFileError as exc:
+        print(f"cannot save the model: {exc}", file=sys.stderr)
+        return EXIT_INVALID_INPUT
+
+    def per_demo(key: str) -> str:
+        return ", ".join(f"{1e3 * e:.2f}" for e in summary[key])
+
+    print(
+        f"{args.kind}: fitted to {summary['n_demonstrations']} demonstration(s) "
+        f"({summary['n_dims']}-D, {summary['n_samples']} samples) in {fit_time:.3f} s"
+    )
+    print(
+        f"  reproduction RMS {1e3 * summary['reproduction_rms_m']:.2f} mm at the "
+        f"demonstrations' times (per demonstration: {per_demo('reproduction_rms_per_demo_m')} mm)"
+    )
+    print(
+        f"  path RMS {1e3 * summary['path_rms_m']:.2f} mm to the nearest reproduced point "
+        f"(per demonstration: {per_demo('path_rms_per_demo_m')} mm)"
+    )
+    if "stability" in summary:
+        verdict = "holds" if summary["eq_4_40_holds"] else "does not hold"
+        note = "" if args.kind == "stable-ds" else " (not required of gmr-ds)"
+        print(f"  Eq. (4.40) {verdict}{note}: {summary['stability']}")
+    print(f"  wrote {path} ({FORMAT} v{VERSION})")
     return EXIT_OK
 
 
@@ -319,6 +618,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_plan(args)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "learn":
+            return _cmd_learn(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERNAL
