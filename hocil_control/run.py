@@ -29,6 +29,7 @@ position (the forward kinematics of a goal configuration), and rolled out by
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import logging
 import math
@@ -105,6 +106,9 @@ class RunConfig:
         exactly as in the thesis.
     tnn_steps : int
         TNN network steps per control period (online mode).
+    tnn_eps_x : float, optional
+        The TNN output layer's time constant ``eps_x`` (default: TNNConfig's
+        0.012; the thesis' 0.04 needs about 200 steps per period).
     demos : tuple of path
         Learned sources: demonstration files (:mod:`hocil_learn.demos`
         format, 3-D end-effector positions in world coordinates, m) to fit
@@ -135,6 +139,7 @@ class RunConfig:
     warmup: float | None = None
     joint_reference: bool = True
     tnn_steps: int = 60
+    tnn_eps_x: float | None = None
     demos: tuple[str | Path, ...] = ()
     model_file: str | Path | None = None
     model: Any = field(default=None, compare=False, repr=False)
@@ -145,6 +150,9 @@ class RunConfig:
     def __post_init__(self) -> None:
         if int(self.tnn_steps) < 1:
             raise ValueError(f"RunConfig.tnn_steps must be >= 1, got {self.tnn_steps}")
+        eps_x = self.tnn_eps_x
+        if eps_x is not None and not (math.isfinite(eps_x) and eps_x > 0):
+            raise ValueError(f"RunConfig.tnn_eps_x must be positive, got {self.tnn_eps_x}")
         for name, allowed in (("source", SOURCES), ("solver", SOLVERS), ("executor", EXECUTORS)):
             value = getattr(self, name)
             if value not in allowed:
@@ -278,7 +286,9 @@ class RunOutcome:
     mjcf_xml: str | None = None
 
 
-def make_solver(name: str, diagnostics: bool = False, tnn_steps: int = 60) -> StageSolver:
+def make_solver(
+    name: str, diagnostics: bool = False, tnn_steps: int = 60, tnn_eps_x: float | None = None
+) -> StageSolver:
     """A stage solver by name (``tnn`` or ``reference``; ``tnn_steps`` per period)."""
     if name == "reference":
         return ReferenceSolver(diagnostics=diagnostics)
@@ -286,7 +296,10 @@ def make_solver(name: str, diagnostics: bool = False, tnn_steps: int = 60) -> St
         from hocil_control.tnn import TNNConfig
         from hocil_control.tnn_stage import TNNStageSolver
 
-        return TNNStageSolver(TNNConfig(steps_per_period=int(tnn_steps)))
+        config = TNNConfig(steps_per_period=int(tnn_steps))
+        if tnn_eps_x is not None:
+            config = dataclasses.replace(config, eps_x=float(tnn_eps_x))
+        return TNNStageSolver(config)
     raise ValueError(f"unknown solver {name!r}; choose one of {', '.join(SOLVERS)}")
 
 
@@ -655,11 +668,11 @@ def run_trajectory(
 ) -> RunOutcome:
     """Track a task reference with the configured solver and executor."""
     dt = config.tracker.period
-    solver = make_solver(config.solver, diagnostics=False, tnn_steps=config.tnn_steps)
+    solver = make_solver(config.solver, False, config.tnn_steps, config.tnn_eps_x)
     check = None
     if config.check_solver:
         other = "reference" if config.solver == "tnn" else "tnn"
-        check = make_solver(other, diagnostics=False, tnn_steps=config.tnn_steps)
+        check = make_solver(other, False, config.tnn_steps, config.tnn_eps_x)
     tracker = Tracker(robot, solver, config.tracker, check=check)
     initial = robot.initial_state(trajectory.initial_configuration)
     executor = make_executor(config.executor, world, robot, initial, dt)

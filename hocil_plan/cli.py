@@ -108,6 +108,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--tnn-steps", type=int, default=60, help="TNN network steps per control period"
     )
+    run.add_argument(
+        "--tnn-eps-x",
+        type=float,
+        help="TNN output-layer time constant (default 0.012; the thesis' 0.04 needs "
+        "--tnn-steps 200)",
+    )
     run.add_argument("--no-slack", action="store_true", help="single QP without the slack stage")
     run.add_argument(
         "--no-infinity-norm", action="store_true", help="QP without varsigma (Eq. 2.104)"
@@ -351,6 +357,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             time_limit=args.time,
             seed=args.seed,
             tnn_steps=args.tnn_steps,
+            tnn_eps_x=args.tnn_eps_x,
             demos=tuple(args.demos or ()),
             model_file=args.model,
             learner=args.learner,
