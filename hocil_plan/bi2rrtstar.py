@@ -44,9 +44,7 @@ than 1 %, a copy of it is shortcut and tightened
 (:func:`hocil_plan.shortcut.shortcut_path`, :func:`~hocil_plan.shortcut.tighten_path`,
 same motion checker), and ``c_best`` is the better of the two; after
 ``STAGNATION_ITERATIONS`` iterations without improvement, the best path is
-shortcut again and its waypoints are refined by ``PERTURB_MOVES`` moves of
-stochastic hill climbing (:func:`~hocil_plan.shortcut.perturb_path`), which
-slides them along obstacle surfaces where midpoint tightening stops. The shortcut
+shortcut again. The shortcut
 path is a real collision-free solution, so the informed set it defines still
 contains every better solution; it only shrinks the set sooner, which is what
 AORRTC does with its simplified solutions (Wilson et al., 2025).
@@ -67,7 +65,7 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from hocil_plan.nearest import IncrementalKDTree
-from hocil_plan.shortcut import path_length, perturb_path, shortcut_path, tighten_path
+from hocil_plan.shortcut import path_length, shortcut_path, tighten_path
 
 #: ``motion_valid(a, b) -> bool`` for the open-closed segment ``(a, b]``.
 MotionValidFn = Callable[[np.ndarray, np.ndarray], bool]
@@ -249,8 +247,6 @@ class BI2RRTstar(ob.Planner):
     PUBLISH_PERIOD = 0.05
     #: Iterations without improvement after which the best path is shortcut again.
     STAGNATION_ITERATIONS = 300
-    #: Hill-climbing moves on the waypoints of a stagnated best path.
-    PERTURB_MOVES = 200
 
     def __init__(
         self,
@@ -597,8 +593,6 @@ class BI2RRTstar(ob.Planner):
             source, self._motion_valid, self._rng, attempts=attempts, snap_probability=self._snap
         )
         short = tighten_path(short, self._motion_valid, sweeps=sweeps)
-        if not fresh:
-            short = perturb_path(short, self._motion_valid, self._rng, moves=self.PERTURB_MOVES)
         if path_length(short) < min(self._tree_best, self.shortcut_cost) - 1e-12:
             self._shortcut = short
         return self._lower_c_best(min(self._tree_best, self.shortcut_cost))
