@@ -191,6 +191,9 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="also write the synthetic demonstrations (.csv or .npz)",
     )
+    from hocil_plan.bench.cli import add_parser as add_bench_parser
+
+    add_bench_parser(sub)
     return parser
 
 
@@ -627,6 +630,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_run(args)
         if args.command == "learn":
             return _cmd_learn(args)
+        if args.command == "bench":
+            from hocil_plan.bench.cli import main as bench_main
+
+            return bench_main(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERNAL

@@ -1,0 +1,16 @@
+# The start is the hand-checked upright configuration, in collision with the
+# hit_* objects: the benchmark must report this problem and skip it.
+group_name: panda_arm
+start_state:
+  joint_state:
+    name: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7, panda_finger_joint1, panda_finger_joint2]
+    position: [0, 0, 0, -0.1, 0, 1.5, 0, 0.035, 0.035]
+goal_constraints:
+  - joint_constraints:
+      - {joint_name: panda_joint1, position: 1.0}
+      - {joint_name: panda_joint2, position: 0.0}
+      - {joint_name: panda_joint3, position: 0.0}
+      - {joint_name: panda_joint4, position: -1.0}
+      - {joint_name: panda_joint5, position: 0.0}
+      - {joint_name: panda_joint6, position: 1.0}
+      - {joint_name: panda_joint7, position: 0.0}
