@@ -20,8 +20,8 @@ system of Eq. (4.5)
   Eq. (4.40): :math:`d_k = -\Lambda_k x^*` and
   :math:`\Lambda_k + \Lambda_k^T \prec 0`, with :math:`\Sigma_k \succ 0` and
   priors on the simplex. The constraints are removed by parameterisation,
-  so the problem becomes unconstrained and is solved by scipy's L-BFGS-B
-  with an analytic gradient:
+  so the problem becomes unconstrained and is solved by BFGS with an
+  analytic gradient:
 
   - :math:`\Lambda_k = -(L_k L_k^T + \epsilon I) + (S_k - S_k^T)`, with
     :math:`L_k` lower triangular and :math:`S_k` strictly lower triangular:
@@ -29,9 +29,16 @@ system of Eq. (4.5)
     for every value of the parameters, the skew part is free, and every
     matrix with symmetric part :math:`\preceq -\epsilon I` is reachable;
   - :math:`d_k = -\Lambda_k x^*` is substituted;
-  - :math:`\Sigma_k^{xx} = R_k R_k^T` with :math:`R_k` lower triangular and a
-    log-parameterised diagonal (positive definite);
-  - :math:`\lambda = \operatorname{softmax}(\alpha)`.
+  - the position mixture in coordinates whitened by the EM solution
+    :math:`(\mu^0_k, \Sigma^0_k = R^0_k R^{0T}_k)`:
+    :math:`\mu_k = \mu^0_k + R^0_k\delta_k` and
+    :math:`\Sigma_k^{xx} = R^0_k T_k T_k^T R^{0T}_k`, with :math:`T_k` lower
+    triangular with a log-parameterised diagonal (positive definite); the
+    EM solution is :math:`\delta = 0, T = I`, and every parameter is O(1)
+    however thin the tube of the demonstrations;
+  - :math:`\lambda = \operatorname{softmax}(\alpha)` (the shift of
+    :math:`\alpha`, which leaves :math:`\lambda` unchanged, is pinned by
+    :math:`\tfrac12(\bar\alpha - \bar\alpha^0)^2`).
 
   Eq. (4.43) lists the GMM parameters :math:`\mu^{\dot x}_k` and
   :math:`\Sigma^{\dot x x}_k`; with fixed :math:`(\mu^x_k, \Sigma^{xx}_k)` they
@@ -40,6 +47,48 @@ system of Eq. (4.5)
   redundancy removed (:meth:`GMMDynamicalSystem.joint_gmm` maps back).
   Theorem 3's Lyapunov function is :math:`V = \tfrac12\|x - x^*\|^2` (Eq. 4.41).
 
+**Solving Eq. (4.43) to convergence.** As printed, a mean squared error
+over the whole mixture, Eq. (4.43) is ill-posed: the error keeps falling,
+ever more slowly, while components sharpen (BFGS was still improving after
+4000 iterations, with position covariances shrunk 100-fold), so a fixed
+iteration limit stops it at a point that depends on rounding. With the
+previous fit (eigenvalue-clipped GMR start, 400 iterations, never
+converged), relative perturbations of 1e-12 of the EM mixture moved the
+bucket task's velocity MSE (Sec. 4.6.2, seed 0) between 0.0017 and 0.0086
+m^2/s^2, or made a covariance singular. The fit now has two stages:
+
+1. **The best stable fit of the EM mixture** (the start). With the
+   position mixture fixed at EM's, Eq. (4.43) in :math:`\Lambda` alone is a
+   strictly convex quadratic (``ridge`` > 0) over the convex set
+   :math:`\{(\Lambda_k + \Lambda_k^T)/2 \preceq -\epsilon I\}`, solved to its
+   unique minimiser by accelerated projected gradient
+   (:meth:`GMMDynamicalSystem._fit_fixed_mixture`; the projection
+   :func:`project_stable` clips the eigenvalues of each symmetric part).
+   Its error is ``fit_info_.mse_projected``.
+2. **The joint fit, with a proximal term** that keeps the position mixture
+   near EM's density model: ``mixture_reg`` :math:`\gamma` times
+   :math:`\bar v^2 [\sum_k \mathrm{KL}(\mathcal N_k \| \mathcal N^0_k) +
+   \mathrm{KL}(\lambda \| \lambda^0)]`, with
+   :math:`\mathrm{KL}(\mathcal N_k\|\mathcal N^0_k) = \tfrac12(\|T_k\|_F^2 +
+   \|\delta_k\|^2 - d - 2\sum_i \log T_{k,ii})` in the whitened coordinates
+   and :math:`\bar v^2` the mean squared (scaled) velocity, so that
+   :math:`\gamma` is dimensionless. It penalises both collapse (the
+   log-determinant) and drift, which removes the ill-posed tail;
+   :math:`\gamma = 0` is Eq. (4.43) as printed. BFGS (:func:`_bfgs`) stops
+   once the gradient's inf-norm is ``gtol`` times its initial value.
+
+Measured with :math:`\gamma` = 1e-3 (``python tools/bench_learn_ds.py
+--skip-xnes --perturbation 1e-12``): every fit of the bucket and via-point
+tasks (seeds 0-2, K = 4), of the 3-D ``empty_room`` demonstrations (K = 6)
+and of the 30 LASA shapes (K = 6) converged, in 210-800 iterations and
+0.2-1.9 s (2-core machine under load);
+relative perturbations of 1e-12 of the EM means and covariances changed
+the final MSE by at most 1e-6 relative (the stopping tolerance), where
+the previous fit changed it by up to a factor 5. The bucket task's MSE is
+now 0.00228 m^2/s^2 for every perturbation. Smaller :math:`\gamma` fits a
+little better but converges slower, and at 1e-4 again reaches
+perturbation-dependent solutions (up to 23% apart).
+
 Data are expressed relative to the attractor and divided by one length scale
 (the RMS distance to the attractor) before fitting; :math:`\Lambda_k` is
 invariant to that scaling, so the stability conditions are unaffected.
@@ -47,12 +96,13 @@ invariant to that scaling, so the stability conditions are unaffected.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import line_search, minimize
 
 from hocil_learn.gmm import GaussianMixture, log_gaussian_density
 from hocil_learn.params import check_params
@@ -64,6 +114,7 @@ __all__ = [
     "StabilityReport",
     "UnstableModelError",
     "as_position_velocity",
+    "project_stable",
     "stable_matrix",
 ]
 
@@ -146,6 +197,16 @@ class DSFitInfo:
         The optimiser's message.
     n_samples : int
         Data points used.
+    mse_projected : float
+        After the first stage (the best stable :math:`\Lambda_k` for the EM
+        position mixture, see the module docstring), squared velocity units;
+        NaN when unknown (``stable=False``, or read from an older file).
+    n_iter_projection : int
+        Iterations of that stage.
+    grad_norm_initial, grad_norm_final : float
+        Inf-norm of the gradient of the second stage's objective at its start
+        and end (scaled units); the optimiser stops once the ratio is below
+        ``gtol``. NaN when unknown.
     """
 
     mse_initial: float
@@ -154,6 +215,10 @@ class DSFitInfo:
     success: bool
     message: str
     n_samples: int
+    mse_projected: float = float("nan")
+    n_iter_projection: int = 0
+    grad_norm_initial: float = float("nan")
+    grad_norm_final: float = float("nan")
 
 
 def stable_matrix(L: np.ndarray, S: np.ndarray, margin: float) -> np.ndarray:
@@ -177,6 +242,130 @@ def stable_matrix(L: np.ndarray, S: np.ndarray, margin: float) -> np.ndarray:
     Lt = np.tril(L)
     St = np.tril(S, -1)
     return -(Lt @ np.swapaxes(Lt, -1, -2) + margin * np.eye(d)) + (St - np.swapaxes(St, -1, -2))
+
+
+def project_stable(A: np.ndarray, margin: float) -> np.ndarray:
+    r"""Nearest matrix satisfying Eq. (4.40) with margin, in the Frobenius norm.
+
+    The projection onto :math:`\{\Lambda: (\Lambda + \Lambda^T)/2 \preceq -\epsilon I\}`.
+
+    The skew part is kept and the eigenvalues of the symmetric part are
+    clipped to at most :math:`-\epsilon`; the two parts are orthogonal, so
+    this is the nearest matrix of the (convex) set of Eq. (4.40).
+
+    Parameters
+    ----------
+    A : ndarray, shape (..., d, d)
+    margin : float
+        :math:`\epsilon \ge 0`, 1/s.
+
+    Returns
+    -------
+    ndarray, shape (..., d, d)
+    """
+    sym = 0.5 * (A + np.swapaxes(A, -1, -2))
+    evals, evecs = np.linalg.eigh(sym)
+    clipped = np.einsum("...ij,...j,...lj->...il", evecs, np.minimum(evals, -margin), evecs)
+    out: np.ndarray = clipped + (A - sym)
+    return out
+
+
+@dataclass(frozen=True)
+class _OptResult:
+    x: np.ndarray
+    fun: float
+    jac: np.ndarray
+    nit: int
+    success: bool
+    message: str
+
+
+def _bfgs(
+    fun: Callable[[np.ndarray], tuple[float, np.ndarray]],
+    x0: np.ndarray,
+    gtol: float,
+    max_iter: int,
+) -> _OptResult:
+    r"""BFGS with the O(n^2) inverse-Hessian update and a strong-Wolfe line search.
+
+    The algorithm of ``scipy.optimize.minimize(method="BFGS")`` (Nocedal and
+    Wright, Algorithm 6.1, :math:`H_0 = I` rescaled by
+    :math:`y^Ts/y^Ty` after the first step; the line search is
+    ``scipy.optimize.line_search``, c1 = 1e-4, c2 = 0.9), with the update
+
+    .. math::
+        H_+ = H + \frac{(s^Ty + y^THy)\,ss^T}{(s^Ty)^2}
+        - \frac{Hy\,s^T + s\,(Hy)^T}{s^Ty}
+
+    written with element-wise operations and one matrix-vector product
+    instead of scipy's two n-by-n matrix products per iteration. Those
+    products (n = 114 for K = 6 in 3-D) are large enough for OpenBLAS to
+    run them on several threads: on a loaded 2-core machine that made a
+    fit take 26-34 s instead of 2.5 s. Stops when the gradient inf-norm is
+    at most ``gtol``, after ``max_iter`` iterations, or when no step
+    satisfying the Wolfe conditions is found twice in a row (once after
+    resetting H).
+    """
+    cache: dict[str, Any] = {}
+
+    def evaluate(x: np.ndarray) -> tuple[float, np.ndarray]:
+        if cache.get("x") is None or not np.array_equal(cache["x"], x):
+            f, g = fun(x)
+            cache.update(x=x.copy(), f=float(f), g=np.asarray(g, dtype=float))
+        return cache["f"], cache["g"]
+
+    def f_only(x: np.ndarray) -> float:
+        return evaluate(x)[0]
+
+    def g_only(x: np.ndarray) -> np.ndarray:
+        return evaluate(x)[1]
+
+    x = np.array(x0, dtype=float)
+    f, g = evaluate(x)
+    g = g.copy()
+    n = x.size
+    H = np.eye(n)
+    f_old: float | None = None
+    first = True
+    reset = False
+    it = 0
+    message = "maximum number of iterations reached"
+    while it < max_iter:
+        if float(np.abs(g).max()) <= gtol:
+            message = "gradient inf-norm below gtol"
+            break
+        p = -np.einsum("ij,j->i", H, g)
+        if not float(p @ g) < 0.0:  # not a descent direction (H lost positive definiteness)
+            H = np.eye(n)
+            p = -g
+        with warnings.catch_warnings():  # a failed search is handled below
+            warnings.filterwarnings("ignore", "The line search algorithm did not converge")
+            alpha, *_ = line_search(f_only, g_only, x, p, g, f, f_old)
+        if alpha is None:
+            if reset:
+                message = "line search failed"
+                break
+            H = np.eye(n)  # retry once along the steepest descent
+            first, reset = True, True
+            continue
+        reset = False
+        s = alpha * p
+        x_new = x + s
+        f_new, g_new = evaluate(x_new)
+        y = g_new - g
+        sy = float(s @ y)
+        if sy > 0.0:
+            if first:
+                H *= sy / float(y @ y)
+                first = False
+            Hy = np.einsum("ij,j->i", H, y)
+            H += ((sy + float(y @ Hy)) / sy**2) * np.multiply.outer(s, s)
+            H -= np.multiply.outer(Hy / sy, s)
+            H -= np.multiply.outer(s, Hy / sy)
+        f_old, f, x, g = f, f_new, x_new, g_new.copy()
+        it += 1
+    success = float(np.abs(g).max()) <= gtol
+    return _OptResult(x, f, g, it, success, message)
 
 
 def _get_attr(obj: Any, names: Sequence[str]) -> Any:
@@ -256,11 +445,23 @@ def as_position_velocity(demos: Any) -> list[tuple[np.ndarray, np.ndarray]]:
 @dataclass
 class _Unpacked:
     alpha: np.ndarray  # (K,)
+    delta: np.ndarray  # (K, d) whitened mean shift
+    T: np.ndarray  # (K, d, d) lower, positive diagonal (whitened covariance factor)
+    log_diag: np.ndarray  # (K, d) log of T's diagonal
     mu: np.ndarray  # (K, d)
-    R: np.ndarray  # (K, d, d) lower, positive diagonal
+    R: np.ndarray  # (K, d, d) = R0 T, lower, positive diagonal
     L: np.ndarray  # (K, d, d) lower
     S: np.ndarray  # (K, d, d) strictly lower
-    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class _Reference:
+    """The EM position mixture that whitens the second stage (scaled units)."""
+
+    alpha: np.ndarray  # (K,) log priors
+    mu: np.ndarray  # (K, d)
+    R: np.ndarray  # (K, d, d) Cholesky factors
+    weight: float  # gamma * mean squared scaled velocity
 
 
 class GMMDynamicalSystem:
@@ -286,7 +487,8 @@ class GMMDynamicalSystem:
         EM covariance ridge, in squared *scaled* units (data are divided by
         their RMS distance to the attractor).
     max_iter : int
-        L-BFGS-B iteration limit for the constrained fit.
+        Iteration limit of the second (joint) stage of the constrained fit;
+        measured fits converge in 150-900 iterations.
     max_samples : int
         The training set is thinned uniformly to at most this many points
         (EM and the optimiser both scale linearly with it).
@@ -294,13 +496,22 @@ class GMMDynamicalSystem:
         Target :math:`x^*`. Default: the mean of the demonstrations' final
         positions.
     optimizer : str
-        scipy.optimize.minimize method for the unconstrained reformulation
-        of Eq. (4.43) (default BFGS: measured 3-5x faster than L-BFGS-B here,
-        whose Fortran core dominated the run time at ~60 parameters).
+        ``"BFGS"`` (default): :func:`_bfgs`, scipy's BFGS algorithm with an
+        O(n^2) update (measured 1.2 s against scipy's 2.5 s on one BLAS
+        thread and 26-34 s on two threads of a loaded machine, 3-D, K = 6);
+        any other name is passed to ``scipy.optimize.minimize`` (L-BFGS-B
+        needed 2-5 times more iterations here).
     ridge : float
         Weight of :math:`\sum_k\|\Lambda_k\|_F^2` (s^2 scaled-velocity^2
         units) added to Eq. (4.43)'s objective; keeps rarely activated
         components from becoming needlessly stiff.
+    mixture_reg : float
+        :math:`\gamma`, dimensionless weight of the proximal term that keeps
+        the position mixture near the EM solution during the joint fit
+        (module docstring); 0 is Eq. (4.43) as printed.
+    gtol : float
+        The joint fit stops once the gradient's inf-norm is below ``gtol``
+        times its initial value.
 
     Attributes
     ----------
@@ -328,11 +539,13 @@ class GMMDynamicalSystem:
         rng: np.random.Generator | None = None,
         stability_margin: float = 0.1,
         reg_covar: float = 1e-4,
-        max_iter: int = 400,
+        max_iter: int = 3000,
         max_samples: int = 2000,
         attractor: np.ndarray | None = None,
         optimizer: str = "BFGS",
         ridge: float = 1e-4,
+        mixture_reg: float = 1e-3,
+        gtol: float = 1e-6,
     ) -> None:
         if int(n_components) != n_components or n_components < 1:
             raise ValueError(f"n_components must be an integer >= 1, got {n_components}")
@@ -356,6 +569,12 @@ class GMMDynamicalSystem:
         if not (np.isfinite(ridge) and ridge >= 0.0):
             raise ValueError(f"ridge must be >= 0, got {ridge}")
         self.ridge = float(ridge)
+        if not (np.isfinite(mixture_reg) and mixture_reg >= 0.0):
+            raise ValueError(f"mixture_reg must be >= 0, got {mixture_reg}")
+        self.mixture_reg = float(mixture_reg)
+        if not (np.isfinite(gtol) and 0.0 < gtol < 1.0):
+            raise ValueError(f"gtol must be in (0, 1), got {gtol}")
+        self.gtol = float(gtol)
         self._start: np.ndarray | None = None
         self._goal: np.ndarray | None = None
 
@@ -453,34 +672,7 @@ class GMMDynamicalSystem:
                 mse0 * scale**2, mse0 * scale**2, 0, True, "unconstrained GMR", n
             )
         else:
-            p0 = self._pack_initial(priors, mu_x, s_xx, A)
-            res = minimize(
-                self._objective,
-                p0,
-                args=(Y, V),
-                jac=True,
-                method=self.optimizer,
-                options={"maxiter": self.max_iter},
-            )
-            u = self._unpack(res.x)
-            A_s = stable_matrix(u.L, u.S, self.stability_margin)
-            w = np.exp(u.alpha - u.alpha.max())
-            self._set_scaled(
-                w / w.sum(),
-                u.mu,
-                u.R @ np.swapaxes(u.R, 1, 2),
-                A_s,
-                np.zeros((self.n_components, d)),
-            )
-            mse1 = self._mse_scaled(Y, V)
-            self.fit_info_ = DSFitInfo(
-                mse0 * scale**2,
-                mse1 * scale**2,
-                int(res.nit),
-                bool(res.success),
-                str(res.message),
-                n,
-            )
+            self._fit_stable(Y, V, priors, mu_x, s_xx, A, mse0 * scale**2)
             self.check_stability(raise_on_failure=True)
         self.configure(start=X[0] if start is None else start, goal=x_star)
         return self
@@ -498,32 +690,165 @@ class GMMDynamicalSystem:
         self.b_ = s * b - np.einsum("kij,j->ki", A, x_star)
 
     # ---------------------------------------------- constrained fit internals
+    def _fit_stable(
+        self,
+        Y: np.ndarray,
+        V: np.ndarray,
+        priors: np.ndarray,
+        mu: np.ndarray,
+        cov: np.ndarray,
+        A_gmr: np.ndarray,
+        mse_gmr: float,
+    ) -> None:
+        """Eq. (4.43) in two stages (module docstring); scaled units in, model set."""
+        k, d = self.n_components, self.n_features_in_
+        scale = self.scale_
+        A_proj, n_proj = self._fit_fixed_mixture(Y, V, self._gmm_weights(Y, priors, mu, cov), A_gmr)
+        self._set_scaled(priors, mu, cov, A_proj, np.zeros((k, d)))
+        mse_proj = self._mse_scaled(Y, V)
+        with np.errstate(divide="ignore"):
+            alpha0 = np.log(priors)
+        alpha0 = np.maximum(alpha0, np.log(1e-12))
+        self._ref = _Reference(
+            alpha0,
+            mu.copy(),
+            np.linalg.cholesky(cov),
+            self.mixture_reg * float(np.mean(np.sum(V * V, axis=1))),
+        )
+        p0 = self._pack(A_proj)
+        _, g0 = self._objective(p0, Y, V)
+        g0_norm = float(np.abs(g0).max())
+        gtol = self.gtol * max(g0_norm, 1e-300)
+        if self.optimizer.upper() == "BFGS":
+            res: Any = _bfgs(lambda p: self._objective(p, Y, V), p0, gtol, self.max_iter)
+        else:
+            res = minimize(
+                self._objective,
+                p0,
+                args=(Y, V),
+                jac=True,
+                method=self.optimizer,
+                options={"maxiter": self.max_iter, "gtol": gtol},
+            )
+        g_final = float(np.abs(res.jac).max()) if getattr(res, "jac", None) is not None else np.nan
+        u = self._unpack(res.x)
+        A_s = stable_matrix(u.L, u.S, self.stability_margin)
+        w = np.exp(u.alpha - u.alpha.max())
+        self._set_scaled(w / w.sum(), u.mu, u.R @ np.swapaxes(u.R, 1, 2), A_s, np.zeros((k, d)))
+        mse1 = self._mse_scaled(Y, V)
+        converged = bool(res.success) or g_final <= self.gtol * g0_norm
+        self.fit_info_ = DSFitInfo(
+            mse_gmr,
+            mse1 * scale**2,
+            int(res.nit),
+            converged,
+            str(res.message),
+            Y.shape[0],
+            mse_projected=mse_proj * scale**2,
+            n_iter_projection=n_proj,
+            grad_norm_initial=g0_norm,
+            grad_norm_final=g_final,
+        )
+
+    @staticmethod
+    def _gmm_weights(
+        Y: np.ndarray, priors: np.ndarray, mu: np.ndarray, cov: np.ndarray
+    ) -> np.ndarray:
+        """Eq. (4.6) activations, shape (N, K), for a mixture in scaled units."""
+        with np.errstate(divide="ignore"):
+            log_pi = np.log(priors)
+        a = log_gaussian_density(Y, mu, cov) + log_pi[None]
+        a -= a.max(axis=1, keepdims=True)
+        w = np.exp(a)
+        out: np.ndarray = w / w.sum(axis=1, keepdims=True)
+        return out
+
+    def _fit_fixed_mixture(
+        self,
+        Y: np.ndarray,
+        V: np.ndarray,
+        w: np.ndarray,
+        A0: np.ndarray,
+        tol: float = 1e-11,
+        max_iter: int = 50000,
+    ) -> tuple[np.ndarray, int]:
+        r"""First stage: Eq. (4.43) over :math:`\Lambda` with the mixture fixed.
+
+        Minimises :math:`\frac{1}{2N}\sum_n\|\sum_k w_{nk}\Lambda_k y_n - v_n\|^2
+        + \text{ridge}\sum_k\|\Lambda_k\|_F^2` over
+        :math:`(\Lambda_k + \Lambda_k^T)/2 \preceq -\epsilon I`: with
+        :math:`z_n = [w_{n1} y_n; \dots; w_{nK} y_n]` the objective is the
+        quadratic :math:`\tfrac12\operatorname{tr}(\Lambda H \Lambda^T) -
+        \operatorname{tr}(\Lambda C)` of :math:`\Lambda = [\Lambda_1 \dots
+        \Lambda_K]` (d, K d), :math:`H = Z^T Z / N + 2\,\text{ridge}\,I`,
+        :math:`C = Z^T V / N`, minimised by FISTA with gradient-based adaptive
+        restart (O'Donoghue and Candes 2015) and the projection
+        :func:`project_stable`. Stops when a step moves :math:`\Lambda` by
+        less than ``tol`` (1 + :math:`\|\Lambda\|`) (Frobenius).
+
+        Returns
+        -------
+        A : ndarray, shape (K, d, d)
+            The (unique, for ridge > 0) minimiser.
+        n_iter : int
+        """
+        n, d = Y.shape
+        k = w.shape[1]
+        Z = (w[:, :, None] * Y[:, None, :]).reshape(n, k * d)
+        H = Z.T @ Z / n + 2.0 * self.ridge * np.eye(k * d)
+        C = Z.T @ V / n
+        lip = float(np.linalg.eigvalsh(H)[-1])
+        eps = self.stability_margin
+
+        def flat(A: np.ndarray) -> np.ndarray:
+            return np.swapaxes(A, 0, 1).reshape(d, k * d)
+
+        def blocks(B: np.ndarray) -> np.ndarray:
+            return np.swapaxes(B.reshape(d, k, d), 0, 1)
+
+        x = project_stable(A0, eps)
+        y = x.copy()
+        t = 1.0
+        n_iter = 0
+        for n_iter in range(1, max_iter + 1):  # noqa: B007 (returned)
+            x_new = project_stable(y - blocks(flat(y) @ H - C.T) / lip, eps)
+            if np.sum((y - x_new) * (x_new - x)) > 0.0:  # restart: momentum points uphill
+                y, t = x.copy(), 1.0
+                continue
+            t_new = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * t * t))
+            y = x_new + (t - 1.0) / t_new * (x_new - x)
+            step = float(np.linalg.norm(x_new - x))
+            x, t = x_new, t_new
+            if step <= tol * (1.0 + float(np.linalg.norm(x))):
+                break
+        return x, n_iter
+
     def _n_tril(self) -> tuple[int, int]:
         d = self.n_features_in_
         return d * (d + 1) // 2, d * (d - 1) // 2
 
-    def _pack_initial(
-        self, priors: np.ndarray, mu: np.ndarray, cov: np.ndarray, A: np.ndarray
-    ) -> np.ndarray:
-        """Initial optimisation vector: EM solution, Lambda_k projected to Eq. (4.40)."""
-        d = mu.shape[1]
-        eps = self.stability_margin
+    def _pack(self, A: np.ndarray) -> np.ndarray:
+        r"""Second-stage start: the EM mixture (:math:`\delta = 0, T = I`) and ``A``.
+
+        ``A`` must satisfy Eq. (4.40) with margin :math:`\epsilon`; its
+        :math:`-\mathrm{sym}(A) - \epsilon I \succeq 0` is factored by an
+        eigen-decomposition (it is singular where the constraint is active).
+        """
+        k, d = self.n_components, self.n_features_in_
         il = np.tril_indices(d)
         isl = np.tril_indices(d, -1)
-        R = np.linalg.cholesky(cov)
-        R_p = R.copy()
-        R_p[:, np.arange(d), np.arange(d)] = np.log(np.diagonal(R, axis1=1, axis2=2))
         sym = 0.5 * (A + np.swapaxes(A, 1, 2))
         skew = 0.5 * (A - np.swapaxes(A, 1, 2))
-        # -sym clipped to eigenvalues >= 2 eps, so -sym - eps I = L L^T is PD.
         evals, evecs = np.linalg.eigh(-sym)
-        evals = np.maximum(evals, 2.0 * eps)
-        P = np.einsum("kij,kj,klj->kil", evecs, evals - eps, evecs)
-        Lc = np.linalg.cholesky(P)
+        P = np.einsum(
+            "kij,kj,klj->kil", evecs, np.maximum(evals - self.stability_margin, 0.0), evecs
+        )
+        # Cholesky of the PSD P (ridge 1e-14: P is singular on active constraints).
+        Lc = np.linalg.cholesky(P + 1e-14 * np.eye(d))
         parts = [
-            np.log(np.maximum(priors, 1e-12)),
-            mu.reshape(-1),
-            R_p[:, il[0], il[1]].reshape(-1),
+            self._ref.alpha,
+            np.zeros(k * d),
+            np.zeros(k * il[0].size),
             Lc[:, il[0], il[1]].reshape(-1),
             skew[:, isl[0], isl[1]].reshape(-1),
         ]
@@ -534,63 +859,101 @@ class GMMDynamicalSystem:
         nt, ns = self._n_tril()
         il = np.tril_indices(d)
         isl = np.tril_indices(d, -1)
+        ref = self._ref
         i = 0
         alpha = p[i : i + k]
         i += k
-        mu = p[i : i + k * d].reshape(k, d)
+        delta = p[i : i + k * d].reshape(k, d)
         i += k * d
-        R = np.zeros((k, d, d))
-        R[:, il[0], il[1]] = p[i : i + k * nt].reshape(k, nt)
+        T = np.zeros((k, d, d))
+        T[:, il[0], il[1]] = p[i : i + k * nt].reshape(k, nt)
         i += k * nt
         diag = np.arange(d)
-        R[:, diag, diag] = np.exp(np.clip(R[:, diag, diag], -30.0, 30.0))
+        log_diag = T[:, diag, diag].copy()
+        T[:, diag, diag] = np.exp(np.clip(log_diag, -30.0, 30.0))
         L = np.zeros((k, d, d))
         L[:, il[0], il[1]] = p[i : i + k * nt].reshape(k, nt)
         i += k * nt
         S = np.zeros((k, d, d))
         S[:, isl[0], isl[1]] = p[i : i + k * ns].reshape(k, ns)
-        return _Unpacked(alpha, mu, R, L, S)
+        mu = ref.mu + np.einsum("kij,kj->ki", ref.R, delta)
+        return _Unpacked(alpha, delta, T, log_diag, mu, ref.R @ T, L, S)
 
     def _objective(self, p: np.ndarray, Y: np.ndarray, V: np.ndarray) -> tuple[float, np.ndarray]:
-        r"""Eq. (4.43) objective and its analytic gradient (scaled units).
+        r"""Second-stage objective (Eq. 4.43 plus the proximal term) and its gradient.
 
-        :math:`F = \frac{1}{2N}\sum_n \|\hat f(y_n) - v_n\|^2` with
-        :math:`\hat f(y) = \sum_k \omega_k(y) \Lambda_k y` (attractor at 0).
+        :math:`F = \frac{1}{2N}\sum_n \|\hat f(y_n) - v_n\|^2 +
+        \text{ridge}\sum_k\|\Lambda_k\|_F^2 + \gamma\bar v^2[\sum_k
+        \mathrm{KL}(\mathcal N_k\|\mathcal N^0_k) + \mathrm{KL}(\lambda\|\lambda^0)]
+        + \tfrac12(\bar\alpha - \bar\alpha^0)^2` with
+        :math:`\hat f(y) = \sum_k \omega_k(y) \Lambda_k y` (attractor at 0,
+        scaled units), in the whitened parameters of the module docstring.
         """
         k, d = self.n_components, self.n_features_in_
         n = Y.shape[0]
+        ref = self._ref
         u = self._unpack(p)
         A = stable_matrix(u.L, u.S, self.stability_margin)
+        amax = float(u.alpha.max())
+        log_pi = u.alpha - (amax + np.log(np.sum(np.exp(u.alpha - amax))))
         cov = u.R @ np.swapaxes(u.R, 1, 2)
-        log_pi = u.alpha - np.log(np.sum(np.exp(u.alpha - u.alpha.max()))) - u.alpha.max()
         a = log_gaussian_density(Y, u.mu, cov, chol=u.R) + log_pi[None]
         a -= a.max(axis=1, keepdims=True)
         w = np.exp(a)
         w /= w.sum(axis=1, keepdims=True)  # (N, K), Eq. (4.6)
-        g = np.einsum("nj,kij->nki", Y, A)  # (N, K, d)
-        f = (w[:, :, None] * g).sum(axis=1)
+        # Component-major products: every sum over the N samples is one GEMM.
+        g = (Y @ np.swapaxes(A, 1, 2).transpose(1, 0, 2).reshape(d, k * d)).reshape(n, k, d)
+        f = np.einsum("nk,nki->ni", w, g)
         r = f - V
-        F = 0.5 * float(np.sum(r * r)) / n
+        F = 0.5 * float(np.einsum("ni,ni->", r, r)) / n
         rn = r / n
-        wr = w.T[:, :, None] * rn[None]  # (K, N, d)
-        G = np.matmul(np.swapaxes(wr, 1, 2), Y)  # dF/dLambda_k, (K, d, d)
+        wr = (w[:, :, None] * rn[:, None, :]).reshape(n, k * d)
+        G = (wr.T @ Y).reshape(k, d, d)  # dF/dLambda_k = sum_n w_nk r_n y_n^T / N
         # Ridge on Lambda_k: a component that few points activate is otherwise
         # free to become arbitrarily stiff (measured |eig| > 1000 1/s), which
         # makes roll-outs stiff without improving the fit.
         F += self.ridge * float(np.sum(A * A))
         G = G + 2.0 * self.ridge * A
-        c = (g * rn[:, None, :]).sum(axis=2)
-        e = w * (c - np.sum(w * c, axis=1, keepdims=True))  # dF/d(log-weight logits)
-        g_alpha = e.sum(axis=0)
-        cov_inv = np.linalg.inv(cov)
-        delta = Y[None, :, :] - u.mu[:, None, :]  # (K, N, d)
-        ed = e.T[:, :, None] * delta
-        g_mu = np.einsum("kij,kj->ki", cov_inv, ed.sum(axis=1))
-        M = np.matmul(np.swapaxes(ed, 1, 2), delta)
-        H = 0.5 * (cov_inv @ M @ cov_inv - e.sum(axis=0)[:, None, None] * cov_inv)
-        g_R = 2.0 * H @ u.R
+        c = np.einsum("nki,ni->nk", g, rn)
+        e = w * (c - np.einsum("nk,nk->n", w, c)[:, None])  # dF/d(log-weight logits)
+        e_sum = e.sum(axis=0)
+        g_alpha = e_sum
+        R_inv = np.linalg.inv(u.R)
+        cov_inv = np.swapaxes(R_inv, 1, 2) @ R_inv
+        eY = e.T @ Y  # (K, d)
+        first = eY - e_sum[:, None] * u.mu  # sum_n e_nk (y_n - mu_k)
+        g_mu = np.einsum("kij,kj->ki", cov_inv, first)
+        # M_k = sum_n e_nk (y_n - mu_k)(y_n - mu_k)^T from sum_n e_nk y_n y_n^T.
+        eYY = (e.T @ (Y[:, :, None] * Y[:, None, :]).reshape(n, d * d)).reshape(k, d, d)
+        mu_eY = u.mu[:, :, None] * eY[:, None, :]
+        M = (
+            eYY
+            - mu_eY
+            - np.swapaxes(mu_eY, 1, 2)
+            + e_sum[:, None, None] * u.mu[:, :, None] * u.mu[:, None, :]
+        )
+        H = 0.5 * (cov_inv @ M @ cov_inv - e_sum[:, None, None] * cov_inv)  # dF/dSigma
+        g_delta = np.einsum("kji,kj->ki", ref.R, g_mu)  # mu = mu0 + R0 delta
+        g_T = np.swapaxes(ref.R, 1, 2) @ (2.0 * H @ u.R)  # Sigma = R0 T T^T R0^T
         diag = np.arange(d)
-        g_R[:, diag, diag] *= u.R[:, diag, diag]
+        gam = ref.weight
+        if gam > 0.0:
+            # KL(N_k || N0_k), whitened: (|T|^2 + |delta|^2 - d - 2 sum log T_ii) / 2.
+            kl_gauss = np.sum(u.T * u.T) + np.sum(u.delta * u.delta) - 2.0 * np.sum(u.log_diag)
+            F += 0.5 * gam * (float(kl_gauss) - k * d)
+            g_T = g_T + gam * u.T
+        g_T[:, diag, diag] *= u.T[:, diag, diag]  # log-parameterised diagonal
+        if gam > 0.0:
+            g_T[:, diag, diag] -= gam
+            g_delta = g_delta + gam * u.delta
+            a0 = ref.alpha - (ref.alpha.max() + np.log(np.sum(np.exp(ref.alpha - ref.alpha.max()))))
+            lam = np.exp(log_pi)
+            kl = float(np.sum(lam * (log_pi - a0)))
+            F += gam * kl
+            g_alpha = g_alpha + gam * lam * (log_pi - a0 - kl)
+        shift = float(u.alpha.mean() - ref.alpha.mean())
+        F += 0.5 * shift * shift
+        g_alpha = g_alpha + shift / k
         g_L = -(G + np.swapaxes(G, 1, 2)) @ np.tril(u.L)
         g_S = G - np.swapaxes(G, 1, 2)
         il = np.tril_indices(d)
@@ -598,13 +961,12 @@ class GMMDynamicalSystem:
         grad = np.concatenate(
             [
                 g_alpha,
-                g_mu.reshape(-1),
-                g_R[:, il[0], il[1]].reshape(-1),
+                g_delta.reshape(-1),
+                g_T[:, il[0], il[1]].reshape(-1),
                 g_L[:, il[0], il[1]].reshape(-1),
                 g_S[:, isl[0], isl[1]].reshape(-1),
             ]
         )
-        del k
         return F, grad
 
     def _mse_scaled(self, Y: np.ndarray, V: np.ndarray) -> float:

@@ -7,12 +7,25 @@ r"""Variable Cartesian impedance control of the Panda in MuJoCo, Eqs. (4.49)-(4.
 mapped to joint torques through the Jacobian transpose,
 :math:`\tau = J^T U + \tau_{bias}` — equivalent to the joint-space gains
 :math:`K_{p,q} = J^T K_{p,C} J`, :math:`K_{D,q} = J^T K_{D,C} J` of Eq. (4.51)
-for small errors. The feedforward :math:`U_f = \Lambda_x \ddot x_d`
-(operational-space inertia :math:`\Lambda_x = (J M^{-1} J^T)^{-1}`) and
+for small errors. The feedforward :math:`U_f = \Lambda_x(\ddot x_d - \dot J
+\dot q)` (operational-space inertia :math:`\Lambda_x = (J M^{-1}
+J^T)^{-1}`, :math:`\dot J\dot q` from ``mujoco.mj_jacDot``) and
 :math:`\tau_{bias}` = MuJoCo's ``qfrc_bias`` (gravity, Coriolis and
-centrifugal terms) come from MuJoCo's own dynamics. Orientation is held by a
-fixed rotational impedance, and a joint-space posture term acts in the
+centrifugal terms in joint space) come from MuJoCo's own dynamics. Since
+:math:`\ddot x = J M^{-1}(\tau - \tau_{bias} + J^T F_{ext}) + \dot J\dot q`,
+the closed loop is :math:`\Lambda_x(\ddot x - \ddot x_d) = U + F_{ext}`:
+the impedance of Eq. (4.49) for the arm's operational-space inertia, which
+:class:`hocil_learn.stiffness.PointMassPlant` models by a point mass (the
+thesis' :math:`U_f` is not specified further; without the
+:math:`\dot J\dot q` term the TCP's centripetal acceleration is an
+unmodelled disturbance, see :class:`ImpedanceGains`). Orientation is held by
+a fixed rotational impedance, and a joint-space posture term acts in the
 null space of the Jacobian (the Panda has 7 joints for 6 task coordinates).
+
+:meth:`PandaImpedanceSim.track_batch` simulates a population in lock step
+(one MjModel, one copy of the current MjData per roll-out, the controller
+batched in numpy), and :class:`PandaPlant` wraps it as a learning plant for
+xNES (Experiment 6, ``tools/experiments/exp6_stiffness.py``).
 
 The model is a small MJCF written here from the Pinocchio model of the
 example-robot-data Panda URDF (fingers locked): one body per joint at
@@ -22,24 +35,36 @@ limits, torque (``<motor>``) actuators limited to the URDF efforts, a site at
 space). The repository's :mod:`hocil_control.mjcf` models use velocity
 actuators, which cannot realise an impedance.
 
-The external force :math:`F_{ext}` (N) is applied at the TCP point with
-``mujoco.mj_applyFT`` into ``qfrc_applied`` every step (this avoids the
-moment that ``xfrc_applied``, which acts at the body's centre of mass, would
-add). The thesis' planar field :math:`F_{ext} = [0, 8]^T` acts along the
-robot base's y axis in the horizontal plane z = const in which the
-dynamical system runs.
+The external force :math:`F_{ext}` (N) is applied at the TCP point,
+``qfrc_applied`` = :math:`J_p^T F_{ext}` every step (what ``mj_applyFT`` at
+the TCP point computes; this avoids the moment that ``xfrc_applied``, which
+acts at the body's centre of mass, would add). The thesis' planar field
+:math:`F_{ext} = [0, 8]^T` acts along the robot base's y axis in the
+horizontal plane z = const in which the dynamical system runs.
 """
 
 from __future__ import annotations
 
+import copy
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-__all__ = ["ImpedanceGains", "ImpedanceRun", "PandaImpedanceSim", "panda_mjcf"]
+from hocil_learn.policy import DSPolicy
+from hocil_learn.stiffness import PlantRollout, StiffnessFilter, desired_reference
+
+__all__ = [
+    "ImpedanceGains",
+    "ImpedanceRun",
+    "PandaImpedanceSim",
+    "PandaPlant",
+    "operational_space_mass",
+    "panda_mjcf",
+]
 
 _TCP_FRAME = "panda_hand_tcp"
 #: Home posture (rad): elbow up, hand pointing down.
@@ -158,6 +183,14 @@ class ImpedanceGains:
         Null-space posture stiffness (N m/rad) and damping (N m s/rad).
     damping_mass : float
         m in :math:`K_D = 2\sqrt{m K_p}`; 1 is Eq. (4.50) literally.
+    velocity_product_feedforward : bool
+        Subtract :math:`\dot J\dot q` in the feedforward,
+        :math:`U_f = \Lambda_x(\ddot x_d - \dot J\dot q)`, so that the
+        closed loop is :math:`\Lambda_x(\ddot x - \ddot x_d) = U +
+        F_{ext}` (module docstring). Without it the arm's centripetal and
+        Coriolis accelerations at the TCP act as an unmodelled disturbance:
+        on the via-point task at K_p = 200 N/m it moved the TCP up to 14 mm
+        from the point-mass model's path, against 2.5 mm with it.
     """
 
     k_fixed: float = 1500.0
@@ -165,6 +198,7 @@ class ImpedanceGains:
     k_null: float = 5.0
     d_null: float = 2.0
     damping_mass: float = 1.0
+    velocity_product_feedforward: bool = True
 
 
 @dataclass
@@ -189,6 +223,8 @@ class ImpedanceRun:
         final tracking error below 0.1 m.
     max_orientation_error : float
         rad.
+    xd : ndarray, shape (T, 3)
+        TCP linear velocity, m/s.
     """
 
     t: np.ndarray
@@ -199,6 +235,7 @@ class ImpedanceRun:
     q: np.ndarray
     stable: bool
     max_orientation_error: float
+    xd: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 @dataclass
@@ -256,7 +293,8 @@ class PandaImpedanceSim:
         """Track a desired Cartesian trajectory with time-varying stiffness.
 
         The reference is sampled every ``dt`` and held (zero-order) between
-        samples; the simulation runs at :attr:`timestep`.
+        samples; the simulation runs at :attr:`timestep`. The simulation
+        continues from, and leaves :attr:`data` in, the current state.
 
         Parameters
         ----------
@@ -270,8 +308,9 @@ class PandaImpedanceSim:
             Sample period of the reference, s (a multiple of the timestep).
         force : ndarray, shape (n,) or callable, optional
             External force at the TCP in those axes, N (default: the
-            thesis' [0, 8]); a callable ``force(x (1, n)) -> (1, n)`` of the
-            TCP position in those axes gives a spatial force field.
+            thesis' [0, 8]); a callable ``force(x (P, n)) -> (P, n)`` of the
+            TCP positions in those axes (row by row) gives a spatial force
+            field.
         plane_axes : (int, int)
             World axes of a planar reference.
 
@@ -279,13 +318,67 @@ class PandaImpedanceSim:
         -------
         ImpedanceRun
         """
-        mj, m, d = self._mj, self.model, self.data
+        (run,) = self._simulate(
+            [self.data], x_d[None], xd_d[None], K_p[None], dt, force, plane_axes
+        )
+        return run
+
+    def track_batch(
+        self,
+        x_d: np.ndarray,
+        xd_d: np.ndarray,
+        K_p: np.ndarray,
+        dt: float,
+        force: np.ndarray | Callable[[np.ndarray], np.ndarray] | None = None,
+        plane_axes: tuple[int, int] = (0, 1),
+    ) -> list[ImpedanceRun]:
+        """Track P references, each from a copy of the current state.
+
+        The P simulations share :attr:`model` and advance in lock step, so
+        the controller of Eqs. (4.49)-(4.51) is evaluated for all of them by
+        one set of batched numpy operations per time step (measured about
+        25 us per roll-out and step for P = 10, against 70-90 us for
+        :meth:`track` of one roll-out). :attr:`data` is not modified, so a
+        state prepared once (e.g. moved to a task's start) serves every
+        generation of a learner.
+
+        Parameters
+        ----------
+        x_d, xd_d, K_p : ndarray, shape (P, T, n)
+            As in :meth:`track`, one reference per roll-out.
+        dt, force, plane_axes
+            As in :meth:`track`.
+
+        Returns
+        -------
+        list of ImpedanceRun
+            One per roll-out, each as :meth:`track` would return from the
+            same state.
+        """
+        x_d = np.asarray(x_d, dtype=float)
+        if x_d.ndim != 3:
+            raise ValueError(f"x_d must have shape (P, T, n), got {x_d.shape}")
+        datas = [copy.copy(self.data) for _ in range(x_d.shape[0])]
+        return self._simulate(datas, x_d, xd_d, K_p, dt, force, plane_axes)
+
+    def _simulate(
+        self,
+        datas: list[Any],
+        x_d: np.ndarray,
+        xd_d: np.ndarray,
+        K_p: np.ndarray,
+        dt: float,
+        force: np.ndarray | Callable[[np.ndarray], np.ndarray] | None,
+        plane_axes: tuple[int, int],
+    ) -> list[ImpedanceRun]:
+        """Lock-step simulation of ``datas`` (P) tracking references (P, T, n)."""
+        mj, m = self._mj, self.model
         x_d = np.asarray(x_d, dtype=float)
         xd_d = np.asarray(xd_d, dtype=float)
         K_p = np.asarray(K_p, dtype=float)
-        T, n = x_d.shape
-        if xd_d.shape != (T, n) or K_p.shape != (T, n) or n not in (2, 3):
-            raise ValueError(f"x_d, xd_d, K_p must share a shape (T, 2|3), got {x_d.shape}")
+        P, T, n = x_d.shape
+        if xd_d.shape != (P, T, n) or K_p.shape != (P, T, n) or n not in (2, 3):
+            raise ValueError(f"x_d, xd_d, K_p must share a shape (T, 2|3), got {x_d.shape[1:]}")
         if np.any(K_p <= 0.0) or not np.all(np.isfinite(K_p)):
             raise ValueError("K_p must be finite and positive")
         sub = round(dt / self.timestep)
@@ -300,83 +393,276 @@ class PandaImpedanceSim:
             else np.asarray(F_plane, dtype=float)
         )
         g = self.gains
-        x0 = self.tcp_position()
-        R_d = self.tcp_rotation()
-        q_rest = d.qpos.copy()
-        X_d = np.repeat(x0[None], T, axis=0)
-        V_d = np.zeros((T, 3))
-        Kfull = np.full((T, 3), g.k_fixed)
-        X_d[:, axes] = x_d
-        V_d[:, axes] = xd_d
-        Kfull[:, axes] = K_p
-        A_d = np.gradient(V_d, dt, axis=0)
-        F_ext = np.zeros(3)
-        F_ext[axes] = F_plane
+        site, body = self.site, self.tcp_body
         nv = m.nv
-        jacp = np.zeros((3, nv))
-        jacr = np.zeros((3, nv))
-        Mq = np.zeros((nv, nv))
+        x0 = np.array([d.site_xpos[site] for d in datas])  # (P, 3)
+        R_d = np.array([d.site_xmat[site].reshape(3, 3) for d in datas])
+        q_rest = np.array([d.qpos for d in datas])
+        X_d = np.repeat(x0[:, None], T, axis=1)  # (P, T, 3)
+        V_d = np.zeros((P, T, 3))
+        Kfull = np.full((P, T, 3), g.k_fixed)
+        X_d[:, :, axes] = x_d
+        V_d[:, :, axes] = xd_d
+        Kfull[:, :, axes] = K_p
+        A_d: np.ndarray = np.asarray(np.gradient(V_d, dt, axis=1))
+        Dfull = 2.0 * np.sqrt(g.damping_mass * Kfull)  # Eq. (4.50)
+        F_const = np.zeros(3)
+        F_const[axes] = F_plane
+        J = np.zeros((P, 6, nv))
+        Jdot = np.zeros((P, 6, nv))
+        JMinv = np.zeros((P, 6, nv))  # J M^{-1} (mj_solveM on the rows of J)
+        x = np.zeros((P, 3))
+        Rm = np.zeros((P, 3, 3))
+        qpos = np.zeros((P, nv))
+        qvel = np.zeros((P, nv))
+        bias = np.zeros((P, nv))
         lim = m.actuator_ctrlrange[:, 1]
-        xs, taus, qs = [], [], []
-        saturated = 0
-        max_rot = 0.0
-        ok = True
+        eye6 = 1e-6 * np.eye(6)
+        eye_nv = np.eye(nv)
+        use_jdot = g.velocity_product_feedforward
+        xs = np.zeros((P, T, 3))
+        vs = np.zeros((P, T, 3))
+        taus = np.zeros((P, T, nv))
+        qs = np.zeros((P, T, nv))
+        saturated = np.zeros(P, dtype=int)
+        max_rot = np.zeros(P)
+        ok = np.ones(P, dtype=bool)
+        done = np.full(P, T)
+        k_rot, d_rot = g.k_rot, 2.0 * np.sqrt(g.k_rot)
         for i in range(T):
             for _ in range(sub):
-                mj.mj_jacSite(m, d, jacp, jacr, self.site)
-                J = np.vstack([jacp, jacr])
-                x = d.site_xpos[self.site]
-                v = jacp @ d.qvel
-                w = jacr @ d.qvel
-                R = d.site_xmat[self.site].reshape(3, 3)
+                for p, d in enumerate(datas):
+                    if not ok[p]:
+                        continue
+                    mj.mj_jacSite(m, d, J[p, :3], J[p, 3:], site)
+                    if use_jdot:
+                        mj.mj_jacDot(m, d, Jdot[p, :3], Jdot[p, 3:], d.site_xpos[site], body)
+                    mj.mj_solveM(m, d, JMinv[p], J[p])
+                    x[p] = d.site_xpos[site]
+                    Rm[p] = d.site_xmat[site].reshape(3, 3)
+                    qpos[p] = d.qpos
+                    qvel[p] = d.qvel
+                    bias[p] = d.qfrc_bias
+                vel = np.einsum("pij,pj->pi", J, qvel)  # [v; w]
                 # Orientation error as a rotation vector (small-angle form of log(R_d R^T)).
-                Re = R_d @ R.T
-                e_rot = 0.5 * np.array(
-                    [Re[2, 1] - Re[1, 2], Re[0, 2] - Re[2, 0], Re[1, 0] - Re[0, 1]]
+                Re = R_d @ np.swapaxes(Rm, 1, 2)
+                e_rot = 0.5 * np.stack(
+                    (
+                        Re[:, 2, 1] - Re[:, 1, 2],
+                        Re[:, 0, 2] - Re[:, 2, 0],
+                        Re[:, 1, 0] - Re[:, 0, 1],
+                    ),
+                    axis=1,
                 )
-                max_rot = max(max_rot, float(np.linalg.norm(e_rot)))
-                Kp = Kfull[i]
-                Kd = 2.0 * np.sqrt(g.damping_mass * Kp)  # Eq. (4.50)
-                mj.mj_fullM(m, d, Mq)
-                M_inv = np.linalg.inv(Mq)
-                Lam = np.linalg.inv(J @ M_inv @ J.T + 1e-6 * np.eye(6))
-                U = -Kp * (x - X_d[i]) - Kd * (v - V_d[i])  # Eq. (4.49)
-                U_rot = g.k_rot * e_rot - 2.0 * np.sqrt(g.k_rot) * w
-                U_f = Lam[:, :3] @ A_d[i]  # feedforward
-                wrench = np.concatenate([U, U_rot]) + U_f
-                tau = J.T @ wrench + d.qfrc_bias
-                # Dynamically consistent null-space projector for the posture term.
-                Jbar = M_inv @ J.T @ Lam
-                N = np.eye(nv) - J.T @ Jbar.T
-                tau += N @ (g.k_null * (q_rest - d.qpos) - g.d_null * d.qvel)
-                if np.any(np.abs(tau) > lim):
-                    saturated += 1
-                d.ctrl[:] = np.clip(tau, -lim, lim)
+                np.maximum(max_rot, np.linalg.norm(e_rot, axis=1), out=max_rot)
+                Lam = np.linalg.inv(JMinv @ np.swapaxes(J, 1, 2) + eye6)  # (J M^-1 J^T)^-1
+                # Eq. (4.49): U = -K_p (x - x_d) - K_D (v - v_d).
+                U = -Kfull[:, i] * (x - X_d[:, i]) - Dfull[:, i] * (vel[:, :3] - V_d[:, i])
+                U_rot = k_rot * e_rot - d_rot * vel[:, 3:]
+                acc = np.zeros((P, 6))
+                acc[:, :3] = A_d[:, i]
+                if use_jdot:
+                    acc -= np.einsum("pij,pj->pi", Jdot, qvel)
+                wrench = np.concatenate([U, U_rot], axis=1) + np.einsum("pij,pj->pi", Lam, acc)
+                tau = np.einsum("pji,pj->pi", J, wrench) + bias
+                # Dynamically consistent null-space projector N = I - J^T Lam J M^-1.
+                N = eye_nv - np.swapaxes(J, 1, 2) @ (Lam @ JMinv)
+                tau += np.einsum("pij,pj->pi", N, g.k_null * (q_rest - qpos) - g.d_null * qvel)
+                saturated += np.any(np.abs(tau) > lim, axis=1)
+                tau = np.clip(tau, -lim, lim)
                 if field_fn is not None:
-                    F_ext = np.zeros(3)
-                    F_ext[axes] = np.asarray(field_fn(x[axes][None]), dtype=float).reshape(-1)
-                d.qfrc_applied[:] = 0.0
-                mj.mj_applyFT(m, d, F_ext, np.zeros(3), x.copy(), self.tcp_body, d.qfrc_applied)
-                mj.mj_step(m, d)
-                if not np.all(np.isfinite(d.qpos)):
-                    ok = False
-                    break
-            if not ok:
+                    F_ext = np.zeros((P, 3))
+                    F_ext[:, axes] = np.asarray(field_fn(x[:, axes]), dtype=float).reshape(P, -1)
+                else:
+                    F_ext = np.broadcast_to(F_const, (P, 3))
+                # The force acts at the TCP point: qfrc_applied = J_p^T F_ext.
+                q_app = np.einsum("pji,pj->pi", J[:, :3], F_ext)
+                for p, d in enumerate(datas):
+                    if not ok[p]:
+                        continue
+                    d.ctrl[:] = tau[p]
+                    d.qfrc_applied[:] = q_app[p]
+                    mj.mj_step(m, d)
+                    if not np.all(np.isfinite(d.qpos)):
+                        ok[p] = False
+                        done[p] = i
+            for p, d in enumerate(datas):
+                if ok[p]:
+                    xs[p, i] = d.site_xpos[site]
+                    vs[p, i] = vel[p, :3]
+                    taus[p, i] = d.ctrl
+                    qs[p, i] = d.qpos
+            if not ok.any():
                 break
-            xs.append(self.tcp_position())
-            taus.append(d.ctrl.copy())
-            qs.append(d.qpos.copy())
-        n_done = len(xs)
-        x_arr = np.asarray(xs) if xs else np.zeros((0, 3))
-        final_err = float(np.linalg.norm(x_arr[-1] - X_d[n_done - 1])) if n_done else float("inf")
-        stable = ok and n_done == T and saturated < 0.05 * T * sub and final_err < 0.1
-        return ImpedanceRun(
-            t=np.arange(n_done) * dt,
-            x=x_arr,
-            x_d=X_d[:n_done],
-            K_p=Kfull[:n_done],
-            tau=np.asarray(taus),
-            q=np.asarray(qs),
-            stable=bool(stable),
-            max_orientation_error=max_rot,
+        runs = []
+        for p in range(P):
+            n_done = int(done[p])
+            final_err = (
+                float(np.linalg.norm(xs[p, n_done - 1] - X_d[p, n_done - 1]))
+                if n_done
+                else float("inf")
+            )
+            stable = (
+                bool(ok[p]) and n_done == T and saturated[p] < 0.05 * T * sub and final_err < 0.1
+            )
+            runs.append(
+                ImpedanceRun(
+                    t=np.arange(n_done) * dt,
+                    x=xs[p, :n_done].copy(),
+                    x_d=X_d[p, :n_done].copy(),
+                    K_p=Kfull[p, :n_done].copy(),
+                    tau=taus[p, :n_done].copy(),
+                    q=qs[p, :n_done].copy(),
+                    stable=bool(stable),
+                    max_orientation_error=float(max_rot[p]),
+                    xd=vs[p, :n_done].copy(),
+                )
+            )
+        return runs
+
+
+def operational_space_mass(sim: PandaImpedanceSim, axes: tuple[int, ...] = (0, 1)) -> float:
+    r"""Mean diagonal of the translational operational-space inertia at the current state.
+
+    :math:`\Lambda_p = (J_p M^{-1} J_p^T)^{-1}` (kg) for the TCP's
+    translational Jacobian :math:`J_p`; the mean of the ``axes`` entries of
+    its diagonal is the mass of the point-mass learning plant
+    (:class:`hocil_learn.stiffness.PointMassPlant`).
+    """
+    mj, m, d = sim._mj, sim.model, sim.data
+    J = np.zeros((3, m.nv))
+    mj.mj_jacSite(m, d, J, None, sim.site)
+    JMinv = np.zeros((3, m.nv))
+    mj.mj_solveM(m, d, JMinv, J)
+    Lam = np.linalg.inv(JMinv @ J.T)
+    return float(np.mean(np.diag(Lam)[list(axes)]))
+
+
+@dataclass
+class PandaPlant:
+    r"""The Panda in MuJoCo as a learning plant (the interface of ``PointMassPlant``).
+
+    :meth:`rollout` computes the desired motion and stiffness of a
+    population (:func:`hocil_learn.stiffness.desired_reference`) and
+    executes all of them on the Panda under the variable impedance
+    controller (Eqs. 4.49-4.51) with :meth:`PandaImpedanceSim.track_batch`,
+    every roll-out from the same prepared state: the arm moved from its
+    home posture to the task's start (a minimum-jerk approach of
+    ``approach_time`` at ``approach_stiffness``) and held there for
+    ``settle_time``. The state is prepared once per start and reused; one
+    MjModel serves all roll-outs.
+
+    Attributes
+    ----------
+    sim : PandaImpedanceSim
+    force : ndarray, shape (2,) or callable
+        :math:`F_{ext}` in the plane, N (a callable is a field of the TCP
+        position, row by row).
+    stiffness_filter : StiffnessFilter
+    plane_axes : (int, int)
+        World axes of the planar task.
+    approach_time, settle_time : float
+        s.
+    approach_stiffness : float
+        N/m.
+    runs_ : list of ImpedanceRun
+        The last population's runs (``stable`` flags, orientation errors,
+        torques).
+    """
+
+    sim: PandaImpedanceSim
+    force: np.ndarray | Callable[[np.ndarray], np.ndarray] = field(
+        default_factory=lambda: np.array([0.0, 8.0])
+    )
+    stiffness_filter: StiffnessFilter = field(default_factory=StiffnessFilter)
+    plane_axes: tuple[int, int] = (0, 1)
+    approach_time: float = 1.5
+    settle_time: float = 0.5
+    approach_stiffness: float = 1500.0
+
+    def __post_init__(self) -> None:
+        self._start: np.ndarray | None = None
+        self.runs_: list[ImpedanceRun] = []
+
+    def prepare(self, start: np.ndarray, dt: float) -> None:
+        """Reset the arm, move the TCP to ``start`` (plane coordinates, m) and let it settle."""
+        sim = self.sim
+        sim.reset()
+        axes = list(self.plane_axes)
+        x0 = sim.tcp_position()[axes]
+        goal = np.asarray(start, dtype=float)
+        n = max(2, round(self.approach_time / dt) + 1)
+        tau = np.linspace(0.0, 1.0, n)
+        s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+        ramp = x0[None] + s[:, None] * (goal - x0)[None]
+        k = np.full_like(ramp, self.approach_stiffness)
+        sim.track(ramp, np.gradient(ramp, dt, axis=0), k, dt, self.force, self.plane_axes)
+        m = max(1, round(self.settle_time / dt))
+        hold = np.repeat(goal[None], m, axis=0)
+        sim.track(hold, np.zeros_like(hold), k[:m], dt, self.force, self.plane_axes)
+        self._start = goal.copy()
+
+    def rollout(
+        self,
+        policy: DSPolicy,
+        thetas: np.ndarray,
+        start: np.ndarray,
+        dt: float,
+        n_steps: int,
+    ) -> PlantRollout:
+        """Execute a population on the Panda.
+
+        Parameters
+        ----------
+        policy : DSPolicy
+            Planar (d = 2) with 1 or 2 stiffness rows.
+        thetas : ndarray, shape (P, n_params)
+        start : ndarray, shape (2,)
+        dt : float
+            Sample period of the reference, s.
+        n_steps : int
+
+        Returns
+        -------
+        PlantRollout
+            ``x``/``xd`` are the TCP's positions and velocities in the plane;
+            a roll-out whose simulation failed keeps its last valid state.
+        """
+        th = np.atleast_2d(thetas)
+        d = policy.d
+        if d != len(self.plane_axes):
+            raise ValueError(f"PandaPlant needs a planar policy (d = 2), got d = {d}")
+        if self._start is None or not np.allclose(self._start, start, atol=1e-12, rtol=0.0):
+            self.prepare(start, dt)
+        desired, K = desired_reference(policy, th, start, dt, n_steps, self.stiffness_filter)
+        T, P = desired.t.size, th.shape[0]
+        K_axes = np.broadcast_to(K, (T, P, d)) if K.shape[2] == 1 else K
+        runs = self.sim.track_batch(
+            np.swapaxes(desired.x, 0, 1),
+            np.swapaxes(desired.xd, 0, 1),
+            np.swapaxes(K_axes, 0, 1),
+            dt,
+            self.force,
+            self.plane_axes,
+        )
+        axes = list(self.plane_axes)
+        x = np.empty((T, P, d))
+        v = np.zeros((T, P, d))
+        for p, run in enumerate(runs):
+            n_ok = run.x.shape[0]
+            if n_ok == 0:
+                x[:, p] = desired.x[0, p]
+                continue
+            x[:n_ok, p] = run.x[:, axes]
+            v[:n_ok, p] = run.xd[:, axes]
+            x[n_ok:, p] = run.x[-1, axes]
+        self.runs_ = runs
+        return PlantRollout(
+            t=desired.t,
+            x_d=desired.x,
+            xd_d=desired.xd,
+            x=x,
+            xd=v,
+            K_p=K,
+            rho=np.concatenate([desired.xd, desired.extra], axis=2),
         )

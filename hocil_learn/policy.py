@@ -236,8 +236,9 @@ class DSPolicy:
         n_steps: int,
         stop: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
         settle_tol: float | None = None,
+        chunk: int = 32,
     ) -> PolicyRollout:
-        """Roll out a population of parameter vectors from one start.
+        """Roll out a population of parameter vectors from one start (explicit Euler).
 
         Parameters
         ----------
@@ -247,51 +248,148 @@ class DSPolicy:
             Euler step, s.
         n_steps : int
         stop : callable, optional
-            ``stop(x_prev (P, d), x_new (P, d)) -> bool (P,)``: roll-outs for
-            which it returns True (e.g. a collision on the step) freeze at
-            ``x_prev`` (Sec. 4.6.2: "the motion will stop").
+            ``stop(x_prev (M, d), x_new (M, d)) -> bool (M,)``: roll-outs for
+            which it returns True on a step (e.g. a collision) freeze at
+            ``x_prev`` (Sec. 4.6.2: "the motion will stop"). It must act row
+            by row: it is called once per ``chunk`` steps with the steps of
+            every roll-out stacked (M = P x steps).
         settle_tol : float, optional
             End early once every roll-out is stopped or closer than this to
             the goal (the arrays are then shorter than ``n_steps + 1``).
+        chunk : int
+            Steps integrated between two evaluations of ``stop`` and of the
+            settling test.
 
         Returns
         -------
         PolicyRollout
+
+        Notes
+        -----
+        The result is that of checking ``stop`` and the settling test after
+        every step. Roll-outs are independent, so the steps of a chunk are
+        integrated as if no roll-out stopped in it; then ``stop`` is
+        evaluated on all of the chunk's steps at once, a roll-out's records
+        after its first stopping step are replaced by its frozen state, and
+        the arrays are cut at the first step where every roll-out has
+        settled or stopped. Per Euler step this leaves a dozen numpy calls
+        on (P, .) arrays: measured 15 us per step for the bucket task's 10
+        roll-outs (K = 4, d = 3), against 50 us for the previous loop, which
+        evaluated Eq. (4.9) through :meth:`outputs` and the checks every step.
         """
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        P = th.shape[0]
-        x = np.repeat(np.asarray(start, dtype=float)[None], P, axis=0)
+        if th.ndim != 2 or th.shape[1] != self.n_params:
+            raise ValueError(f"thetas must have shape (P, {self.n_params}), got {th.shape}")
+        if int(chunk) != chunk or chunk < 1:
+            raise ValueError(f"chunk must be an integer >= 1, got {chunk}")
+        P, K, r, d = th.shape[0], self.K, self.r, self.d
+        n = int(n_steps)
+        W1, S1, Th = self._rollout_operators(th, dt)
+        # x1 = [x, 1]: the affine terms of the weights and of Phi(x) Theta are
+        # folded into W1, S1 and Th, so each Euler step is a few small GEMMs.
+        x1 = np.ones((P, d + 1))
+        x1[:, :d] = np.asarray(start, dtype=float)
+        xs = np.empty((n + 1, P, d))
+        outs = np.empty((n + 1, P, r))
+        al = np.empty((n + 1, P), dtype=bool)
         alive = np.ones(P, dtype=bool)
-        xs, vs, es, al = [], [], [], []
-        for step in range(int(n_steps) + 1):
-            out = self.outputs(x, th)
-            v = out[:, : self.d]
-            if self.drift is not None:
-                v = v + self.drift(x, step * dt)
-            v = np.where(alive[:, None], v, 0.0)
-            xs.append(x)
-            vs.append(v)
-            es.append(out[:, self.d :])
-            al.append(alive.copy())
-            if step == n_steps:
-                break
-            if settle_tol is not None and np.all(
-                ~alive | (np.linalg.norm(x - self.goal, axis=1) < settle_tol)
-            ):
-                break
-            x_new = x + dt * v
-            if stop is not None:
-                hit = np.asarray(stop(x, x_new), dtype=bool) & alive
-                alive &= ~hit
-                x_new = np.where(hit[:, None], x, x_new)
-            x = x_new
+        tol2 = None if settle_tol is None else float(settle_tol) ** 2
+        goal = self.goal
+        T = n + 1
+        s0 = 0
+        while s0 <= n:
+            s1 = min(s0 + int(chunk), n + 1)
+            al[s0:s1] = alive
+            for step in range(s0, s1):
+                z = x1 @ W1  # L_k^{-1}(x_local - mu_k) for all k, and a constant 1
+                z *= z
+                a = z @ S1  # log(lambda_k N_k) up to a constant shared by all k
+                a -= a.max(axis=1, keepdims=True)
+                np.exp(a, out=a)
+                a /= a.sum(axis=1, keepdims=True)  # omega_k of Eq. (4.6)
+                feat = (a[:, :, None] * x1[:, None, :]).reshape(P, 1, K * (d + 1))
+                out = np.matmul(feat, Th)[:, 0]  # [Phi(x)(Theta + varpi), dt * velocity]
+                xs[step] = x1[:, :d]
+                if self.drift is None:
+                    outs[step] = out[:, :r]
+                    x1[:, :d] += out[:, r:]
+                else:
+                    v = (out[:, :d] + self.drift(x1[:, :d].copy(), step * dt)) * alive[:, None]
+                    outs[step, :, :d] = v
+                    outs[step, :, d:] = out[:, d:r]
+                    x1[:, :d] += dt * v
+            # Transitions s0 -> s0 + 1, ..., s1 - 1 -> s1 (the last to the current state).
+            n_tr = min(s1, n) - s0
+            if stop is not None and n_tr > 0 and alive.any():
+                nxt = np.concatenate([xs[s0 + 1 : s1], x1[None, :, :d]])[:n_tr]
+                hits = (
+                    np.asarray(
+                        stop(xs[s0 : s0 + n_tr].reshape(-1, d), nxt.reshape(-1, d)), dtype=bool
+                    ).reshape(n_tr, P)
+                    & alive[None]
+                )
+                for p in np.flatnonzero(hits.any(axis=0)):
+                    j = s0 + int(np.argmax(hits[:, p]))  # first stopping transition j -> j + 1
+                    xs[j + 1 : s1, p] = xs[j, p]
+                    outs[j + 1 : s1, p] = outs[j, p]
+                    outs[j + 1 : s1, p, :d] = 0.0
+                    al[j + 1 : s1, p] = False
+                    x1[p, :d] = xs[j, p]
+                    alive[p] = False
+                    Th[p, :, :d] = 0.0  # a stopped roll-out has zero velocity
+                    Th[p, :, r:] = 0.0
+            if tol2 is not None:
+                last = min(s1, n)  # the settling test is not made at step n
+                if last > s0:
+                    dx = xs[s0:last] - goal
+                    done = (np.einsum("tpi,tpi->tp", dx, dx) < tol2) | ~al[s0:last]
+                    ok = done.all(axis=1)
+                    if ok.any():
+                        T = s0 + int(np.argmax(ok)) + 1
+                        break
+            s0 = s1
+        # Velocities of stopped roll-outs are 0; their extra outputs are those
+        # of the frozen state.
         return PolicyRollout(
-            t=np.arange(len(xs)) * dt,
-            x=np.asarray(xs),
-            xd=np.asarray(vs),
-            extra=np.asarray(es),
-            alive=np.asarray(al),
+            t=np.arange(T) * dt,
+            x=xs[:T],
+            xd=outs[:T, :, :d],
+            extra=outs[:T, :, d:],
+            alive=al[:T],
         )
+
+    def _rollout_operators(
+        self, th: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""World-frame operators of :meth:`rollout` for parameters ``th`` (P, n_params).
+
+        With :math:`s = g - x^*` (goal minus training attractor) and
+        :math:`x_1 = [x; 1]`:
+
+        * ``W1`` (d + 1, K d + 1): :math:`x_1^T W_1` stacks
+          :math:`L_k^{-1}(x - s - \mu_k)` (Cholesky factors :math:`L_k` of
+          :math:`\Sigma_k^{xx}`) and a final 1;
+        * ``S1`` (K d + 1, K): :math:`(z \odot z)^T S_1` is
+          :math:`\log\lambda_k - \log\det L_k - \tfrac12\|L_k^{-1}(\cdot)\|^2`;
+        * ``Th`` (P, K (d + 1), r + d): per component the rows
+          :math:`[\Lambda_k^T; (d_k - \Lambda_k s)^T]`, so that
+          :math:`\Phi(x)\Theta = \sum_k \omega_k (x_1^T \mathrm{Th}_k)^T`,
+          followed by dt times the d velocity columns (the Euler increment).
+        """
+        P, K, r, d = th.shape[0], self.K, self.r, self.d
+        shift = self.goal - self.attractor
+        W1 = np.zeros((d + 1, K * d + 1))
+        W1[:d, : K * d] = self._W
+        W1[d, : K * d] = -(shift @ self._W + self._off[0])
+        W1[d, K * d] = 1.0
+        S1 = np.zeros((K * d + 1, K))
+        S1[: K * d] = -0.5 * np.repeat(np.eye(K), d, axis=0)
+        S1[K * d] = np.where(np.isfinite(self._log_norm), self._log_norm, -np.inf)
+        lam, off = self.unpack(th)  # (P, K, r, d), (P, K, r)
+        off_w = off - np.einsum("pkrj,j->pkr", lam, shift)
+        Th = np.concatenate([np.swapaxes(lam, -1, -2), off_w[..., None, :]], axis=-2)
+        Th = Th.reshape(P, K * (d + 1), r)
+        return W1, S1, np.concatenate([Th, dt * Th[..., :d]], axis=-1)
 
     @staticmethod
     def control_cost(outputs: np.ndarray, R: float | np.ndarray) -> np.ndarray:

@@ -17,11 +17,19 @@ over a step, and is clipped to ``[k_min, k_max]`` so that
 :math:`K_D = 2\sqrt{K_p}` (Eq. 4.50) stays real and the controller passive
 (the clipping is not in the thesis, whose linear map can go negative).
 
-:class:`PointMassPlant` is the learning plant: the variable impedance law of
-Eq. (4.49) on a unit-mass-per-axis Cartesian point (mass ``mass``) under an
-external force field, batched over a population so that xNES can evaluate 10
-roll-outs per iteration in milliseconds. :mod:`hocil_learn.impedance` executes
-the same law on the Panda in MuJoCo.
+The desired motion and the stiffness depend on the desired state only, so
+:func:`desired_reference` computes them for a whole population (one
+:meth:`hocil_learn.policy.DSPolicy.rollout`) and a plant then tracks them.
+Two plants share one interface, ``rollout(policy, thetas, start, dt,
+n_steps) -> PlantRollout``:
+
+* :class:`PointMassPlant`: the closed loop of the variable impedance law of
+  Eq. (4.49) for a Cartesian point of mass ``mass`` (the Panda's
+  operational-space mass) under an external force field, discretised like
+  the Panda simulation (reference held per sample, 1 ms semi-implicit
+  Euler); about 40 ms for 10 roll-outs of 3 s.
+* :class:`hocil_learn.impedance.PandaPlant`: the Panda in MuJoCo under the
+  same law (Eqs. 4.49-4.51), 10 roll-outs in lock step; about 0.7 s.
 
 :func:`stiffness_cost` is Eq. (4.62), with Eq. (4.60)'s :math:`R = I`.
 """
@@ -33,7 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hocil_learn.policy import DSPolicy
+from hocil_learn.policy import DSPolicy, PolicyRollout
 
 __all__ = [
     "CostTerms",
@@ -41,6 +49,7 @@ __all__ = [
     "PointMassPlant",
     "StiffnessFilter",
     "critical_damping",
+    "desired_reference",
     "stiffness_cost",
 ]
 
@@ -119,13 +128,68 @@ class PlantRollout:
     rho: np.ndarray
 
 
+def desired_reference(
+    policy: DSPolicy,
+    thetas: np.ndarray,
+    start: np.ndarray,
+    dt: float,
+    n_steps: int,
+    stiffness_filter: StiffnessFilter,
+) -> tuple[PolicyRollout, np.ndarray]:
+    r"""Desired motion and stiffness of a population, Eqs. (4.9) and (4.56)-(4.59).
+
+    Both depend on the desired state only, so they are the same on every
+    plant.
+
+    Parameters
+    ----------
+    policy : DSPolicy
+        With ``r - d`` stiffness rows.
+    thetas : ndarray, shape (P, n_params)
+    start : ndarray, shape (d,)
+    dt : float
+        s.
+    n_steps : int
+    stiffness_filter : StiffnessFilter
+
+    Returns
+    -------
+    desired : PolicyRollout
+        :math:`x^d`, :math:`\dot x^d` (explicit Euler) and the stiffness
+        targets :math:`K^*_p` (``extra``), T = n_steps + 1 samples.
+    K_p : ndarray, shape (T, P, r - d)
+        The filtered, clipped stiffness, N/m: :math:`K_p(0)` is the clipped
+        first target, then Eq. (4.56) over each step.
+    """
+    desired = policy.rollout(np.atleast_2d(thetas), start, dt, int(n_steps))
+    T = desired.t.size
+    K = np.empty((T, desired.x.shape[1], desired.extra.shape[2]))
+    K[0] = np.clip(desired.extra[0], stiffness_filter.k_min, stiffness_filter.k_max)
+    for i in range(T - 1):
+        K[i + 1] = stiffness_filter.step(K[i], desired.extra[i], dt)  # Eq. (4.56)
+    return desired, K
+
+
 @dataclass
 class PointMassPlant:
     r"""Cartesian point under the variable impedance law, Eq. (4.49).
 
     :math:`m\ddot x = -K_p(x - x^d) - K_D(\dot x - \dot x^d) + U_f + F_{ext}`
-    with feedforward :math:`U_f = m\ddot x^d` and :math:`K_D` from Eq. (4.50)
-    (``damping_mass`` = m gives critical damping). Semi-implicit Euler.
+    with feedforward :math:`U_f = m\ddot x^d` and :math:`K_D = 2\sqrt{m K_p}`
+    (Eq. 4.50 with the mass: critical damping). This is the closed loop of
+    :class:`hocil_learn.impedance.PandaImpedanceSim` (with its
+    :math:`\dot J\dot q` feedforward) for an operational-space inertia
+    :math:`\Lambda_x = m I`, and it is discretised the same way: the
+    reference :math:`(x^d, \dot x^d, K_p)` is held over each sample
+    period, :math:`\ddot x^d` is the central difference of :math:`\dot
+    x^d` (``numpy.gradient``), and the plant is integrated by semi-implicit
+    Euler at ``timestep`` (the Panda simulation's 1 ms, or one step per
+    sample when None).
+
+    The desired motion and the stiffness depend on the desired state only
+    (Eqs. 4.56-4.59), so they are rolled out first by
+    :meth:`hocil_learn.policy.DSPolicy.rollout` and the plant then tracks
+    them.
 
     Attributes
     ----------
@@ -135,6 +199,8 @@ class PointMassPlant:
         :math:`F_{ext}` in N; a callable ``force(x (P, d)) -> (P, d)`` gives a
         spatial force field.
     stiffness_filter : StiffnessFilter
+    timestep : float, optional
+        Integration step of the plant, s (a divisor of the sample period).
     """
 
     mass: float = 1.0
@@ -142,6 +208,13 @@ class PointMassPlant:
         default_factory=lambda: np.array([0.0, 8.0])
     )
     stiffness_filter: StiffnessFilter = field(default_factory=StiffnessFilter)
+    timestep: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.mass) and self.mass > 0.0):
+            raise ValueError(f"mass must be > 0, got {self.mass}")
+        if self.timestep is not None and not self.timestep > 0.0:
+            raise ValueError(f"timestep must be > 0, got {self.timestep}")
 
     def external_force(self, x: np.ndarray) -> np.ndarray:
         """:math:`F_{ext}` at positions x (P, d), N."""
@@ -179,35 +252,45 @@ class PointMassPlant:
         ns = policy.r - d
         if ns not in (1, d):
             raise ValueError(f"policy needs 1 or {d} stiffness rows, has {ns}")
-        x_d = np.repeat(np.asarray(start, dtype=float)[None], P, axis=0)
-        x = x_d.copy()
+        n = int(n_steps)
+        sub = 1 if self.timestep is None else round(dt / self.timestep)
+        if sub < 1 or (self.timestep is not None and abs(sub * self.timestep - dt) > 1e-9):
+            raise ValueError(f"dt={dt} must be a multiple of the timestep {self.timestep}")
+        h = dt / sub
+        desired, K = desired_reference(policy, th, start, dt, n, self.stiffness_filter)
+        x_d, v_d = desired.x, desired.xd  # (T, P, d)
+        rho = np.concatenate([v_d, desired.extra], axis=2)
+        Kd = np.broadcast_to(K, (n + 1, P, d)) if ns == 1 else K
+        Dd = critical_damping(Kd, self.mass)  # Eq. (4.50)
+        a_d = np.gradient(v_d, dt, axis=0) if n > 0 else np.zeros_like(v_d)
+        # Constant part of the force over a sample: K x_d + D v_d + m a_d.
+        F_ref = Kd * x_d + Dd * v_d + self.mass * a_d
+        x = x_d[0].copy()
         v = np.zeros_like(x)
-        out = policy.outputs(x_d, th)
-        K = np.clip(out[:, d:], self.stiffness_filter.k_min, self.stiffness_filter.k_max)
-        v_d_prev = out[:, :d]
-        rec: dict[str, list[np.ndarray]] = {k: [] for k in ("xd_", "vd", "x", "v", "K", "rho")}
-        for _ in range(int(n_steps) + 1):
-            out = policy.outputs(x_d, th)
-            v_d = out[:, :d]
-            for key, val in (("xd_", x_d), ("vd", v_d), ("x", x), ("v", v), ("K", K), ("rho", out)):
-                rec[key].append(val.copy())
-            a_d = (v_d - v_d_prev) / dt
-            Kd = np.broadcast_to(K, (P, d)) if ns == 1 else K
-            Dd = critical_damping(Kd, self.mass)
-            F = -Kd * (x - x_d) - Dd * (v - v_d) + self.mass * a_d + self.external_force(x)
-            v = v + dt * F / self.mass
-            x = x + dt * v
-            K = self.stiffness_filter.step(K, out[:, d:], dt)
-            x_d = x_d + dt * v_d
-            v_d_prev = v_d
+        xs = np.empty_like(x_d)
+        vs = np.empty_like(x_d)
+        hm = h / self.mass
+        F_c = None
+        if not callable(self.force):
+            F_c = np.broadcast_to(np.asarray(self.force, dtype=float), x.shape)
+        for i in range(n + 1):
+            xs[i] = x
+            vs[i] = v
+            if i == n:
+                break
+            Ki, Di, Fi = Kd[i], Dd[i], F_ref[i]
+            for _ in range(sub):
+                F_ext = F_c if F_c is not None else self.external_force(x)
+                v = v + hm * (Fi - Ki * x - Di * v + F_ext)
+                x = x + h * v
         return PlantRollout(
-            t=np.arange(int(n_steps) + 1) * dt,
-            x_d=np.asarray(rec["xd_"]),
-            xd_d=np.asarray(rec["vd"]),
-            x=np.asarray(rec["x"]),
-            xd=np.asarray(rec["v"]),
-            K_p=np.asarray(rec["K"]),
-            rho=np.asarray(rec["rho"]),
+            t=np.arange(n + 1) * dt,
+            x_d=x_d,
+            xd_d=v_d,
+            x=xs,
+            xd=vs,
+            K_p=K,
+            rho=rho,
         )
 
 

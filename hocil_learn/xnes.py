@@ -48,7 +48,6 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from scipy.linalg import expm
 
 __all__ = [
     "XNES",
@@ -57,9 +56,46 @@ __all__ = [
     "XNESHistory",
     "XNESResult",
     "default_learning_rates",
+    "expm_symmetric",
     "minimize_xnes",
     "rank_utilities",
 ]
+
+
+def expm_symmetric(A: np.ndarray) -> np.ndarray:
+    r"""Matrix exponential of a symmetric matrix (the :math:`G_B` update of Eq. 4.39).
+
+    Scaling and squaring with a degree-12 Taylor polynomial: A is divided
+    by :math:`2^s` so that :math:`\|A/2^s\|_1 \le 1/4` (truncation error
+    below :math:`0.25^{13}/13! \approx 10^{-17}`), and the result is squared
+    s times. Only matrix products are used (agrees with
+    ``scipy.linalg.expm`` to 1e-15 on the updates of this module).
+    ``scipy.linalg.expm`` and ``numpy.linalg.eigh`` call LAPACK routines that
+    OpenBLAS runs on several threads even at m = 50; on a loaded 2-core
+    machine a call then took 7-15 ms instead of 0.1 ms, and the spinning
+    worker threads slowed the single-threaded roll-outs that follow.
+
+    Parameters
+    ----------
+    A : ndarray, shape (m, m)
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+    """
+    A = np.asarray(A, dtype=float)
+    norm = float(np.abs(A).sum(axis=0).max()) if A.size else 0.0
+    s = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0.25 else 0
+    As = A / 2.0**s
+    E = np.eye(A.shape[0])
+    term = np.eye(A.shape[0])
+    for k in range(1, 13):
+        term = term @ As / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    out: np.ndarray = 0.5 * (E + E.T)
+    return out
 
 
 def default_learning_rates(m: int) -> tuple[int, float, float, float]:
@@ -295,7 +331,7 @@ class XNES:
             step = self.shaper.shape_step(self.mean, step)
         self.mean = self.mean + step
         self.sigma *= float(np.exp(0.5 * self.eta_sigma * g_sigma))
-        self.B = self.B @ expm(0.5 * self.eta_B * g_B)
+        self.B = self.B @ expm_symmetric(0.5 * self.eta_B * g_B)  # G_B is symmetric
         self.n_evals += self.popsize
         self.n_iter += 1
 

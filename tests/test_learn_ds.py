@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
+from scipy.optimize import rosen as scipy_rosen
+from scipy.optimize import rosen_der as scipy_rosen_der
 
-from hocil_learn.ds import GMMDynamicalSystem, UnstableModelError, stable_matrix
-from hocil_learn.policy import DSPolicy
+import hocil_learn.ds as ds_module
+from hocil_learn.ds import (
+    GMMDynamicalSystem,
+    UnstableModelError,
+    _bfgs,
+    project_stable,
+    stable_matrix,
+)
+from hocil_learn.gmm import GaussianMixture
+from hocil_learn.policy import DSPolicy, PolicyRollout
+from hocil_learn.tasks import BucketTask
 from hocil_learn.xnes import StableDSNoiseShaper
 
 
@@ -185,3 +198,140 @@ def test_bad_demos_errors() -> None:
         GMMDynamicalSystem(2)
     with pytest.raises(RuntimeError, match="not fitted"):
         ds.velocity(np.zeros(2))
+
+
+class _PerturbedMixture(GaussianMixture):
+    """EM whose means and covariances are multiplied by (1 + 1e-12 N(0, 1)) (seeded)."""
+
+    seed = 1
+
+    def fit(self, X: np.ndarray) -> _PerturbedMixture:  # type: ignore[override]
+        super().fit(X)
+        r = np.random.default_rng(self.seed)
+        self.means_ = self.means_ * (1.0 + 1e-12 * r.standard_normal(self.means_.shape))
+        c = self.covariances_ * (1.0 + 1e-12 * r.standard_normal(self.covariances_.shape))
+        self.covariances_ = 0.5 * (c + np.swapaxes(c, 1, 2))
+        return self
+
+
+def test_fit_converges_and_ignores_em_rounding(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The bucket task (seed 0) whose 400-iteration fit moved from 0.0017 to 0.0086 m^2/s^2."""
+
+    def fit() -> GMMDynamicalSystem:
+        rng = np.random.default_rng(0)
+        return GMMDynamicalSystem(4, stable=True, rng=rng).fit(BucketTask().demos(rng))
+
+    ref = fit()
+    assert ref.fit_info_.success, ref.fit_info_.message
+    assert ref.fit_info_.grad_norm_final <= ref.gtol * ref.fit_info_.grad_norm_initial
+    # The joint stage improves on the stable fit of the EM mixture (measured 0.0090 -> 0.0023).
+    assert ref.fit_info_.mse_final < 0.5 * ref.fit_info_.mse_projected
+    monkeypatch.setattr(ds_module, "GaussianMixture", _PerturbedMixture)
+    other = fit()
+    assert other.fit_info_.success
+    # Measured: 9e-7 relative (the stopping tolerance), |dLambda| 3e-5 1/s.
+    assert abs(other.fit_info_.mse_final / ref.fit_info_.mse_final - 1.0) < 1e-5
+    np.testing.assert_allclose(other.A_, ref.A_, atol=1e-3)
+
+
+def test_first_stage_is_the_constrained_optimum() -> None:
+    """Eq. (4.43) over Lambda for a fixed mixture: a fixed point of the projected gradient."""
+    rng = np.random.default_rng(3)
+    ds = GMMDynamicalSystem(3, stable=True, rng=rng, max_iter=1).fit(_spiral_demos(rng, 2))
+    Y = rng.normal(size=(300, 2))
+    V = rng.normal(size=(300, 2)) + Y @ np.array([[-1.0, 2.0], [0.5, 0.3]])
+    w = rng.dirichlet(np.ones(3), size=300)
+    A, n_iter = ds._fit_fixed_mixture(Y, V, w, rng.normal(size=(3, 2, 2)))
+    assert n_iter < 50000
+    eps = ds.stability_margin
+    sym_eig = np.linalg.eigvalsh(0.5 * (A + np.swapaxes(A, 1, 2)))
+    assert np.all(sym_eig <= -eps + 1e-12)
+
+    def objective(B: np.ndarray) -> float:
+        f = np.einsum("nk,kij,nj->ni", w, B, Y)
+        return 0.5 * float(np.mean(np.sum((f - V) ** 2, axis=1))) + ds.ridge * float(np.sum(B * B))
+
+    # Optimality of a convex problem: no feasible point is better.
+    best = objective(A)
+    for _ in range(200):
+        B = project_stable(A + rng.normal(scale=0.3, size=A.shape), eps)
+        assert objective(B) >= best - 1e-12
+    # Every step towards a random feasible point increases the objective.
+    B = project_stable(rng.normal(size=A.shape), eps)
+    assert objective(A + 1e-4 * (B - A)) >= best - 1e-14
+
+
+def test_project_stable_is_the_nearest_stable_matrix() -> None:
+    rng = np.random.default_rng(6)
+    A = rng.normal(scale=2.0, size=(50, 3, 3))
+    P = project_stable(A, 0.1)
+    assert np.all(np.linalg.eigvalsh(0.5 * (P + np.swapaxes(P, 1, 2))) <= -0.1 + 1e-12)
+    np.testing.assert_allclose(project_stable(P, 0.1), P, atol=1e-12)  # idempotent
+    np.testing.assert_allclose(P - np.swapaxes(P, 1, 2), A - np.swapaxes(A, 1, 2), atol=1e-12)
+    for _ in range(20):  # no stable matrix is nearer
+        Q = stable_matrix(rng.normal(size=A.shape), rng.normal(size=A.shape), 0.1)
+        assert np.all(
+            np.linalg.norm(A - P, axis=(1, 2)) <= np.linalg.norm(A - Q, axis=(1, 2)) + 1e-12
+        )
+
+
+def test_bfgs_reaches_the_rosenbrock_minimum() -> None:
+    def rosen(x: np.ndarray) -> tuple[float, np.ndarray]:
+        return float(scipy_rosen(x)), scipy_rosen_der(x)
+
+    res = _bfgs(rosen, np.zeros(10), 1e-8, 2000)
+    assert res.success and res.nit < 200  # scipy's BFGS: 63 iterations
+    np.testing.assert_allclose(res.x, 1.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 32])
+def test_chunked_rollout_equals_stepwise_checks(chunk: int) -> None:
+    """DSPolicy.rollout checks stops and settling per chunk; the result is that of every step."""
+    rng = np.random.default_rng(0)
+    task = BucketTask()
+    ds = GMMDynamicalSystem(3, stable=True, rng=rng).fit(task.demos(rng, 3))
+    policy = DSPolicy(ds, n_extra=1, extra_init=5.0)
+    theta = policy.get_params()
+    shaper = policy.stability_shaper()
+    X = theta + shaper.shape_samples(theta, 0.3 * rng.standard_normal((8, theta.size)))
+    ref = _stepwise_rollout(policy, X, task.start, task.dt, 400, task.stop, 0.05)
+    roll = policy.rollout(X, task.start, task.dt, 400, stop=task.stop, settle_tol=0.05, chunk=chunk)
+    assert 0 < (~ref.alive[-1]).sum() < 8  # some roll-outs stopped at the wall, some not
+    assert roll.t.size == ref.t.size
+    np.testing.assert_array_equal(roll.alive, ref.alive)
+    for name in ("x", "xd", "extra"):
+        np.testing.assert_allclose(getattr(roll, name), getattr(ref, name), atol=1e-12)
+
+
+def _stepwise_rollout(
+    policy: DSPolicy,
+    thetas: np.ndarray,
+    start: np.ndarray,
+    dt: float,
+    n_steps: int,
+    stop: Any,
+    settle_tol: float,
+) -> PolicyRollout:
+    """Reference: explicit Euler with the stop and settling tests after every step."""
+    P = thetas.shape[0]
+    x = np.repeat(start[None], P, axis=0)
+    alive = np.ones(P, dtype=bool)
+    xs, vs, es, al = [], [], [], []
+    for step in range(n_steps + 1):
+        out = policy.outputs(x, thetas)
+        v = np.where(alive[:, None], out[:, : policy.d], 0.0)
+        xs.append(x)
+        vs.append(v)
+        es.append(out[:, policy.d :])
+        al.append(alive.copy())
+        if step == n_steps:
+            break
+        if np.all(~alive | (np.linalg.norm(x - policy.goal, axis=1) < settle_tol)):
+            break
+        x_new = x + dt * v
+        hit = np.asarray(stop(x, x_new), dtype=bool) & alive
+        alive &= ~hit
+        x = np.where(hit[:, None], x, x_new)
+    return PolicyRollout(
+        np.arange(len(xs)) * dt, np.array(xs), np.array(vs), np.array(es), np.array(al)
+    )

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.linalg import expm as scipy_expm
 
-from hocil_learn.xnes import XNES, default_learning_rates, minimize_xnes, rank_utilities
+from hocil_learn.xnes import (
+    XNES,
+    default_learning_rates,
+    expm_symmetric,
+    minimize_xnes,
+    rank_utilities,
+)
 
 
 def sphere(x: np.ndarray) -> float:
@@ -79,3 +86,13 @@ def test_bad_input() -> None:
     o = XNES(np.zeros(2), 1.0, np.random.default_rng(0))
     with pytest.raises(ValueError, match="expected"):
         o.tell(np.zeros((3, 2)), np.zeros(3))
+
+
+def test_expm_symmetric_matches_scipy() -> None:
+    rng = np.random.default_rng(2)
+    for scale in (1e-3, 0.05, 1.0, 5.0):
+        A = rng.normal(scale=scale, size=(30, 30))
+        A = A + A.T
+        ref = scipy_expm(A)
+        np.testing.assert_allclose(expm_symmetric(A), ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_array_equal(expm_symmetric(np.zeros((4, 4))), np.eye(4))

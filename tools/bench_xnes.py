@@ -68,16 +68,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'function':<12} {'xNES evals (median [min-max])':<32} {'CMA-ES evals':<28} xNES s/run")
     for name, (f, start) in PROBLEMS.items():
         x0 = np.full(args.dim, start)
-        xe, ce, tt = [], [], []
+        xe: list[float] = []
+        ce: list[float] = []
+        tt: list[float] = []
         for seed in range(args.seeds):
             t0 = time.perf_counter()
             r = minimize_xnes(
                 f, x0, 1.0, args.budget, np.random.default_rng(seed), target=args.target
             )
             tt.append(time.perf_counter() - t0)
-            xe.append(r.evals_to_target if r.reached_target else np.nan)
+            xe.append(float(r.evals_to_target) if r.evals_to_target is not None else np.nan)
             if have_cma:
-                ce.append(_cma_evals(f, x0, 1.0, args.target, args.budget, seed) or np.nan)
+                evals = _cma_evals(f, x0, 1.0, args.target, args.budget, seed)
+                ce.append(float(evals) if evals else np.nan)
         xs = f"{np.nanmedian(xe):.0f} [{np.nanmin(xe):.0f}-{np.nanmax(xe):.0f}] ({np.sum(np.isfinite(xe))}/{args.seeds})"  # noqa: E501
         cs = (
             f"{np.nanmedian(ce):.0f} [{np.nanmin(ce):.0f}-{np.nanmax(ce):.0f}] ({np.sum(np.isfinite(ce))}/{args.seeds})"  # noqa: E501

@@ -18,6 +18,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -35,7 +36,7 @@ def _box_starts(X: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     return mid + rng.uniform(-1.0, 1.0, size=(n, X.shape[1])) * half
 
 
-def _converge(ds: GMMDynamicalSystem, starts: np.ndarray, tol: float) -> dict[str, object]:
+def _converge(ds: GMMDynamicalSystem, starts: np.ndarray, tol: float) -> dict[str, Any]:
     t, x, _, arrival = ds.rollout_batch(starts, dt=0.01, max_duration=60.0, tol=tol)
     final = np.linalg.norm(x[-1] - ds.goal, axis=1)
     return {

@@ -21,6 +21,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -36,7 +37,7 @@ from hocil_learn.xnes import XNES
 
 def run(
     seed: int, iterations: int, rollouts: int, sigma0: float, components: int
-) -> dict[str, object]:
+) -> dict[str, Any]:
     rng = np.random.default_rng(seed)
     task = BucketTask()
     ds = GMMDynamicalSystem(components, stable=True, rng=rng).fit(task.demos(rng))
