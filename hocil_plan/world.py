@@ -205,11 +205,12 @@ class World:
 class _Reader:
     """Field access with dotted paths, so that every error names the field."""
 
-    def __init__(self, file: Path) -> None:
+    def __init__(self, file: Path, error: type[WorldFileError] = WorldFileError) -> None:
         self.file = str(file)
+        self.error = error
 
     def fail(self, path: str, reason: str) -> WorldFileError:
-        return WorldFileError(self.file, path, reason)
+        return self.error(self.file, path, reason)
 
     def mapping(self, value: Any, path: str, allowed: Sequence[str]) -> Mapping[str, Any]:
         if not isinstance(value, Mapping):

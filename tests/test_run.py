@@ -71,10 +71,10 @@ def test_run_default_world(executor: str, solver: str, tmp_path: Path) -> None:
     assert world.goal.target is not None
     goal = np.asarray(world.goal.target.position)
     assert np.linalg.norm(data[-1, 4:7] - goal) < 5e-3
-    # Independent check of the executed configurations at full resolution.
+    # The executed configurations are checked by the run itself
+    # (executed_collision_free above); the planned samples are re-checked here
+    # with an independent checker without safety margin.
     checker = CollisionChecker(world.robot, world.obstacles, margin=0.0)
-    q_cols = [header.index(f"q_{n}") for n in ("iiwa_joint_1", "iiwa_joint_7")]
-    assert q_cols[1] - q_cols[0] == 6
     npz = np.load(out / "trajectory.npz")
     assert checker.check_batch(npz["q"]).all()
 

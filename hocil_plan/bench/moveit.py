@@ -77,7 +77,7 @@ import yaml
 from hocil_plan.bench.errors import SceneFileError
 from hocil_plan.errors import RobotModelError
 from hocil_plan.robot import RobotModel, RobotSpec, example_robot_data_dir
-from hocil_plan.world import Obstacle, PlannerSettings, Query, TimingSettings, World
+from hocil_plan.world import Obstacle, PlannerSettings, Query, TimingSettings, World, _Reader
 
 log = logging.getLogger(__name__)
 
@@ -370,6 +370,7 @@ class _Fields:
 
     def __init__(self, file: Path) -> None:
         self.file = str(file)
+        self._world_fields = _Reader(file, SceneFileError)
 
     def fail(self, path: str, reason: str) -> SceneFileError:
         return SceneFileError(self.file, path, reason)
@@ -400,16 +401,8 @@ class _Fields:
         return value
 
     def number(self, value: Any, path: str, positive: bool = False, nonneg: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(path, f"expected a number, got {value!r}")
-        v = float(value)
-        if not math.isfinite(v):
-            raise self.fail(path, f"must be finite, got {value!r}")
-        if positive and v <= 0:
-            raise self.fail(path, f"must be positive, got {value!r}")
-        if nonneg and v < 0:
-            raise self.fail(path, f"must be non-negative, got {value!r}")
-        return v
+        # The world files' number rules, raising SceneFileError.
+        return self._world_fields.number(value, path, positive=positive, nonneg=nonneg)
 
     def string(self, value: Any, path: str) -> str:
         if not isinstance(value, str):
