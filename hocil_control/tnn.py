@@ -68,17 +68,17 @@ Parameters (measured, not the thesis')
 --------------------------------------
 The thesis gives ``eps_x = 0.04``, ``eps_y = 0.006`` (Sec. 2.3.5) for its
 continuous-time network. We keep ``eps_y = 0.006`` and use
-``eps_x = 0.012``: the linearised Euler map on tracking QPs of the circle
-task has a slowest mode of about 1500 steps at the thesis' ratio and 400 at
-1/2 (with ``lambda = 3``, ``rho = 0.3``; 231 with the step rule below),
-and online use needs a fast
-output layer. ``lambda`` (``proximal``) and ``rho`` (``penalty``) were chosen
-on the same spectral-radius grid (``lambda`` in 0.01–100, ``rho`` in
-0.1–3). At the ratio 1 the network still converged, but it is then no longer
-a two-timescale network. With the thesis' values (``TNNConfig(eps_x=0.04)``)
-the online network meets the 1e-4 rad/s agreement target on the circle with
-200 steps per period (measured 8.7e-7 rad/s) but not with 60 (9e-2 rad/s);
-the default ``eps_x = 0.012`` meets it with 60 (6e-7 rad/s).
+``eps_x = 0.012``, a faster output layer, because online use gives the
+network only a fixed number of steps per period: on the circle
+(``hocil run --source circle --duration 8 --check-solver [--tnn-eps-x 0.04]``)
+the agreement with daqp after the 5 s warm-up is 4e-7 rad/s with 0.012 and
+1.7e-4 rad/s with 0.04 at 60 steps per period; 0.04 needs about 200 steps
+(``--tnn-steps 200``) to meet the 1e-4 target. ``lambda`` (``proximal``) and
+``rho`` (``penalty``) were chosen on the slowest mode of the linearised Euler
+map of a circle QP (``python tools/tnn_spectrum.py --proximal 0.1 3``:
+892 steps at ``lambda = 0.1``, 231 at the default ``lambda = 3``,
+``rho = 0.3``). At ``eps_x = eps_y`` the network still converged, but it is
+then no longer a two-timescale network.
 
 Conditioning
 ------------
@@ -96,9 +96,7 @@ layer's primal field, and ``F_mu`` contracts an inactive multiplier by
 ``dt / eps_y = step_scale * min(1 / L, rho)`` with ``step_scale = 0.9``: below
 the ``2 / L`` limit of a gradient step and keeping the multiplier decay
 monotone. The norms are bounded by Gershgorin's theorem (row sums), which is
-cheap and safe. On the circle task's QPs this rule makes the slowest mode of
-the linearised Euler map 231 steps, against 404 with the more conservative
-``step_scale / (L + 1 / rho)``.
+cheap and safe.
 
 Convergence test
 ----------------

@@ -10,21 +10,22 @@ integrates until converged (the network settling before the robot moves).
 At kinks of the solution path (the joint attaining the infinity norm changes,
 a bound becomes active) a period whose KKT residual stays above
 :attr:`TNNConfig.online_tolerance` integrates up to
-:attr:`TNNConfig.online_extra_blocks` further blocks of steps; on the '8'
-that happens in 0.004 % of the periods and lowers the worst agreement with
-daqp from 6.4e-4 to 2.7e-5 rad/s. ``TNNConfig(online_extra_blocks=0)`` is
-the strictly fixed-step network.
+:attr:`TNNConfig.online_extra_blocks` further blocks of steps. They are
+rare (``tests/test_tnn.py`` bounds them to 5 % of the periods of a fast-moving
+problem), and with them the worst agreement with daqp on the '8' is
+2.7e-5 rad/s (``python tools/bench_control.py --curves figure8``).
+``TNNConfig(online_extra_blocks=0)`` is the strictly fixed-step network.
 
 Prediction
 ----------
-Before its steps, the state is extrapolated to first order from the last two
-periods (:func:`extrapolate`), the prediction step of prediction-correction
-methods for time-varying optimisation. Measured on the thesis' circle with the
-default :class:`~hocil_control.tnn.TNNConfig` (60 steps per period): the
-agreement with daqp after warm-up is 1.5e-6 rad/s with the prediction and
-7e-3 rad/s without it at 40 steps. The prediction needs the correction to
-contract strongly per period: with the thesis' ``eps_x = 0.04`` (a slower
-output layer) the predicted network diverged.
+Before its steps, the state may be extrapolated to first order from the last
+two periods (:func:`extrapolate`), the prediction step of prediction-correction
+methods for time-varying optimisation. A plain prediction amplifies the error
+when the correction contracts weakly (it diverged with ``eps_x = 0.04``) and
+at kinks of the solution path, so it is safeguarded: the network starts from
+whichever of the predicted and the carried-over state has the smaller vector
+field (:meth:`~hocil_control.tnn.TNNSolver.step_online`).
+``TNNStageSolver(predict=False)`` turns it off.
 
 When the tracking QP changes shape between periods (the slack engages and the
 task equality ``Lambda x = v_d - w`` becomes its band of inequality rows, or
