@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
 import numpy as np
 
+from hocil.registry import Registry
 from hocil_control.kinematics import ControlledRobot, ControlState
+from hocil_control.mjcf import Scene
 
 
 class Executor(Protocol):
@@ -58,3 +60,33 @@ class KinematicExecutor:
     def report(self) -> dict[str, Any]:
         """No physics, so nothing to report but the step count."""
         return {"executor_steps": self.steps}
+
+
+#: ``factory(scene, robot, initial, dt) -> Executor``; ``scene`` None is an open floor.
+ExecutorFactory = Callable[[Scene | None, ControlledRobot, ControlState, float], Executor]
+#: Executors by name (``hocil run --executor NAME``).
+EXECUTORS: Registry[ExecutorFactory] = Registry("executor")
+
+
+@EXECUTORS.register("kinematic")
+def _kinematic(
+    scene: Scene | None, robot: ControlledRobot, initial: ControlState, dt: float
+) -> Executor:
+    return KinematicExecutor(robot, initial)
+
+
+@EXECUTORS.register("mujoco")
+def _mujoco(
+    scene: Scene | None, robot: ControlledRobot, initial: ControlState, dt: float
+) -> Executor:
+    from hocil_control.mjcf import OpenFloor
+    from hocil_control.mujoco_executor import MujocoExecutor
+
+    return MujocoExecutor(scene or OpenFloor(), robot, initial, timestep=min(dt, 1e-3))
+
+
+def make_executor(
+    name: str, scene: Scene | None, robot: ControlledRobot, initial: ControlState, dt: float
+) -> Executor:
+    """An executor by registered name, starting at ``initial`` (``scene`` None: open floor)."""
+    return EXECUTORS.get(name)(scene, robot, initial, dt)

@@ -49,8 +49,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from hocil_plan.robot import RobotModel
-from hocil_plan.robots import mobile_iiwa
+from hocil.robot import RobotModel
+from hocil.robots import mobile_iiwa
 
 #: Names of the wheel joints of the differential-drive base.
 WHEEL_JOINTS = ("wheel_left", "wheel_right")

@@ -1,7 +1,7 @@
 """MJCF (MuJoCo) model of a planning world: the same robot, its obstacles and a floor.
 
 The model is generated from the Pinocchio model of the planning robot
-(:class:`hocil_plan.robot.RobotModel`), so that joint axes, offsets and limits,
+(:class:`hocil.robot.RobotModel`), so that joint axes, offsets and limits,
 link inertias and collision primitives are the ones the planner used: one
 MuJoCo body per Pinocchio joint, placed at ``model.jointPlacements``, carrying
 the joint's merged inertia (``model.inertias``) and the collision geometries
@@ -80,8 +80,9 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
+from hocil.errors import MjcfConversionError
+from hocil.world import Obstacle
 from hocil_control.kinematics import WHEEL_JOINTS, ControlledRobot, ControlState
-from hocil_plan.world import Obstacle
 
 #: Name of the floor geom.
 FLOOR_GEOM = "floor"
@@ -113,10 +114,6 @@ class OpenFloor:
 
     name: str = "open_floor"
     obstacles: tuple[Obstacle, ...] = ()
-
-
-class MjcfConversionError(ValueError):
-    """The robot or world cannot be expressed as an MJCF model (the message says why)."""
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ joint; for the chassis free joint, the speed and yaw rate the wheel limit
 allows); after every :meth:`MujocoExecutor.apply` it also checks qpos, qvel
 and qacc for non-finite values and MuJoCo's warning counters (e.g.
 ``mjWARN_BADQACC``). Any failure raises
-:class:`~hocil_plan.errors.SimulationUnstableError` with the simulation time
+:class:`~hocil.errors.SimulationUnstableError` with the simulation time
 and what diverged.
 """
 
@@ -51,9 +51,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from hocil.errors import NonFiniteInputError, SimulationUnstableError
 from hocil_control.kinematics import ControlledRobot, ControlState
 from hocil_control.mjcf import FLOOR_GEOM, MjcfModel, MjcfOptions, Scene, build_mjcf_model
-from hocil_plan.errors import NonFiniteInputError, SimulationUnstableError
 
 # Pair categories of the contact lookup table.
 _IGNORE, _OBSTACLE, _SELF, _FLOOR = 0, 1, 2, 3

@@ -9,10 +9,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 
-from hocil_plan.world import Obstacle
+from hocil.world import Obstacle, obstacle_footprint
 
 if TYPE_CHECKING:
-    from hocil_control.run import TrackingLog
+    from hocil_control.tracking import TrackingLog
 
 
 def tracking_figure(
@@ -34,8 +34,6 @@ def tracking_figure(
     matplotlib.figure.Figure
         The figure (not attached to any GUI backend).
     """
-    from hocil_plan.plotting import obstacle_footprint
-
     fig = Figure(figsize=(13, 9), layout="constrained")
     axes = fig.subplots(2, 2)
     t = log.t

@@ -1,10 +1,8 @@
-"""Task-space references for the tracker and the sources that produce them.
+"""The thesis' predefined task-space references (Sec. 2.3.5) as trajectory sources.
 
-Every trajectory source (the planner, the thesis' predefined curves, later the
-learned sources of :mod:`hocil_learn`) produces a :class:`TaskTrajectory`:
-the end-effector reference ``r_d(t)``, ``r_dot_d(t)`` sampled at the control
-period, plus, when it has one, the joint-space reference it came from, and
-the configuration the robot starts in.
+Every trajectory source (the planner, these curves, the learned sources of
+:mod:`hocil_learn`) implements :class:`hocil.trajectory.TrajectorySource` and
+produces a :class:`hocil.trajectory.TaskTrajectory`.
 
 Predefined curves (thesis Sec. 2.3.5)
 -------------------------------------
@@ -34,12 +32,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Protocol
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from hocil_control.kinematics import ControlledRobot
+from hocil.robot import RobotModel
+from hocil.trajectory import TaskTrajectory, sample_times
 
 CIRCLE_PERIOD = 40.0
 CIRCLE_FAST_PERIOD = 20.0
@@ -47,86 +46,11 @@ FIGURE8_PERIOD = 80.0
 FIGURE8_FAST_PERIOD = 40.0
 #: End-effector height of the predefined tasks, m (thesis Sec. 2.3.5).
 PREDEFINED_HEIGHT = 1.6
-
-
-@dataclass
-class TaskTrajectory:
-    """A reference for the tracker, sampled at the control period.
-
-    Attributes
-    ----------
-    t : ndarray, shape (K,)
-        Times, s, ``t[k] = k * dt``.
-    position : ndarray, shape (K, 3)
-        End-effector reference ``r_d``, m.
-    velocity : ndarray, shape (K, 3)
-        ``r_dot_d``, m/s.
-    initial_configuration : ndarray, shape (n_q,)
-        Where the robot starts (planning coordinates).
-    q : ndarray, shape (K, n_q), optional
-        Joint-space reference the task reference came from (planner).
-    qd : ndarray, shape (K, n_q), optional
-        Its velocity.
-    source : str
-        Source name (``planner``, ``circle``, ...).
-    parameters : dict
-        Source parameters, for reports.
-    """
-
-    t: np.ndarray
-    position: np.ndarray
-    velocity: np.ndarray
-    initial_configuration: np.ndarray
-    q: np.ndarray | None = None
-    qd: np.ndarray | None = None
-    source: str = ""
-    parameters: dict[str, float | str] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        k = self.t.shape[0]
-        if k < 2:
-            raise ValueError(f"{self.source} reference needs at least 2 samples, got {k}")
-        for name in ("position", "velocity"):
-            arr = getattr(self, name)
-            if arr.shape != (k, 3):
-                raise ValueError(
-                    f"{self.source} reference: {name} has shape {arr.shape}, expected ({k}, 3)"
-                )
-            bad = ~np.isfinite(arr).all(axis=1)
-            if bad.any():
-                when = self.t[np.argmax(bad)]
-                raise ValueError(
-                    f"{self.source} reference: {name} is NaN or infinite at t = {when:.3f} s"
-                )
-
-    @property
-    def duration(self) -> float:
-        """Length of the reference, s."""
-        return float(self.t[-1])
-
-    @property
-    def period(self) -> float:
-        """Sample period, s."""
-        return float(self.t[1] - self.t[0])
-
-
-class TrajectorySource(Protocol):
-    """Anything that produces a task reference at a given control period."""
-
-    name: str
-
-    def trajectory(self, control_period: float) -> TaskTrajectory:
-        """The reference sampled every ``control_period`` seconds."""
-        ...
-
-
-def _times(duration: float, dt: float) -> np.ndarray:
-    if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"control period must be positive, got {dt}")
-    if not (duration > 0 and math.isfinite(duration)):
-        raise ValueError(f"duration must be positive, got {duration}")
-    steps = round(duration / dt)
-    return np.arange(steps + 1) * dt
+#: Time after which the error counts as steady state for the predefined
+#: curves, s: the zero pose starts 0.5 m above the reference and the
+#: feedback of Eq. (2.103) with k1 = 10 needs a few seconds to bring the arm
+#: down and align the base.
+CURVE_WARMUP = 5.0
 
 
 @dataclass
@@ -159,11 +83,15 @@ class CurveSource:
     base_start: tuple[float, float, float]
     n_q: int
 
+    def report(self) -> dict[str, Any]:
+        """Nothing beyond the parameters already in ``metrics["reference"]``."""
+        return {}
+
     def trajectory(self, control_period: float) -> TaskTrajectory:
         """Sample the curve every ``control_period`` seconds."""
         if not (self.period > 0 and math.isfinite(self.period)):
             raise ValueError(f"{self.name}: period T_s must be positive, got {self.period}")
-        t = _times(self.duration, control_period)
+        t = sample_times(self.duration, control_period)
         omega = 2.0 * math.pi / self.period
         x, y, dx, dy = self.curve(omega * t)
         position = np.column_stack([x, y, np.full_like(t, self.height)])
@@ -202,7 +130,7 @@ def figure8_curve(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
 
 
 def circle_source(
-    robot: ControlledRobot,
+    robot: RobotModel,
     period: float = CIRCLE_PERIOD,
     duration: float | None = None,
     height: float = PREDEFINED_HEIGHT,
@@ -210,12 +138,12 @@ def circle_source(
     """The thesis' circle, starting at ``(0, -5)`` with ``psi = 0``."""
     _require_mobile(robot, "circle")
     return CurveSource(
-        "circle", circle_curve, period, height, duration or period, (0.0, -5.0, 0.0), robot.robot.n
+        "circle", circle_curve, period, height, duration or period, (0.0, -5.0, 0.0), robot.n
     )
 
 
 def figure8_source(
-    robot: ControlledRobot,
+    robot: RobotModel,
     period: float = FIGURE8_PERIOD,
     duration: float | None = None,
     height: float = PREDEFINED_HEIGHT,
@@ -229,66 +157,13 @@ def figure8_source(
         height,
         duration or period,
         (10.0, 0.0, math.pi / 2.0),
-        robot.robot.n,
+        robot.n,
     )
 
 
-def _require_mobile(robot: ControlledRobot, name: str) -> None:
-    if robot.base_kind == "fixed":
+def _require_mobile(robot: RobotModel, name: str) -> None:
+    if not robot.is_planar:
         raise ValueError(
             f"the {name} reference spans 20 m and needs a mobile base; "
-            f"robot '{robot.robot.name}' has a fixed base"
-        )
-
-
-@dataclass
-class JointTrajectorySource:
-    """Task reference from a joint-space trajectory (the planner's, after TOPPRA).
-
-    The reference is the forward kinematics of the planned configurations,
-    ``r_d = p(q(t))`` and ``r_dot_d = J(q(t)) q_dot(t)``, so a planned path is
-    tracked in the task space exactly as in thesis Sec. 2.3.5; the
-    joint-space reference is kept for reports.
-
-    Attributes
-    ----------
-    robot : ControlledRobot
-        Kinematics.
-    sample : callable
-        ``times -> (q, qd, qdd)`` with shapes (K, n_q) (e.g.
-        :meth:`hocil_plan.timing.Trajectory.sample`).
-    duration : float
-        Trajectory length, s.
-    hold : float
-        Extra time at the final point, s, so the tracker can settle.
-    name : str
-        Source name.
-    """
-
-    robot: ControlledRobot
-    sample: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
-    duration: float
-    hold: float = 0.5
-    name: str = "planner"
-
-    def trajectory(self, control_period: float) -> TaskTrajectory:
-        """Sample the joint trajectory and map it to the task space."""
-        t = _times(self.duration + self.hold, control_period)
-        q, qd, _ = self.sample(t)
-        state = self.robot.initial_state(q[0])
-        position = np.empty((t.shape[0], 3))
-        velocity = np.empty((t.shape[0], 3))
-        for k in range(t.shape[0]):
-            state.q = q[k]
-            position[k] = self.robot.ee_position(state)
-            velocity[k] = self.robot.configuration_jacobian(state) @ qd[k]
-        return TaskTrajectory(
-            t=t,
-            position=position,
-            velocity=velocity,
-            initial_configuration=q[0].copy(),
-            q=q,
-            qd=qd,
-            source=self.name,
-            parameters={"duration": self.duration, "hold": self.hold},
+            f"robot '{robot.name}' has a fixed base"
         )

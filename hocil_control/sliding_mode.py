@@ -153,7 +153,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from hocil_plan.errors import HocilError, SingularJacobianError
+from hocil.errors import ModelParameterError, SingularJacobianError
 
 __all__ = [
     "CartesianPDController",
@@ -163,16 +163,11 @@ __all__ = [
     "FuzzyBasis",
     "FuzzySlidingModeController",
     "NullSpacePosture",
-    "SlidingModeConfigError",
     "SlidingModeGains",
     "cartesian_dynamics",
     "project_to_ball",
     "saturation",
 ]
-
-
-class SlidingModeConfigError(HocilError, ValueError):
-    """A gain or fuzzy-system parameter is invalid (the message names it and its value)."""
 
 
 def _vec3(
@@ -181,7 +176,7 @@ def _vec3(
     arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
     if not np.isfinite(arr).all() or (arr < 0).any() or (not allow_zero and (arr == 0).any()):
         need = ">= 0" if allow_zero else "> 0"
-        raise SlidingModeConfigError(f"{name} must be finite and {need} per axis, got {value!r}")
+        raise ModelParameterError(f"{name} must be finite and {need} per axis, got {value!r}")
     return arr
 
 
@@ -322,7 +317,7 @@ class FuzzyBasis:
 
     Raises
     ------
-    SlidingModeConfigError
+    ModelParameterError
         On a shape mismatch or a non-positive width.
     """
 
@@ -334,12 +329,12 @@ class FuzzyBasis:
         n = self.centres.shape[1]
         self.widths = np.broadcast_to(np.asarray(self.widths, dtype=float), (n,)).copy()
         if self.centres.shape[0] < 1 or not np.isfinite(self.centres).all():
-            raise SlidingModeConfigError(
+            raise ModelParameterError(
                 f"FuzzyBasis.centres must be a finite (p, n) array with p >= 1, "
                 f"got shape {self.centres.shape}"
             )
         if not (np.isfinite(self.widths).all() and (self.widths > 0).all()):
-            raise SlidingModeConfigError(
+            raise ModelParameterError(
                 f"FuzzyBasis.widths must be positive, got {self.widths.tolist()}"
             )
         self._inv2 = 0.5 / self.widths**2
@@ -358,7 +353,7 @@ class FuzzyBasis:
             ``sigma_j`` of each input.
         """
         if not per_input or any(len(c) == 0 for c in per_input):
-            raise SlidingModeConfigError("FuzzyBasis.grid needs at least one centre per input")
+            raise ModelParameterError("FuzzyBasis.grid needs at least one centre per input")
         centres = np.array(list(itertools.product(*[[float(v) for v in c] for c in per_input])))
         return cls(centres, np.asarray(widths, dtype=float))
 
@@ -433,7 +428,7 @@ class FuzzyApproximator:
         for name in ("rate", "bound"):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value > 0):
-                raise SlidingModeConfigError(
+                raise ModelParameterError(
                     f"FuzzyApproximator.{name} must be positive, got {value!r}"
                 )
         self.reset()
@@ -538,13 +533,13 @@ class NullSpacePosture:
     def __post_init__(self) -> None:
         self.q_rest = np.asarray(self.q_rest, dtype=float).copy()
         if self.q_rest.ndim != 1 or not np.isfinite(self.q_rest).all():
-            raise SlidingModeConfigError(
+            raise ModelParameterError(
                 f"NullSpacePosture.q_rest must be a finite vector, got {self.q_rest!r}"
             )
         for name in ("stiffness", "damping"):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0):
-                raise SlidingModeConfigError(f"NullSpacePosture.{name} must be >= 0, got {value!r}")
+                raise ModelParameterError(f"NullSpacePosture.{name} must be >= 0, got {value!r}")
 
     def torque(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``tau_0``, N m, shape (n,)."""
@@ -613,16 +608,16 @@ class FuzzySlidingModeController:
         fuzzy: FuzzyApproximator | None = None,
     ) -> None:
         if posture.q_rest.shape != (model.nv,):
-            raise SlidingModeConfigError(
+            raise ModelParameterError(
                 f"NullSpacePosture.q_rest has shape {posture.q_rest.shape}, expected ({model.nv},)"
             )
         if fuzzy is not None and not (np.asarray(gains.phi) > 0).all():
-            raise SlidingModeConfigError(
+            raise ModelParameterError(
                 "the fuzzy term adapts inside the boundary layer only; it needs phi > 0 "
                 f"on every axis, got phi = {np.asarray(gains.phi).tolist()}"
             )
         if fuzzy is not None and (fuzzy.basis.n_inputs != 6 or fuzzy.n_outputs != 3):
-            raise SlidingModeConfigError(
+            raise ModelParameterError(
                 "the fuzzy system's input is Z = (e, e_dot) (6 inputs) and its output h (3); "
                 f"got {fuzzy.basis.n_inputs} inputs and {fuzzy.n_outputs} outputs"
             )
@@ -715,7 +710,7 @@ class CartesianPDController:
     ) -> None:
         for name, value in (("kp", kp), ("kd", kd)):
             if not (math.isfinite(value) and value > 0):
-                raise SlidingModeConfigError(
+                raise ModelParameterError(
                     f"CartesianPDController.{name} must be positive, got {value!r}"
                 )
         self.model = model

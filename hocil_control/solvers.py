@@ -17,13 +17,16 @@ exact minimiser.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
+from hocil.registry import Registry
 from hocil_control.qp import QuadraticProgram
 
 #: daqp's representation of an infinite bound.
@@ -211,3 +214,38 @@ def _daqp_sense(n: int, m_eq: int, m_in: int) -> np.ndarray:
 @functools.lru_cache(maxsize=32)
 def _minus_inf(m: int) -> np.ndarray:
     return np.full(m, -_DAQP_INF)
+
+
+#: ``factory(steps_per_period=..., eps_x=..., diagnostics=...) -> StageSolver``.
+SolverFactory = Callable[..., StageSolver]
+#: The tracker's stage solvers by name (``hocil run --solver NAME``).
+SOLVERS: Registry[SolverFactory] = Registry("solver")
+
+
+@SOLVERS.register("tnn")
+def _tnn(
+    steps_per_period: int = 60, eps_x: float | None = None, diagnostics: bool = False
+) -> StageSolver:
+    """The two-timescale network of Sec. 2.3.4, run online (``steps_per_period`` per period)."""
+    from hocil_control.tnn import TNNConfig
+    from hocil_control.tnn_stage import TNNStageSolver
+
+    config = TNNConfig(steps_per_period=int(steps_per_period))
+    if eps_x is not None:
+        config = dataclasses.replace(config, eps_x=float(eps_x))
+    return TNNStageSolver(config)
+
+
+@SOLVERS.register("reference")
+def _reference(
+    steps_per_period: int = 60, eps_x: float | None = None, diagnostics: bool = False
+) -> StageSolver:
+    """The exact reference solver (native daqp); the network options do not apply."""
+    return ReferenceSolver(diagnostics=diagnostics)
+
+
+def make_solver(
+    name: str, diagnostics: bool = False, tnn_steps: int = 60, tnn_eps_x: float | None = None
+) -> StageSolver:
+    """A stage solver by registered name (``tnn_steps`` network steps per period)."""
+    return SOLVERS.get(name)(steps_per_period=tnn_steps, eps_x=tnn_eps_x, diagnostics=diagnostics)

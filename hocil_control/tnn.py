@@ -116,15 +116,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hocil.errors import SolverConfigError, SolverDivergedError
 from hocil_control.qp import QuadraticProgram
-
-
-class TNNError(ValueError):
-    """Misuse of the TNN (bad parameters, a state of the wrong size, NaN data)."""
-
-
-class TNNDivergedError(TNNError):
-    """The Euler integration left the finite numbers (the step was too large)."""
 
 
 @dataclass(frozen=True)
@@ -177,21 +170,27 @@ class TNNConfig:
         for name in ("eps_x", "eps_y", "proximal", "penalty", "tolerance"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise TNNError(f"TNNConfig.{name} must be positive and finite, got {value!r}")
+                raise SolverConfigError(
+                    f"TNNConfig.{name} must be positive and finite, got {value!r}"
+                )
         if not self.eps_y <= self.eps_x:
-            raise TNNError(
+            raise SolverConfigError(
                 f"TNNConfig: the hidden layer must be the fast one (eps_y <= eps_x), "
                 f"got eps_x = {self.eps_x}, eps_y = {self.eps_y}"
             )
         if int(self.online_extra_blocks) < 0:
-            raise TNNError(
+            raise SolverConfigError(
                 f"TNNConfig.online_extra_blocks must be >= 0, got {self.online_extra_blocks!r}"
             )
         if not 0 < self.step_scale <= 1:
-            raise TNNError(f"TNNConfig.step_scale must be in (0, 1], got {self.step_scale!r}")
+            raise SolverConfigError(
+                f"TNNConfig.step_scale must be in (0, 1], got {self.step_scale!r}"
+            )
         for name in ("steps_per_period", "max_steps", "check_every"):
             if int(getattr(self, name)) < 1:
-                raise TNNError(f"TNNConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+                raise SolverConfigError(
+                    f"TNNConfig.{name} must be >= 1, got {getattr(self, name)!r}"
+                )
 
 
 @dataclass
@@ -447,12 +446,12 @@ class TNNSolver:
         try:
             qp.check_finite()
         except ValueError as exc:
-            raise TNNError(f"TNN: {exc}") from exc
+            raise SolverConfigError(f"TNN: {exc}") from exc
         n = qp.n_variables
         if state is None:
             state = TNNState.zeros(n, qp.A.shape[0], qp.G.shape[0])
         elif not state.fits(qp):
-            raise TNNError(
+            raise SolverConfigError(
                 f"TNN warm-start state has sizes (n={state.x.shape[0]}, m_eq={state.nu.shape[0]}, "
                 f"m_in={state.mu.shape[0]}) but the {qp.label or 'QP'} has "
                 f"(n={n}, m_eq={qp.A.shape[0]}, m_in={qp.G.shape[0]})"
@@ -470,7 +469,7 @@ class TNNSolver:
                     best, (x, y, dual) = norm, candidate
         x, y, dual, taken, converged = self._run(s, x, y, dual, steps, tol, self.config.check_every)
         if not (np.isfinite(x).all() and np.isfinite(dual).all()):
-            raise TNNDivergedError(
+            raise SolverDivergedError(
                 f"TNN diverged on the {qp.label or 'QP'} (gain {s.gain_y:.3g}); "
                 "lower TNNConfig.step_scale"
             )

@@ -38,10 +38,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from hocil.errors import SolverDivergedError
 from hocil_control.qp import QuadraticProgram
 from hocil_control.solvers import QPSolution
-from hocil_control.tnn import TNNConfig, TNNDivergedError, TNNResult, TNNSolver, TNNState
-from hocil_plan.errors import SolverDivergedError
+from hocil_control.tnn import TNNConfig, TNNResult, TNNSolver, TNNState
 
 
 class TNNStageSolver:
@@ -98,7 +98,7 @@ class TNNStageSolver:
                 if self.predict and older is not None and older.fits(qp):
                     candidates = (extrapolate(older, start), start)
                 result = self.network.step_online(qp, *candidates)
-        except TNNDivergedError as exc:
+        except SolverDivergedError as exc:
             raise SolverDivergedError(f"{stage} stage: {exc}") from exc
         if current is not None and current.fits(qp):
             self._previous[stage] = current

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hocil.errors import InfeasibleQPError, NonFiniteInputError, SingularJacobianError
 from hocil_control.kinematics import ControlledRobot, ControlState
 from hocil_control.limits import merged_velocity_bounds
 from hocil_control.qp import (
@@ -33,7 +34,6 @@ from hocil_control.qp import (
     TrackingWeights,
 )
 from hocil_control.solvers import QPSolution, StageSolver
-from hocil_plan.errors import InfeasibleQPError, NonFiniteInputError, SingularJacobianError
 
 log = logging.getLogger(__name__)
 #: Widest stage-2 band the tracker tries before reporting a failure, m/s.

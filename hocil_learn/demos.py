@@ -51,9 +51,9 @@ guiding the robot would produce them: each copy is time-warped (a smooth,
 strictly monotone re-timing plus a different duration), its shape is
 perturbed by a smooth deviation that vanishes at both ends (a person repeats
 the same start and target but not the same path), optionally its start is
-moved, and optional white sensor noise is added. :func:`demos_from_world`
-plans a world file and applies it to the end effector of the planned
-trajectory.
+moved, and optional white sensor noise is added.
+:func:`hocil.pipeline.demos_from_world` plans a world file and applies it to
+the end effector of the planned trajectory.
 """
 
 from __future__ import annotations
@@ -63,33 +63,20 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
-from hocil_plan.errors import HocilError
-
-if TYPE_CHECKING:
-    from hocil_plan.world import World
+from hocil.errors import DemonstrationError
 
 __all__ = [
     "Demonstration",
-    "DemonstrationError",
     "as_demonstrations",
     "demos_from_trajectory",
-    "demos_from_world",
     "load_demonstrations",
     "save_demonstrations",
 ]
-
-
-class DemonstrationError(HocilError, ValueError):
-    """A demonstration (or a demonstration file) is unusable; the message says why.
-
-    Under the project's root :class:`~hocil_plan.errors.HocilError`, and a
-    ``ValueError`` (it is bad input).
-    """
 
 
 @dataclass
@@ -462,74 +449,4 @@ def demos_from_trajectory(
             x = x + rng.normal(0.0, sensor_std, size=x.shape)
         duration = T * (1.0 + duration_jitter * rng.uniform(-1.0, 1.0))
         demos.append(Demonstration(u * duration, x, name=f"synthetic demo {i}"))
-    return demos
-
-
-def demos_from_world(
-    world: World,
-    n: int,
-    noise_std: float,
-    rng: np.random.Generator,
-    *,
-    sample_period: float = 0.01,
-    planner: str | None = None,
-    time_limit: float | None = None,
-    seed: int | None = None,
-    **kwargs: Any,
-) -> list[Demonstration]:
-    """Synthetic kinesthetic demonstrations of a world's planned end-effector path.
-
-    Plans the world (:func:`hocil_plan.pipeline.plan_world`), maps the planned
-    joint trajectory to the end effector by forward kinematics (as
-    :class:`hocil_control.references.JointTrajectorySource` does) and passes
-    it to :func:`demos_from_trajectory`.
-
-    Parameters
-    ----------
-    world : World
-        A loaded world file.
-    n, noise_std, rng
-        As in :func:`demos_from_trajectory`.
-    sample_period : float
-        Sampling of the planned trajectory, s.
-    planner, time_limit, seed : optional
-        Overrides of the world's planner settings (the planner's own seed;
-        ``rng`` only drives the demonstration noise).
-    **kwargs
-        Passed to :func:`demos_from_trajectory`.
-
-    Returns
-    -------
-    list of Demonstration
-        3-D end-effector demonstrations, m.
-
-    Raises
-    ------
-    DemonstrationError
-        If planning finds no trajectory.
-    """
-    from hocil_control.kinematics import ControlledRobot
-    from hocil_plan.pipeline import plan_world
-
-    if not (sample_period > 0 and math.isfinite(sample_period)):
-        raise ValueError(f"sample_period must be positive, got {sample_period}")
-    outcome = plan_world(world, planner, time_limit, seed)
-    if not outcome.solved or outcome.trajectory is None:
-        raise DemonstrationError(
-            f"world '{world.name}': no planned trajectory to demonstrate ({outcome.status.value})"
-        )
-    traj = outcome.trajectory
-    steps = max(1, math.ceil(traj.duration / sample_period))
-    times = np.linspace(0.0, traj.duration, steps + 1)
-    q, _, _ = traj.sample(times)
-    robot = ControlledRobot(world.robot)
-    state = robot.initial_state(q[0])
-    ee = np.empty((times.shape[0], 3))
-    for k in range(times.shape[0]):
-        state.q = q[k]
-        ee[k] = robot.ee_position(state)
-    demos = demos_from_trajectory(times, ee, n, noise_std, rng, **kwargs)
-    for i, d in enumerate(demos):
-        d.name = f"world '{world.name}' demo {i}"
-        d.columns = ("x", "y", "z")
     return demos

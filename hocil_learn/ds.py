@@ -104,33 +104,18 @@ from typing import Any
 import numpy as np
 from scipy.optimize import line_search, minimize
 
+from hocil.errors import UnstableModelError
 from hocil_learn.gmm import GaussianMixture, log_gaussian_density
 from hocil_learn.params import check_params
-from hocil_plan.errors import HocilError
 
 __all__ = [
     "DSFitInfo",
     "GMMDynamicalSystem",
     "StabilityReport",
-    "UnstableModelError",
     "as_position_velocity",
     "project_stable",
     "stable_matrix",
 ]
-
-
-class UnstableModelError(HocilError):
-    """A dynamical system violates the stability conditions of Eq. (4.40).
-
-    Attributes
-    ----------
-    report : StabilityReport
-        The failed check.
-    """
-
-    def __init__(self, report: StabilityReport) -> None:
-        self.report = report
-        super().__init__(report.summary())
 
 
 @dataclass(frozen=True)

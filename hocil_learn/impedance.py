@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from hocil.trajectory import minimum_jerk
 from hocil_learn.policy import DSPolicy
 from hocil_learn.stiffness import PlantRollout, StiffnessFilter, desired_reference
 
@@ -72,7 +73,7 @@ PANDA_HOME = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785398])
 
 
 def _panda_urdf() -> Path:
-    from hocil_plan.robot import example_robot_data_dir
+    from hocil.robot import example_robot_data_dir
 
     root = example_robot_data_dir()
     if root is None:
@@ -593,7 +594,7 @@ class PandaPlant:
         goal = np.asarray(start, dtype=float)
         n = max(2, round(self.approach_time / dt) + 1)
         tau = np.linspace(0.0, 1.0, n)
-        s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+        s, _, _ = minimum_jerk(tau)
         ramp = x0[None] + s[:, None] * (goal - x0)[None]
         k = np.full_like(ramp, self.approach_stiffness)
         sim.track(ramp, np.gradient(ramp, dt, axis=0), k, dt, self.force, self.plane_axes)

@@ -89,7 +89,7 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
 
-from hocil_plan.errors import HocilError
+from hocil.errors import ModelFileError
 
 if TYPE_CHECKING:
     from hocil_learn.demos import Demonstration
@@ -107,7 +107,6 @@ __all__ = [
     "MODEL_KINDS",
     "VERSION",
     "LoadedModel",
-    "ModelFileError",
     "ModelKind",
     "fit_model",
     "fit_summary",
@@ -124,23 +123,6 @@ FORMAT = "hocil-model"
 VERSION = 1
 
 _HEADER_KEYS = ("format", "version", "model", "hyperparameters", "attributes", "arrays")
-
-
-class ModelFileError(HocilError, ValueError):
-    """A model file cannot be written or read; the message names the file and the problem.
-
-    Attributes
-    ----------
-    file : str
-        The model file.
-    reason : str
-        What is wrong.
-    """
-
-    def __init__(self, file: str | Path, reason: str) -> None:
-        self.file = str(file)
-        self.reason = reason
-        super().__init__(f"{file}: {reason}")
 
 
 # ------------------------------------------------------------------ model kinds

@@ -1,6 +1,6 @@
 """Learned models as trajectory sources for the tracking pipeline.
 
-:class:`LearnedSource` implements :class:`hocil_control.references.TrajectorySource`
+:class:`LearnedSource` implements :class:`hocil.trajectory.TrajectorySource`
 for any model with the primitive API of :mod:`hocil_learn`:
 
 * ``configure(start=..., goal=...)`` (``goal`` is passed only when given);
@@ -24,7 +24,7 @@ time constant) the model is rolled out for up to ``max_duration`` and the
 reference ends at the first sample that is within ``tolerance`` of the goal
 and slower than ``velocity_tolerance`` (or at the last sample, if the model
 stopped itself within ``tolerance`` of the goal); then ``hold`` seconds at
-rest are appended, as :class:`~hocil_control.references.JointTrajectorySource`
+rest are appended, as :func:`hocil.trajectory.task_reference`
 does, so the tracker can settle. No hold is appended after a motion cut
 short away from the goal (the velocity would jump to 0); after a model that
 stopped itself at the goal the velocity steps from its final (small) value
@@ -36,14 +36,13 @@ from __future__ import annotations
 import inspect
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
-from hocil_control.kinematics import ControlledRobot
-from hocil_control.references import TaskTrajectory
-from hocil_plan.robot import RobotModel
+from hocil.robot import RobotModel
+from hocil.trajectory import TaskTrajectory
 
 __all__ = ["LearnedSource", "RolloutModel"]
 
@@ -72,8 +71,8 @@ class LearnedSource:
         A fitted primitive or dynamical system in world coordinates (m).
     start_configuration : ndarray, shape (n_q,)
         Where the robot starts (planning coordinates).
-    robot : ControlledRobot or RobotModel
-        Kinematics of the robot.
+    robot : RobotModel
+        Kinematics of the robot (planning coordinates).
     goal : ndarray, shape (3,), optional
         New goal, m (default: the model's own).
     duration : float, optional
@@ -88,11 +87,13 @@ class LearnedSource:
         Time at rest appended after a settled end, s.
     name : str
         Source name recorded in the trajectory.
+    provenance : dict
+        Where the model came from (``model_file``, ``demos``), for the report.
     """
 
     model: RolloutModel
     start_configuration: np.ndarray
-    robot: ControlledRobot | RobotModel
+    robot: RobotModel
     goal: np.ndarray | None = None
     duration: float | None = None
     max_duration: float = 30.0
@@ -100,17 +101,15 @@ class LearnedSource:
     velocity_tolerance: float = 1e-3
     hold: float = 0.5
     name: str = "learned"
+    provenance: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if isinstance(self.robot, RobotModel):
-            self.robot = ControlledRobot(self.robot)
-        if not isinstance(self.robot, ControlledRobot):
+        if not isinstance(self.robot, RobotModel):
             raise TypeError(
-                f"LearnedSource.robot must be a ControlledRobot or RobotModel, "
-                f"got {type(self.robot).__name__}"
+                f"LearnedSource.robot must be a RobotModel, got {type(self.robot).__name__}"
             )
         q0 = np.asarray(self.start_configuration, dtype=float)
-        n_q = self.robot.robot.n
+        n_q = self.robot.n
         if q0.shape != (n_q,) or not np.isfinite(q0).all():
             raise ValueError(
                 f"LearnedSource.start_configuration must be a finite vector of shape ({n_q},), "
@@ -138,11 +137,23 @@ class LearnedSource:
                 f"LearnedSource.model ({type(self.model).__name__}) needs configure() and rollout()"
             )
 
+    def report(self) -> dict[str, Any]:
+        """``{"learned": ...}``: which model ran, where it came from, start and goal."""
+        from hocil_learn.io import kind_of
+
+        return {
+            "learned": {
+                "kind": kind_of(self.model),
+                "model": type(self.model).__name__,
+                **self.provenance,
+                "start_position": self.start_position(),
+                "goal_position": self.goal,
+            }
+        }
+
     def start_position(self) -> np.ndarray:
         """End effector at the start configuration, shape (3,), m."""
-        robot = self.robot
-        assert isinstance(robot, ControlledRobot)
-        return robot.ee_position(robot.initial_state(self.start_configuration))
+        return self.robot.ee_position(self.start_configuration)
 
     def _model_goal(self) -> np.ndarray | None:
         if self.goal is not None:

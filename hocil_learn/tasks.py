@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hocil.trajectory import minimum_jerk
 from hocil_learn.policy import DSPolicy, PolicyRollout
 
 __all__ = ["BucketCost", "BucketTask", "ViaPointTask", "min_jerk_demos"]
@@ -57,7 +58,7 @@ def min_jerk_demos(
     """
     t = np.linspace(0.0, duration, n_samples)
     tau = t / duration
-    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    s, _, _ = minimum_jerk(tau)
     out = []
     for x0 in np.atleast_2d(starts):
         x = x0[None] + s[:, None] * (np.asarray(goal) - x0)[None]

@@ -29,8 +29,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from hocil_plan.robot import RobotModel
-from hocil_plan.world import Obstacle
+from hocil.robot import RobotModel
+from hocil.world import Obstacle
 
 
 def obstacle_geometry(obstacle: Obstacle) -> coal.CollisionGeometry:

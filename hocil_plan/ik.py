@@ -39,10 +39,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from hocil.errors import UnreachableGoalError
+from hocil.robot import RobotModel
+from hocil.world import EndEffectorTarget
 from hocil_plan.collision import CollisionChecker
-from hocil_plan.errors import UnreachableGoalError
-from hocil_plan.robot import RobotModel
-from hocil_plan.world import EndEffectorTarget
 
 logger = logging.getLogger(__name__)
 

@@ -78,7 +78,7 @@ failure, not misuse: :func:`convert_to_drive` returns a :class:`DrivePath`
 with status :attr:`DriveStatus.BLOCKED` and a message naming the edge and the
 piece, which :func:`hocil_plan.pipeline.plan_world` reports as the status
 ``not drivable``; :meth:`DrivePath.require` raises
-:class:`~hocil_plan.errors.NonholonomicConversionError` for callers that want
+:class:`~hocil.errors.NonholonomicConversionError` for callers that want
 an exception.
 
 Planning for the drive
@@ -116,11 +116,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hocil.errors import NonholonomicConversionError
+from hocil.robots.mobile_iiwa import BASE_PARAMETERS, BaseParameters
+from hocil.trajectory import JointTrajectory
 from hocil_plan.collision import CollisionChecker
-from hocil_plan.errors import NonholonomicConversionError
-from hocil_plan.robots.mobile_iiwa import BASE_PARAMETERS, BaseParameters
 from hocil_plan.shortcut import path_length
-from hocil_plan.timing import PiecewiseTrajectory, Trajectory
+from hocil_plan.timing import PiecewiseTrajectory
 
 #: Segment kinds: a turn in place about P_0, a straight drive, or the arm alone.
 TURN, DRIVE, ARM = "turn", "drive", "arm"
@@ -331,7 +332,7 @@ def wheel_rates(q: np.ndarray, qd: np.ndarray, params: BaseParameters) -> np.nda
     return np.stack([v - bw, v + bw], axis=1) / params.wheel_radius
 
 
-def dense_times(trajectory: Trajectory, period: float = 1e-3) -> np.ndarray:
+def dense_times(trajectory: JointTrajectory, period: float = 1e-3) -> np.ndarray:
     """Times every ``period`` over a trajectory plus its piece boundaries, s, shape (M,)."""
     t = np.linspace(0.0, trajectory.duration, max(2, math.ceil(trajectory.duration / period) + 1))
     if isinstance(trajectory, PiecewiseTrajectory):
@@ -340,7 +341,7 @@ def dense_times(trajectory: Trajectory, period: float = 1e-3) -> np.ndarray:
 
 
 def nonholonomic_violation(
-    trajectory: Trajectory, mount_offset: float, period: float = 1e-3
+    trajectory: JointTrajectory, mount_offset: float, period: float = 1e-3
 ) -> float:
     """Largest ``|v_lat|`` of P_0 (m/s) over the trajectory sampled every ``period`` s.
 

@@ -3,7 +3,7 @@
 Python API (the equivalent of ``hocil plan``)::
 
     from hocil_plan.pipeline import plan_world, save_outputs
-    from hocil_plan.world import load_world
+    from hocil.world import load_world
 
     world = load_world("worlds/default.yaml")
     outcome = plan_world(world, time_limit=5.0, seed=1)
@@ -11,7 +11,7 @@ Python API (the equivalent of ``hocil plan``)::
         save_outputs(outcome, "out/")
 
 Failures of the query (a start in collision, an unreachable goal) raise
-:class:`~hocil_plan.errors.InvalidStateError`; a planner that finds no path in
+:class:`~hocil.errors.InvalidStateError`; a planner that finds no path in
 time is an expected outcome, reported by ``outcome.status``.
 
 A differential-drive base (``mobile_iiwa``, ``RobotModel.base_motion ==
@@ -36,8 +36,10 @@ from typing import Any
 
 import numpy as np
 
+from hocil.errors import InvalidStateError
+from hocil.trajectory import JointTrajectory
+from hocil.world import Query, World
 from hocil_plan.collision import CollisionChecker, fine_check_path
-from hocil_plan.errors import InvalidStateError
 from hocil_plan.ik import solve_ik
 from hocil_plan.nonholonomic import (
     DriveConfig,
@@ -52,12 +54,10 @@ from hocil_plan.shortcut import path_length
 from hocil_plan.timing import (
     TimingLimits,
     TimingReport,
-    Trajectory,
     limits_from_robot,
     time_parameterize,
     time_parameterize_segments,
 )
-from hocil_plan.world import Query, World
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +84,7 @@ class PlanOutcome:
     path : ndarray, shape (K, n)
         The shortcut path (empty if unsolved); for a holonomic or fixed base
         the path that was time-parameterised.
-    trajectory : Trajectory or None
+    trajectory : JointTrajectory or None
         For a differential drive a :class:`~hocil_plan.timing.PiecewiseTrajectory`.
     timing : TimingReport or None
     checker : CollisionChecker or None
@@ -101,7 +101,7 @@ class PlanOutcome:
     goal: np.ndarray
     plan: PlanResult
     path: np.ndarray
-    trajectory: Trajectory | None = None
+    trajectory: JointTrajectory | None = None
     timing: TimingReport | None = None
     checker: CollisionChecker | None = None
     metrics: dict[str, Any] = field(default_factory=dict)
@@ -139,7 +139,7 @@ def resolve_query(
     InvalidStateError
         If the configuration is outside the limits or in collision (naming the
         colliding pairs), or if IK finds no valid configuration
-        (:class:`~hocil_plan.errors.UnreachableGoalError`).
+        (:class:`~hocil.errors.UnreachableGoalError`).
     """
     robot = world.robot
     if query.configuration is not None:
@@ -288,7 +288,7 @@ def plan_world(
     metrics["path_fine_check_ok"] = fine_ok
 
     t0 = time.perf_counter()
-    trajectory: Trajectory
+    trajectory: JointTrajectory
     if drive is not None:
         trajectory, report = time_parameterize_segments(
             drive.segments,
@@ -356,7 +356,7 @@ def certificate_tolerance(
 
 
 def _verify_trajectory(
-    checker: CollisionChecker, trajectory: Trajectory, tolerance: float
+    checker: CollisionChecker, trajectory: JointTrajectory, tolerance: float
 ) -> dict[str, Any]:
     """Clearance along the trajectory and a conservative-advancement certificate.
 

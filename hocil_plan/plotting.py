@@ -10,11 +10,9 @@ registered with pyplot, so there is nothing to close and nothing is shown.
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from matplotlib import colormaps
@@ -22,125 +20,13 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from hocil_plan.world import Obstacle
+from hocil.world import Obstacle, obstacle_footprint
 
 #: Figure size, in, and resolution, dots per inch, of :func:`plot_plan`.
 FIGSIZE = (14.0, 7.0)
 DPI = 110
-#: Number of points used to draw a circle or the rim of a cylinder's end cap.
-CIRCLE_POINTS = 72
 
 Bounds = tuple[tuple[float, float], tuple[float, float]]
-
-
-# --------------------------------------------------------------------------- footprints
-
-
-def _circle(center: np.ndarray, radius: float) -> np.ndarray:
-    """Points of a circle in the x-y plane, shape (CIRCLE_POINTS, 2), m."""
-    a = np.linspace(0.0, 2.0 * math.pi, CIRCLE_POINTS, endpoint=False)
-    return np.asarray(center, dtype=float)[:2] + radius * np.column_stack((np.cos(a), np.sin(a)))
-
-
-def _hull_2d(points: np.ndarray) -> np.ndarray:
-    """Convex hull of planar points, counter-clockwise, shape (M, 2).
-
-    A degenerate set (all points on a line, e.g. a flat mesh seen edge-on)
-    gives its two extreme points (M = 2); a single point gives M = 1.
-    """
-    from scipy.spatial import ConvexHull, QhullError
-
-    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
-    if len(pts) == 0:
-        return pts
-    centred = pts - pts.mean(axis=0)
-    if len(pts) >= 3 and np.linalg.matrix_rank(centred, tol=1e-12) == 2:
-        try:
-            hull = ConvexHull(pts)
-        except QhullError:
-            pass
-        else:
-            return np.asarray(pts[hull.vertices])
-    # Degenerate: project on the principal direction, keep the extremes.
-    _, _, vt = np.linalg.svd(centred, full_matrices=False)
-    s = centred @ vt[0]
-    extremes = pts[[int(np.argmin(s)), int(np.argmax(s))]]
-    return np.unique(extremes, axis=0)
-
-
-def _required(obstacle: Obstacle, field: str) -> float:
-    value = getattr(obstacle, field)
-    if value is None:
-        raise ValueError(f"obstacle {obstacle.name!r} ({obstacle.kind}) has no {field}")
-    return float(value)
-
-
-def _mesh_vertices(obstacle: Obstacle) -> np.ndarray:
-    """World-frame vertices of a mesh obstacle, shape (V, 3), m."""
-    import trimesh
-
-    if obstacle.mesh_file is None:
-        raise ValueError(f"obstacle {obstacle.name!r} (mesh) has no mesh_file")
-    mesh: Any = trimesh.load(str(obstacle.mesh_file), force="mesh")
-    local = np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3) * np.asarray(obstacle.scale)
-    world = local @ obstacle.rotation().T + np.asarray(obstacle.position, dtype=np.float64)
-    return np.asarray(world)
-
-
-def obstacle_footprint(obstacle: Obstacle) -> np.ndarray:
-    """Outline of an obstacle's projection on the x-y plane.
-
-    Parameters
-    ----------
-    obstacle : Obstacle
-        Any kind of :data:`~hocil_plan.world.OBSTACLE_TYPES`. Mesh files are
-        loaded with trimesh and scaled (in the mesh frame) by ``obstacle.scale``.
-
-    Returns
-    -------
-    ndarray, shape (M, 2)
-        Vertices of the convex outline in the world frame, m, counter-clockwise
-        for M >= 3. The projection of every kind is convex, so this is exact
-        for boxes and meshes and exact up to the circle sampling
-        (:data:`CIRCLE_POINTS`) for the round kinds: a box gives the hull of
-        its 8 projected corners, a cylinder with a vertical axis a circle and
-        otherwise the hull of the rims of its two end caps, a sphere a circle,
-        a capsule the hull of two circles of its radius centred on the
-        projected ends of its axis segment, a mesh the hull of its vertices.
-        A mesh that projects on a segment gives M = 2.
-
-    Raises
-    ------
-    ValueError
-        Unknown kind, or a dimension the kind needs is missing.
-    """
-    p = np.asarray(obstacle.position, dtype=float)
-    kind = obstacle.kind
-    if kind == "box":
-        if obstacle.size is None:
-            raise ValueError(f"obstacle {obstacle.name!r} (box) has no size")
-        half = 0.5 * np.asarray(obstacle.size, dtype=float)
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-        corners = p + (signs * half) @ obstacle.rotation().T
-        return _hull_2d(corners[:, :2])
-    if kind == "sphere":
-        return _circle(p, _required(obstacle, "radius"))
-    if kind in ("cylinder", "capsule"):
-        r = _required(obstacle, "radius")
-        length = _required(obstacle, "length")
-        rot = obstacle.rotation()
-        axis = rot[:, 2]
-        ends = np.array([p - 0.5 * length * axis, p + 0.5 * length * axis])
-        if kind == "capsule":
-            return _hull_2d(np.vstack([_circle(e, r) for e in ends]))
-        if abs(axis[2]) > 1.0 - 1e-9:
-            return _circle(p, r)
-        a = np.linspace(0.0, 2.0 * math.pi, CIRCLE_POINTS, endpoint=False)
-        rim = r * (np.outer(np.cos(a), rot[:, 0]) + np.outer(np.sin(a), rot[:, 1]))
-        return _hull_2d(np.vstack([e + rim for e in ends])[:, :2])
-    if kind == "mesh":
-        return _hull_2d(_mesh_vertices(obstacle)[:, :2])
-    raise ValueError(f"obstacle {obstacle.name!r}: unknown kind {kind!r}")
 
 
 # --------------------------------------------------------------------------- figure

@@ -35,7 +35,7 @@ Rest-to-rest segments
 and end at rest (a differential drive's turns in place and straight drives,
 :mod:`hocil_plan.nonholonomic`) one by one with :func:`time_parameterize` and
 plays them back to back as a :class:`PiecewiseTrajectory`, which has the
-interface of :class:`Trajectory`. No spline is fitted across a segment
+interface of :class:`JointTrajectory`. No spline is fitted across a segment
 boundary, so the corners between segments are not rounded.
 """
 
@@ -51,9 +51,10 @@ import toppra
 import toppra.algorithm
 import toppra.constraint
 
-from hocil_plan.errors import TimeParameterizationError
-from hocil_plan.robot import RobotModel
-from hocil_plan.world import TimingSettings
+from hocil.errors import TimeParameterizationError
+from hocil.robot import RobotModel
+from hocil.trajectory import JointTrajectory
+from hocil.world import TimingSettings
 
 logger = logging.getLogger(__name__)
 
@@ -196,64 +197,7 @@ class TimedSplinePath:
 
 
 @dataclass
-class Trajectory:
-    """A time-parameterised trajectory, sampled and continuous.
-
-    Attributes
-    ----------
-    t : ndarray, shape (K,)
-        Sample times, s, strictly increasing, ``t[0] = 0``, ``t[-1] = duration``.
-    q : ndarray, shape (K, n)
-        Positions at ``t``, rad or m.
-    qd : ndarray, shape (K, n)
-        Velocities at ``t``, rad/s or m/s.
-    qdd : ndarray, shape (K, n)
-        Accelerations at ``t``, rad/s^2 or m/s^2 (piecewise constant path
-        acceleration, so ``qdd`` jumps at gridpoints; the right-hand value is
-        given, the left-hand one at the final time).
-    joint_names : tuple of str
-        Coordinate names, length n.
-    duration : float
-        Total time, s.
-    timed_path : TimedSplinePath or None
-        The continuous trajectory; None for a trajectory that stays put.
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    joint_names: tuple[str, ...]
-    duration: float
-    timed_path: TimedSplinePath | None = field(default=None, repr=False, compare=False)
-
-    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Evaluate the continuous trajectory.
-
-        Parameters
-        ----------
-        times : ndarray, shape (M,)
-            Times, s. Before 0 and after ``duration`` the robot rests at the
-            first / last configuration (zero velocity and acceleration).
-
-        Returns
-        -------
-        q : ndarray, shape (M, n)
-            Positions, rad or m.
-        qd : ndarray, shape (M, n)
-            Velocities, rad/s or m/s.
-        qdd : ndarray, shape (M, n)
-            Accelerations, rad/s^2 or m/s^2.
-        """
-        t = np.asarray(times, dtype=float).reshape(-1)
-        if self.timed_path is None:
-            q = np.repeat(self.q[:1], len(t), axis=0)
-            return q, np.zeros_like(q), np.zeros_like(q)
-        return self.timed_path(t)
-
-
-@dataclass
-class PiecewiseTrajectory(Trajectory):
+class PiecewiseTrajectory(JointTrajectory):
     """Rest-to-rest trajectories played one after the other.
 
     A path that must stop at some of its waypoints (a differential drive
@@ -261,13 +205,13 @@ class PiecewiseTrajectory(Trajectory):
     piece by piece, each piece with :func:`time_parameterize`, and the pieces
     are concatenated here. Every piece starts and ends at rest, so the whole
     trajectory is C1 (positions and velocities continuous) with bounded,
-    piecewise continuous accelerations, like a single :class:`Trajectory`.
+    piecewise continuous accelerations, like a single :class:`JointTrajectory`.
     The inherited sampled arrays and :meth:`sample` cover the whole
-    trajectory, so this is a drop-in replacement for :class:`Trajectory`.
+    trajectory, so this is a drop-in replacement for :class:`JointTrajectory`.
 
     Attributes
     ----------
-    pieces : tuple of Trajectory
+    pieces : tuple of JointTrajectory
         The rest-to-rest pieces, in order, each with its own time starting at
         0 (pieces of zero duration are dropped).
     start_times : ndarray, shape (P,)
@@ -275,7 +219,7 @@ class PiecewiseTrajectory(Trajectory):
         ``start_times[k + 1] = start_times[k] + pieces[k].duration``.
     """
 
-    pieces: tuple[Trajectory, ...] = ()
+    pieces: tuple[JointTrajectory, ...] = ()
     start_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -306,7 +250,7 @@ class PiecewiseTrajectory(Trajectory):
 
 
 def _sample_pieces(
-    pieces: Sequence[Trajectory], start_times: np.ndarray, t: np.ndarray
+    pieces: Sequence[JointTrajectory], start_times: np.ndarray, t: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Evaluate consecutive rest-to-rest pieces at times ``t`` (s, shape (M,))."""
     n = pieces[0].q.shape[1]
@@ -670,7 +614,7 @@ def time_parameterize(
     max_refinements: int = 6,
     sample_period: float = 0.01,
     check_resolution: float = 0.01,
-) -> tuple[Trajectory, TimingReport]:
+) -> tuple[JointTrajectory, TimingReport]:
     """Time-optimal, rest-to-rest trajectory along a piecewise-linear path.
 
     Parameters
@@ -693,14 +637,14 @@ def time_parameterize(
     max_refinements : int
         Maximum number of waypoint densifications.
     sample_period : float
-        Period of :attr:`Trajectory.t`, s.
+        Period of :attr:`JointTrajectory.t`, s.
     check_resolution : float
         Maximum change of any coordinate between validity samples of the
         spline, rad or m.
 
     Returns
     -------
-    trajectory : Trajectory
+    trajectory : JointTrajectory
         Samples at ``sample_period`` (plus the final time) and the continuous
         trajectory.
     report : TimingReport
@@ -734,7 +678,7 @@ def time_parameterize(
         q0 = wp[:1].copy()
         zeros = np.zeros_like(q0)
         return (
-            Trajectory(np.zeros(1), q0, zeros, zeros.copy(), names, 0.0),
+            JointTrajectory(np.zeros(1), q0, zeros, zeros.copy(), names, 0.0),
             TimingReport(0.0, 0.0, 1, 0, 0),
         )
 
@@ -786,7 +730,7 @@ def time_parameterize(
             raise TimeParameterizationError(
                 f"the timed trajectory is invalid at t={t[i]:.4g} s (sample {i} of {len(t)})"
             )
-    trajectory = Trajectory(t, q, qd, qdd, names, timed.duration, timed)
+    trajectory = JointTrajectory(t, q, qd, qdd, names, timed.duration, timed)
     report = TimingReport(
         max_velocity_ratio=v_ratio,
         max_acceleration_ratio=a_ratio,
@@ -884,11 +828,11 @@ def time_parameterize_segments(
                 f"segment {k} starts {gap:.3g} away from the end of segment {k - 1}"
             )
     vel, acc = _validate_limits(limits, wps[0].shape[1])
-    pieces: list[Trajectory] = []
+    pieces: list[JointTrajectory] = []
     reports: list[TimingReport] = []
     for k, wp in enumerate(wps):
         bound = float(np.max(_bang_bang_time(np.abs(wp[-1] - wp[0]), vel, acc)))
-        best: tuple[Trajectory, TimingReport] | None = None
+        best: tuple[JointTrajectory, TimingReport] | None = None
         for grid in (gridpoints, gridpoints + gridpoints // 3 + 1, 2 * gridpoints + 3):
             try:
                 candidate = time_parameterize(

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from hocil_plan.bench.errors import SceneFileError, SuiteError
+from hocil.errors import SceneFileError, SuiteError
 from hocil_plan.bench.moveit import load_moveit_problem, load_robot_config
 from hocil_plan.bench.problems import discover, load_suite
 from hocil_plan.collision import CollisionChecker

@@ -18,8 +18,8 @@ from typing import Any
 import pytest
 from ompl.tools import readBenchmarkLog
 
-from hocil_plan.bench import cli
-from hocil_plan.bench.errors import BenchConfigError
+from hocil.cli import bench as cli
+from hocil.errors import BenchConfigError
 from hocil_plan.bench.journal import Journal
 from hocil_plan.bench.report import compare_databases
 from hocil_plan.bench.runner import (
@@ -218,7 +218,7 @@ def test_resume_after_a_kill_loses_nothing_and_duplicates_nothing(tmp_path: Path
     args = [str(SIMPLE), "--planners", "bi2rrtstar", "--runs", "10", "--time", "0.2"]
     args += ["--jobs", "0", "--out", str(out), "--no-plots", "--quiet", "--no-fine-check"]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hocil_plan.bench", *args],
+        [sys.executable, "-m", "hocil.cli", "bench", *args],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hocil_plan.cli import (
+from hocil.cli import (
     EXIT_INVALID_QUERY,
     EXIT_INVALID_WORLD,
     EXIT_NO_SOLUTION,
@@ -19,10 +19,10 @@ from hocil_plan.cli import (
     EXIT_USAGE,
     main,
 )
+from hocil.world import load_world
 from hocil_plan.collision import fine_check_path
 from hocil_plan.pipeline import make_checker
 from hocil_plan.timing import TimingLimits, limits_from_robot
-from hocil_plan.world import load_world
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = sorted((ROOT / "worlds").glob("*.yaml"))
@@ -171,7 +171,7 @@ def test_console_script_is_quiet(tmp_path: Path) -> None:
         [
             sys.executable,
             "-c",
-            "from hocil_plan.cli import console_main; console_main()",
+            "from hocil.cli import console_main; console_main()",
             "plan",
             str(ROOT / "worlds" / "empty_room.yaml"),
             "--out",

@@ -9,6 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hocil.robot import RobotModel, RobotSpec
+from hocil.world import Obstacle, World, load_world
 from hocil_plan.collision import (
     CollisionChecker,
     fine_check_path,
@@ -16,8 +18,6 @@ from hocil_plan.collision import (
     obstacle_placement,
     pairwise_is_valid,
 )
-from hocil_plan.robot import RobotModel, RobotSpec
-from hocil_plan.world import Obstacle, World, load_world
 
 WORLDS_DIR = Path(__file__).resolve().parents[1] / "worlds"
 #: The mobile base is sampled in this box, around the four cubes (and the origin).

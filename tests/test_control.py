@@ -7,6 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from hocil.errors import InfeasibleQPError, NonFiniteInputError, SingularJacobianError
+from hocil.pipeline import RunConfig, make_source, run_trajectory
+from hocil.robot import RobotModel, RobotSpec, example_robot_data_dir
 from hocil_control.executors import KinematicExecutor
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.limits import merged_velocity_bounds
@@ -19,11 +22,9 @@ from hocil_control.qp import (
     VelocityBounds,
 )
 from hocil_control.references import circle_curve, figure8_curve
-from hocil_control.run import RunConfig, run_trajectory, source_for, track
 from hocil_control.solvers import ReferenceSolver
 from hocil_control.tracker import Tracker, TrackerConfig
-from hocil_plan.errors import InfeasibleQPError, NonFiniteInputError, SingularJacobianError
-from hocil_plan.robot import RobotModel, RobotSpec, example_robot_data_dir
+from hocil_control.tracking import track
 
 
 @pytest.fixture(scope="module")
@@ -269,7 +270,7 @@ def test_figure8_matches_the_thesis_tan_form() -> None:
 def _run(mobile: ControlledRobot, **kwargs):  # type: ignore[no-untyped-def]
     tracker_options = kwargs.pop("options", QPOptions())
     config = RunConfig(solver="reference", tracker=TrackerConfig(options=tracker_options), **kwargs)
-    trajectory = source_for(config, mobile).trajectory(config.tracker.period)
+    trajectory = make_source(config, None, robot=mobile.robot).trajectory(config.tracker.period)
     return run_trajectory(trajectory, mobile, config)
 
 
@@ -317,7 +318,7 @@ def test_nan_reference_stops_with_a_clear_error(mobile: ControlledRobot) -> None
 def test_persistent_singularity_stops_with_a_clear_error(mobile: ControlledRobot) -> None:
     """Arm straight up (z row of J is zero) and a target straight above: unreachable."""
     config = RunConfig(source="circle", solver="reference")
-    trajectory = source_for(config, mobile).trajectory(1e-3)
+    trajectory = make_source(config, None, robot=mobile.robot).trajectory(1e-3)
     trajectory.position[:] = [0.0, -5.0, 3.0]
     trajectory.velocity[:] = 0.0
     tracker = Tracker(mobile, ReferenceSolver(diagnostics=False))

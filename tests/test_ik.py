@@ -6,11 +6,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hocil.errors import InvalidStateError, UnreachableGoalError
+from hocil.robot import RobotModel, RobotSpec, example_robot_data_dir
+from hocil.world import EndEffectorTarget, Obstacle
 from hocil_plan.collision import CollisionChecker
-from hocil_plan.errors import InvalidStateError, UnreachableGoalError
 from hocil_plan.ik import IKResult, IKSettings, solve_ik
-from hocil_plan.robot import RobotModel, RobotSpec, example_robot_data_dir
-from hocil_plan.world import EndEffectorTarget, Obstacle
 
 SETTINGS = IKSettings()
 

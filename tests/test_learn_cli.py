@@ -15,14 +15,17 @@ from typing import Any
 import numpy as np
 import pytest
 
+from hocil.cli import EXIT_CONTACT, EXIT_INVALID_INPUT, EXIT_OK, EXIT_USAGE, main
+from hocil.errors import ModelFileError
+from hocil.pipeline import RunConfig
+from hocil.trajectory import minimum_jerk
+from hocil.world import load_world
 from hocil_control.kinematics import ControlledRobot
-from hocil_control.run import RunConfig
 from hocil_learn.demos import Demonstration, demos_from_trajectory, save_demonstrations
 from hocil_learn.dmp import ObstacleCoupling
 from hocil_learn.io import (
     MODEL_KINDS,
     VERSION,
-    ModelFileError,
     fit_model,
     kind_of,
     load_model,
@@ -30,8 +33,6 @@ from hocil_learn.io import (
     reproduction_errors,
     save_model,
 )
-from hocil_plan.cli import EXIT_CONTACT, EXIT_INVALID_INPUT, EXIT_OK, EXIT_USAGE, main
-from hocil_plan.world import load_world
 
 ROOT = Path(__file__).resolve().parents[1]
 EMPTY_ROOM = ROOT / "worlds" / "empty_room.yaml"
@@ -42,7 +43,7 @@ def _demos(seed: int = 0, n: int = 3) -> list[Demonstration]:
     """Three noisy, time-warped 3-D copies of a 2 s curved reach (301 samples each)."""
     t = np.linspace(0.0, 2.0, 301)
     u = t / 2.0
-    mj = 10 * u**3 - 15 * u**4 + 6 * u**5
+    mj, _, _ = minimum_jerk(u)
     x = np.column_stack([0.6 * mj, 0.3 * np.sin(np.pi * mj), 0.2 * mj**2])
     return demos_from_trajectory(t, x, n, 0.005, np.random.default_rng(seed))
 
@@ -238,7 +239,7 @@ def room_demo(tmp_path_factory: pytest.TempPathFactory) -> Path:
     goal = np.asarray(world.goal.target.position)
     t = np.linspace(0.0, 12.0, 601)
     u = t / 12.0
-    mj = 10 * u**3 - 15 * u**4 + 6 * u**5
+    mj, _, _ = minimum_jerk(u)
     bump = np.outer(np.sin(np.pi * mj), [0.0, 0.0, 0.1])  # a little lift on the way
     x = start + np.outer(mj, goal - start) + bump
     path = tmp_path_factory.mktemp("demos") / "room.csv"

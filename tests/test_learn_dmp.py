@@ -9,9 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hocil.errors import DemonstrationError
+from hocil.trajectory import minimum_jerk
 from hocil_learn.demos import (
     Demonstration,
-    DemonstrationError,
     demos_from_trajectory,
     load_demonstrations,
     save_demonstrations,
@@ -33,7 +34,7 @@ def _curve(
     """A smooth random point-to-point motion of about 1 m: minimum jerk plus sine bumps."""
     t = np.linspace(0.0, duration, k)
     u = t / duration
-    mj = 10 * u**3 - 15 * u**4 + 6 * u**5
+    mj, _, _ = minimum_jerk(u)
     start = rng.uniform(-0.5, 0.5, d)
     delta = rng.uniform(0.3, 1.0, d) * rng.choice([-1.0, 1.0], d)
     bumps = rng.uniform(-0.3, 0.3, (2, d))

@@ -10,13 +10,8 @@ from scipy.optimize import rosen as scipy_rosen
 from scipy.optimize import rosen_der as scipy_rosen_der
 
 import hocil_learn.ds as ds_module
-from hocil_learn.ds import (
-    GMMDynamicalSystem,
-    UnstableModelError,
-    _bfgs,
-    project_stable,
-    stable_matrix,
-)
+from hocil.errors import UnstableModelError
+from hocil_learn.ds import GMMDynamicalSystem, _bfgs, project_stable, stable_matrix
 from hocil_learn.gmm import GaussianMixture
 from hocil_learn.policy import DSPolicy, PolicyRollout
 from hocil_learn.tasks import BucketTask

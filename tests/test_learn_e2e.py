@@ -1,7 +1,7 @@
 """End to end: ``hocil learn stable-ds --from-world`` then ``hocil run --source ds --model``.
 
 The demonstrations are synthesised from the planned end-effector path of
-``worlds/empty_room.yaml`` (``hocil_learn.demos.demos_from_world``, seeded),
+``worlds/empty_room.yaml`` (``hocil.pipeline.demos_from_world``, seeded),
 the stable dynamical system of Eq. (4.43) is fitted and saved, and the saved
 model is tracked and executed by the reference solver on the kinematic
 executor. Measured (seed 0, 3 demonstrations): the fit converges in 650
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hocil.cli import EXIT_OK, main
 from hocil_learn.ds import GMMDynamicalSystem
 from hocil_learn.io import load_model
-from hocil_plan.cli import EXIT_OK, main
 
 ROOT = Path(__file__).resolve().parents[1]
 EMPTY_ROOM = ROOT / "worlds" / "empty_room.yaml"

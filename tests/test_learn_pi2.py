@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hocil.trajectory import minimum_jerk
 from hocil_learn.demos import Demonstration
 from hocil_learn.dmp import EnhancedDMP
 from hocil_learn.pi2 import PI2Config, RCMCost, line_distance, path_distance, pi2, probabilities
@@ -14,7 +15,7 @@ DT = 2e-3
 
 def _model() -> EnhancedDMP:
     t = np.linspace(0.0, 1.0, 401)
-    mj = 10 * t**3 - 15 * t**4 + 6 * t**5
+    mj, _, _ = minimum_jerk(t)
     x = np.column_stack([mj, 0.2 * np.sin(np.pi * mj)])
     return EnhancedDMP(n_basis=15).fit(Demonstration(t, x))
 

@@ -7,12 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hocil.pipeline import RunConfig, demos_from_world, run_trajectory
+from hocil.trajectory import minimum_jerk
+from hocil.world import load_world
 from hocil_control.kinematics import ControlledRobot
-from hocil_control.run import RunConfig, run_trajectory
-from hocil_learn.demos import Demonstration, demos_from_world
+from hocil_learn.demos import Demonstration
 from hocil_learn.dmp import EnhancedDMP
 from hocil_learn.source import LearnedSource
-from hocil_plan.world import load_world
 
 WORLD = Path(__file__).resolve().parents[1] / "worlds" / "empty_room.yaml"
 
@@ -24,7 +25,7 @@ def setup():
     q0 = world.start.configuration
     ee = robot.ee_position(robot.initial_state(q0))
     t = np.linspace(0.0, 1.0, 201)
-    mj = 10 * t**3 - 15 * t**4 + 6 * t**5
+    mj, _, _ = minimum_jerk(t)
     # A demonstration elsewhere in the room: the source re-targets its start.
     x = np.array([1.0, 1.0, 1.0]) + np.column_stack([0.3 * mj, 0.1 * np.sin(np.pi * mj), -0.2 * mj])
     model = EnhancedDMP(n_basis=20).fit(Demonstration(t, x))
@@ -34,7 +35,7 @@ def setup():
 def test_source_starts_at_the_end_effector_and_is_consistent(setup) -> None:
     world, robot, q0, ee, model = setup
     goal = ee + np.array([0.25, 0.15, -0.1])
-    traj = LearnedSource(model, q0, robot, goal=goal, name="dmp").trajectory(1e-3)
+    traj = LearnedSource(model, q0, robot.robot, goal=goal, name="dmp").trajectory(1e-3)
     np.testing.assert_allclose(traj.position[0], ee, atol=1e-12)
     np.testing.assert_array_equal(traj.initial_configuration, q0)
     np.testing.assert_allclose(traj.t, np.arange(traj.t.shape[0]) * 1e-3)
@@ -51,7 +52,7 @@ def test_source_starts_at_the_end_effector_and_is_consistent(setup) -> None:
 
 def test_learned_source_is_tracked(setup) -> None:
     world, robot, q0, ee, model = setup
-    source = LearnedSource(model, q0, robot, goal=ee + np.array([0.2, -0.1, -0.15]), hold=0.2)
+    source = LearnedSource(model, q0, robot.robot, goal=ee + np.array([0.2, -0.1, -0.15]), hold=0.2)
     traj = source.trajectory(1e-3)
     outcome = run_trajectory(traj, robot, RunConfig(source="planner", solver="reference"), world)
     assert outcome.metrics["tracked"]
@@ -62,16 +63,16 @@ def test_learned_source_is_tracked(setup) -> None:
 def test_source_validation(setup) -> None:
     _, robot, q0, _, model = setup
     with pytest.raises(ValueError, match="start_configuration"):
-        LearnedSource(model, q0[:3], robot)
+        LearnedSource(model, q0[:3], robot.robot)
     with pytest.raises(ValueError, match="goal"):
-        LearnedSource(model, q0, robot, goal=np.zeros(2))
+        LearnedSource(model, q0, robot.robot, goal=np.zeros(2))
     with pytest.raises(TypeError, match="configure"):
-        LearnedSource(object(), q0, robot)  # type: ignore[arg-type]
+        LearnedSource(object(), q0, robot.robot)  # type: ignore[arg-type]
     planar = EnhancedDMP(n_basis=5).fit(
         Demonstration(np.linspace(0, 1, 20), np.zeros((20, 2)) + np.linspace(0, 1, 20)[:, None])
     )
     with pytest.raises(ValueError, match="3-D"):
-        LearnedSource(planar, q0, robot).trajectory(1e-3)
+        LearnedSource(planar, q0, robot.robot).trajectory(1e-3)
 
 
 def test_demos_from_world(setup) -> None:
@@ -111,7 +112,7 @@ class _LinearDS:
 def test_source_runs_a_dynamical_system_until_it_arrives(setup) -> None:
     _, robot, q0, ee, _ = setup
     goal = ee + np.array([0.1, 0.0, -0.05])
-    traj = LearnedSource(_LinearDS(goal), q0, robot, name="ds", hold=0.1).trajectory(1e-3)
+    traj = LearnedSource(_LinearDS(goal), q0, robot.robot, name="ds", hold=0.1).trajectory(1e-3)
     np.testing.assert_allclose(traj.position[0], ee, atol=1e-12)
     assert np.linalg.norm(traj.position[-1] - goal) < 1e-3
     assert traj.parameters["settled"] == "yes"

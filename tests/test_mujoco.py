@@ -10,18 +10,12 @@ import mujoco
 import numpy as np
 import pytest
 
+from hocil.errors import MjcfConversionError, NonFiniteInputError, SimulationUnstableError
+from hocil.world import World, load_world
 from hocil_control.kinematics import ControlledRobot, ControlState
-from hocil_control.mjcf import (
-    FLOOR_GEOM,
-    MjcfConversionError,
-    MjcfOptions,
-    build_mjcf,
-    build_mjcf_model,
-)
+from hocil_control.mjcf import FLOOR_GEOM, MjcfOptions, build_mjcf, build_mjcf_model
 from hocil_control.mujoco_executor import MujocoExecutor, MujocoReport
 from hocil_plan.collision import CollisionChecker
-from hocil_plan.errors import NonFiniteInputError, SimulationUnstableError
-from hocil_plan.world import World, load_world
 
 WORLDS = Path(__file__).resolve().parents[1] / "worlds"
 DT = 1e-3

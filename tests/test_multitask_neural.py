@@ -17,16 +17,18 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
+from hocil.errors import (
+    ControlConfigError,
+    SolverConfigError,
+    SolverDivergedError,
+    SystemValidationError,
+)
 from hocil_control.multitask.neural import (
     BipolarSigmoidActivation,
     BoundedLinearSystem,
     GradientRNNConfig,
     GradientRNNSolver,
-    NeuralConfigError,
-    NeuralDivergedError,
-    NeuralSolverError,
     SaturationActivation,
-    SystemValidationError,
     VaryingGain,
     VPRNNConfig,
     VPRNNSolver,
@@ -125,8 +127,8 @@ def test_nan_in_any_block_is_a_typed_error_naming_block_index_and_label() -> Non
         BoundedLinearSystem(
             good.W, good.l, good.lower, good.upper, l_dot=np.full(good.size, np.nan)
         )
-    # A NaN is a NeuralSolverError and a ValueError for callers that catch broadly.
-    assert issubclass(SystemValidationError, NeuralSolverError)
+    # A NaN is a ControlConfigError and a ValueError for callers that catch broadly.
+    assert issubclass(SystemValidationError, ControlConfigError)
     assert issubclass(SystemValidationError, ValueError)
 
 
@@ -153,15 +155,15 @@ def test_shapes_and_bounds_are_validated() -> None:
 
 
 def test_config_errors_name_the_field() -> None:
-    with pytest.raises(NeuralConfigError, match="lower < 0 < upper"):
+    with pytest.raises(SolverConfigError, match="lower < 0 < upper"):
         VPRNNConfig(saturation_lower=0.5)
-    with pytest.raises(NeuralConfigError, match=r"VPRNNConfig\.dt"):
+    with pytest.raises(SolverConfigError, match=r"VPRNNConfig\.dt"):
         VPRNNConfig(dt=-1.0)
-    with pytest.raises(NeuralConfigError, match=r"VPZNNConfig\.scheme"):
+    with pytest.raises(SolverConfigError, match=r"VPZNNConfig\.scheme"):
         VPZNNConfig(scheme="rk4")
-    with pytest.raises(NeuralConfigError, match="gain cap"):
+    with pytest.raises(SolverConfigError, match="gain cap"):
         VPZNNConfig(mu=1.0, gain_cap=0.5)
-    with pytest.raises(NeuralConfigError, match=r"GradientRNNConfig\.step_safety"):
+    with pytest.raises(SolverConfigError, match=r"GradientRNNConfig\.step_safety"):
         GradientRNNConfig(step_safety=1.5)
 
 
@@ -421,7 +423,7 @@ def test_forward_euler_of_the_stiff_gain_diverges_and_the_exact_scheme_does_not(
     assert solution.residual < 1e-9
     assert residuals[0.5] < 1e-6 < 1.0 < residuals[1.5]
     coarse = VPRNNSolver(VPRNNConfig(scheme="euler", gain_cap=math.inf, dt=1.0))
-    with pytest.raises(NeuralDivergedError), np.errstate(all="ignore"):
+    with pytest.raises(SolverDivergedError), np.errstate(all="ignore"):
         for t in np.arange(1, 801):
             coarse.solve(moving.at(float(t)).system(), duration=1.0)
     assert coarse.network_time < 720.0

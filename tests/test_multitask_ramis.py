@@ -8,6 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hocil.errors import WorldFileError
+from hocil.scenarios import load_scenario
 from hocil_control.multitask.line_constraint import LinkThroughPoint
 from hocil_control.multitask.manipulability import (
     PointManipulability,
@@ -26,11 +28,9 @@ from hocil_control.multitask.ramis import (
     place_tool,
     scale_into_box,
 )
-from hocil_control.scenarios import load_scenario
+from hocil_control.robots import surgical_iiwa
 from hocil_control.scenarios import ramis as scenario
 from hocil_control.solvers import ReferenceSolver
-from hocil_plan.errors import WorldFileError
-from hocil_plan.robots import surgical_iiwa
 
 ROOT = Path(__file__).resolve().parents[1]
 

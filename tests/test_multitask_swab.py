@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hocil.errors import WorldFileError
+from hocil.scenarios import load_scenario
 from hocil_control.multitask import mpa
 from hocil_control.multitask.op_swab import (
     OpSwabController,
@@ -16,11 +18,9 @@ from hocil_control.multitask.op_swab import (
     SwabKinematics,
     solve_configuration,
 )
-from hocil_control.scenarios import load_scenario
+from hocil_control.robots.rfc_swab import JOINT_NAMES, build_rfc_swab
 from hocil_control.scenarios import op_swab as scenario
 from hocil_control.solvers import ReferenceSolver
-from hocil_plan.errors import WorldFileError
-from hocil_plan.robots.rfc_swab import JOINT_NAMES, build_rfc_swab
 
 OCC = np.array([0.52, 0.11, 0.80])
 REPO = Path(__file__).resolve().parents[1]
@@ -100,13 +100,13 @@ def test_mpa_tip_matches_the_chamber_polygon() -> None:
 
 
 def test_mpa_parameters_are_validated() -> None:
-    with pytest.raises(mpa.MPAError, match="chamber_length"):
+    with pytest.raises(mpa.ModelParameterError, match="chamber_length"):
         mpa.MPAParameters(chamber_length=-1.0)
-    with pytest.raises(mpa.MPAError, match="pressure_min"):
+    with pytest.raises(mpa.ModelParameterError, match="pressure_min"):
         mpa.MPAParameters(pressure_min=50.0, pressure_max=40.0)
-    with pytest.raises(mpa.MPAError, match="tip_length"):
+    with pytest.raises(mpa.ModelParameterError, match="tip_length"):
         mpa.MPAParameters(length=0.04)
-    with pytest.raises(mpa.MPAError, match="finite"):
+    with pytest.raises(mpa.ModelParameterError, match="finite"):
         mpa.MPAModel().tip(float("nan"))
 
 

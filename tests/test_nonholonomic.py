@@ -12,9 +12,12 @@ import numpy as np
 import pytest
 
 import hocil_plan.pipeline as pipeline
-from hocil_plan.cli import EXIT_TIMING, main
+from hocil.cli import EXIT_TIMING, main
+from hocil.errors import NonholonomicConversionError, TimeParameterizationError
+from hocil.robot import RobotModel, RobotSpec, example_robot_data_dir
+from hocil.robots.mobile_iiwa import BASE_PARAMETERS, WHEEL_VELOCITY_LIMIT
+from hocil.world import Obstacle, TimingSettings, load_world
 from hocil_plan.collision import CollisionChecker, fine_check_path
-from hocil_plan.errors import NonholonomicConversionError, TimeParameterizationError
 from hocil_plan.nonholonomic import (
     ARM,
     DRIVE,
@@ -31,8 +34,6 @@ from hocil_plan.nonholonomic import (
     wheel_rates,
 )
 from hocil_plan.planning import PlanStatus, refinement_motion_check
-from hocil_plan.robot import RobotModel, RobotSpec, example_robot_data_dir
-from hocil_plan.robots.mobile_iiwa import BASE_PARAMETERS, WHEEL_VELOCITY_LIMIT
 from hocil_plan.shortcut import path_length, perturb_path
 from hocil_plan.timing import (
     PiecewiseTrajectory,
@@ -40,7 +41,6 @@ from hocil_plan.timing import (
     limits_from_robot,
     time_parameterize_segments,
 )
-from hocil_plan.world import Obstacle, TimingSettings, load_world
 
 ROOT = Path(__file__).resolve().parents[1]
 D = BASE_PARAMETERS.mount_offset

@@ -15,7 +15,7 @@ def test_every_package_with_an_init_is_listed_in_pyproject() -> None:
     listed = set(config["tool"]["setuptools"]["packages"])
     found = {
         ".".join(init.parent.relative_to(ROOT).parts)
-        for top in ROOT.glob("hocil_*")
+        for top in [ROOT / "hocil", *ROOT.glob("hocil_*")]
         for init in top.rglob("__init__.py")
     }
     assert found == listed, f"not in pyproject: {found - listed}; not in the tree: {listed - found}"

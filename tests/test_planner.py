@@ -11,6 +11,7 @@ import pytest
 from ompl import base as ob
 from ompl import geometric as og
 
+from hocil.world import load_world
 from hocil_plan.bi2rrtstar import BI2RRTstar, sample_prolate_hyperspheroid
 from hocil_plan.collision import fine_check_path
 from hocil_plan.nearest import IncrementalKDTree
@@ -18,7 +19,6 @@ from hocil_plan.nonholonomic import DriveConfig
 from hocil_plan.pipeline import make_checker, resolve_query
 from hocil_plan.planning import PlannerOptions, PlanningProblem, PlanStatus, segment_count
 from hocil_plan.shortcut import path_length, perturb_path, shortcut_path, tighten_path
-from hocil_plan.world import load_world
 
 WORLDS = Path(__file__).resolve().parents[1] / "worlds"
 CIRCLES = [((0.0, 0.0), 0.35), ((0.5, 0.55), 0.2), ((-0.5, -0.5), 0.25)]

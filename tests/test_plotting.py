@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from hocil_plan.plotting import DPI, FIGSIZE, obstacle_footprint, plan_figure, plot_plan
-from hocil_plan.world import Obstacle, quaternion_from_rpy
+from hocil.world import Obstacle, obstacle_footprint, quaternion_from_rpy
+from hocil_plan.plotting import DPI, FIGSIZE, plan_figure, plot_plan
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 PNG_SHAPE = (round(FIGSIZE[1] * DPI), round(FIGSIZE[0] * DPI))

@@ -1,4 +1,4 @@
-"""Tests of hocil_plan.robot (kinematic and collision models)."""
+"""Tests of hocil.robot (kinematic and collision models)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hocil.errors import RobotModelError
+from hocil.robot import BASE_JOINTS, RobotModel, RobotSpec, example_robot_data_dir
+from hocil.robots.mobile_iiwa import BASE_PARAMETERS
 from hocil_plan.collision import CollisionChecker
-from hocil_plan.errors import RobotModelError
-from hocil_plan.robot import BASE_JOINTS, RobotModel, RobotSpec, example_robot_data_dir
-from hocil_plan.robots.mobile_iiwa import BASE_PARAMETERS
 
 ARM_LIMITS_DEG = np.array([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0])
 ARM_SPEEDS_DEG = np.array([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0])

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hocil_plan.cli import EXIT_OK, EXIT_TRACKING_FAULT, EXIT_USAGE, main
+from hocil.cli import EXIT_OK, EXIT_TRACKING_FAULT, EXIT_USAGE, main
+from hocil.world import load_world
 from hocil_plan.collision import CollisionChecker
-from hocil_plan.world import load_world
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "worlds" / "default.yaml"

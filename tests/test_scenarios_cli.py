@@ -10,21 +10,21 @@ from pathlib import Path
 
 import pytest
 
-from hocil_control.scenarios import SCENARIO_TYPES, is_scenario_file, load_scenario
-from hocil_plan.cli import EXIT_INVALID_WORLD, EXIT_USAGE, main
-from hocil_plan.errors import WorldFileError
+from hocil.cli import EXIT_INVALID_WORLD, EXIT_USAGE, main
+from hocil.errors import WorldFileError
+from hocil.scenarios import SCENARIOS, is_scenario_file, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = sorted((ROOT / "worlds" / "scenarios").glob("*.yaml"))
+SCENARIO_FILES = sorted((ROOT / "worlds" / "scenarios").glob("*.yaml"))
 
 
 def test_every_bundled_scenario_file_loads_and_every_type_has_one() -> None:
-    assert SCENARIOS
+    assert SCENARIO_FILES
     types = set()
-    for path in SCENARIOS:
+    for path in SCENARIO_FILES:
         assert is_scenario_file(path)
         types.add(load_scenario(path).type)
-    assert types == set(SCENARIO_TYPES)
+    assert types == set(SCENARIOS.names())
     assert not is_scenario_file(ROOT / "worlds" / "default.yaml")
 
 

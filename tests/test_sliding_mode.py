@@ -10,7 +10,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hocil_control.scenarios import load_scenario
+from hocil.errors import ModelParameterError, SingularJacobianError, WorldFileError
+from hocil.scenarios import fuzzy_smc_reference, load_scenario
+from hocil_control.robots.iiwa_arm import (
+    IIWA14_TORQUE_LIMITS,
+    IiwaArmSpec,
+    MarkerSphere,
+    build_iiwa_arm,
+    iiwa_arm_mjcf,
+)
 from hocil_control.scenarios.fuzzy_smc import (
     FuzzyConfig,
     FuzzySmcConfig,
@@ -23,19 +31,10 @@ from hocil_control.sliding_mode import (
     FuzzyBasis,
     FuzzySlidingModeController,
     NullSpacePosture,
-    SlidingModeConfigError,
     SlidingModeGains,
     cartesian_dynamics,
     project_to_ball,
     saturation,
-)
-from hocil_plan.errors import SingularJacobianError, WorldFileError
-from hocil_plan.robots.iiwa_arm import (
-    IIWA14_TORQUE_LIMITS,
-    IiwaArmSpec,
-    MarkerSphere,
-    build_iiwa_arm,
-    iiwa_arm_mjcf,
 )
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -264,23 +263,23 @@ def test_adaptive_law_makes_the_lyapunov_function_decrease() -> None:
 
 
 def test_config_validation_names_the_field() -> None:
-    with pytest.raises(SlidingModeConfigError, match="alpha"):
+    with pytest.raises(ModelParameterError, match="alpha"):
         SlidingModeGains(alpha=-1.0)
-    with pytest.raises(SlidingModeConfigError, match="phi"):
+    with pytest.raises(ModelParameterError, match="phi"):
         SlidingModeGains(phi=[0.1, float("nan"), 0.1])
-    with pytest.raises(SlidingModeConfigError, match="widths"):
+    with pytest.raises(ModelParameterError, match="widths"):
         FuzzyBasis(np.zeros((2, 2)), np.array([1.0, 0.0]))
-    with pytest.raises(SlidingModeConfigError, match="bound"):
+    with pytest.raises(ModelParameterError, match="bound"):
         FuzzyApproximator(FuzzyBasis.grid([[0.0]] * 6, [1.0] * 6), rate=1.0, bound=0.0)
     arm = build_iiwa_arm()
     fuzzy = FuzzyConfig().build()
-    with pytest.raises(SlidingModeConfigError, match="phi > 0"):
+    with pytest.raises(ModelParameterError, match="phi > 0"):
         FuzzySlidingModeController(
             arm.model, arm.tcp_frame_id, SlidingModeGains(phi=0.0), NullSpacePosture(Q0), fuzzy
         )
-    with pytest.raises(SlidingModeConfigError, match="variants"):
+    with pytest.raises(ModelParameterError, match="variants"):
         FuzzySmcConfig(variants=("smc", "fancy"))
-    with pytest.raises(SlidingModeConfigError, match="on_path"):
+    with pytest.raises(ModelParameterError, match="on_path"):
         ObstacleSpec(0.1, on_path=1.5)
 
 
@@ -349,7 +348,7 @@ def test_closed_loop_is_stable_and_fuzzy_compensation_helps(tmp_path: Path) -> N
         max_error_mm=30.0,
         steady_window=0.25,
     )
-    result = run(config, tmp_path)
+    result = run(config, tmp_path, reference_builder=fuzzy_smc_reference)
     assert result.ok, result.summary
     mv = result.metrics["variants"]
     bound = np.asarray(config.smc.phi) / np.asarray(config.smc.alpha) * 1e3

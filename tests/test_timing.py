@@ -7,16 +7,11 @@ import pytest
 import toppra
 import toppra.algorithm
 
-from hocil_plan.errors import HocilError, TimeParameterizationError
-from hocil_plan.robot import RobotModel, RobotSpec
-from hocil_plan.timing import (
-    TimingLimits,
-    TimingReport,
-    Trajectory,
-    limits_from_robot,
-    time_parameterize,
-)
-from hocil_plan.world import TimingSettings
+from hocil.errors import HocilError, TimeParameterizationError
+from hocil.robot import RobotModel, RobotSpec
+from hocil.trajectory import JointTrajectory
+from hocil.world import TimingSettings
+from hocil_plan.timing import TimingLimits, TimingReport, limits_from_robot, time_parameterize
 
 NAMES10 = tuple(f"j{i}" for i in range(10))
 
@@ -28,7 +23,7 @@ def random_problem(seed: int, n_waypoints: int = 20) -> tuple[np.ndarray, Timing
     return wp, limits
 
 
-def dense_times(traj: Trajectory, report: TimingReport, factor: int = 20) -> np.ndarray:
+def dense_times(traj: JointTrajectory, report: TimingReport, factor: int = 20) -> np.ndarray:
     return np.linspace(0.0, traj.duration, factor * report.gridpoints + 1)
 
 

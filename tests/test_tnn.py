@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hocil.errors import SolverConfigError
+from hocil.robot import RobotModel, RobotSpec
 from hocil_control.executors import KinematicExecutor
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.qp import (
@@ -15,12 +17,11 @@ from hocil_control.qp import (
     VelocityBounds,
 )
 from hocil_control.references import circle_source
-from hocil_control.run import track
 from hocil_control.solvers import ReferenceSolver
-from hocil_control.tnn import TNNConfig, TNNError, TNNSolver, TNNState
+from hocil_control.tnn import TNNConfig, TNNSolver, TNNState
 from hocil_control.tnn_stage import TNNStageSolver, carry_over, extrapolate
 from hocil_control.tracker import Tracker
-from hocil_plan.robot import RobotModel, RobotSpec
+from hocil_control.tracking import track
 
 NAMES = tuple(f"j{i}" for i in range(9))
 REFERENCE = ReferenceSolver()
@@ -170,7 +171,7 @@ def test_reset_starts_from_rest() -> None:
 def test_closed_loop_circle_agrees_with_the_reference() -> None:
     """The thesis' circle (kinematic executor): TNN within 1e-4 rad/s of daqp after warm-up."""
     robot = ControlledRobot(RobotModel(RobotSpec(builtin="mobile_iiwa")))
-    trajectory = circle_source(robot, duration=6.0).trajectory(1e-3)
+    trajectory = circle_source(robot.robot, duration=6.0).trajectory(1e-3)
     tracker = Tracker(robot, TNNStageSolver(), check=ReferenceSolver(diagnostics=False))
     executor = KinematicExecutor(robot, robot.initial_state(trajectory.initial_configuration))
     log, fault = track(trajectory, tracker, executor)
@@ -219,22 +220,22 @@ def test_extrapolation_keeps_inequality_multipliers_non_negative() -> None:
 
 # ------------------------------------------------------------------- misuse
 def test_bad_configuration_is_rejected() -> None:
-    with pytest.raises(TNNError, match="eps_y <= eps_x"):
+    with pytest.raises(SolverConfigError, match="eps_y <= eps_x"):
         TNNConfig(eps_x=0.001, eps_y=0.01)
-    with pytest.raises(TNNError, match="step_scale"):
+    with pytest.raises(SolverConfigError, match="step_scale"):
         TNNConfig(step_scale=1.5)
-    with pytest.raises(TNNError, match="proximal"):
+    with pytest.raises(SolverConfigError, match="proximal"):
         TNNConfig(proximal=-1.0)
 
 
 def test_state_of_the_wrong_size_is_rejected() -> None:
     qp = TrackingQPBuilder().tracking_stage(time_varying_problem(0.0))
-    with pytest.raises(TNNError, match="warm-start state has sizes"):
+    with pytest.raises(SolverConfigError, match="warm-start state has sizes"):
         TNNSolver().solve(qp, TNNState.zeros(3, 0, 0))
 
 
 def test_nan_data_is_rejected() -> None:
     qp = TrackingQPBuilder().tracking_stage(time_varying_problem(0.0))
     qp.q[0] = np.nan
-    with pytest.raises(TNNError, match="NaN"):
+    with pytest.raises(SolverConfigError, match="NaN"):
         TNNSolver().solve(qp)

@@ -1,4 +1,4 @@
-"""Tests of hocil_plan.world (world files: loading and strict validation)."""
+"""Tests of hocil.world (world files: loading and strict validation)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from hocil_plan.errors import WorldFileError
-from hocil_plan.world import (
+from hocil.errors import WorldFileError
+from hocil.world import (
     OBSTACLE_TYPES,
     PLANNER_NAMES,
     Obstacle,

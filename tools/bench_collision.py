@@ -37,8 +37,8 @@ def _time_per_call(fn, items) -> float:  # type: ignore[no-untyped-def]
 
 
 def main() -> int:
+    from hocil.world import load_world
     from hocil_plan.collision import CollisionChecker, pairwise_is_valid
-    from hocil_plan.world import load_world
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--world", default="worlds/four_cubes.yaml")

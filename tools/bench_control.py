@@ -28,9 +28,9 @@ import time
 
 import numpy as np
 
+from hocil.pipeline import RunConfig, make_source, run_trajectory
+from hocil.robot import RobotModel, RobotSpec
 from hocil_control.kinematics import ControlledRobot
-from hocil_control.run import RunConfig, run_trajectory, source_for
-from hocil_plan.robot import RobotModel, RobotSpec
 
 
 def _row(cells: list[str], widths: list[int]) -> str:
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
             warmup=args.warmup,
             check_solver=solver == "tnn",
         )
-        trajectory = source_for(config, robot).trajectory(config.tracker.period)
+        trajectory = make_source(config, None, robot=robot.robot).trajectory(config.tracker.period)
         start = time.perf_counter()
         outcome = run_trajectory(trajectory, robot, config)
         wall = time.perf_counter() - start

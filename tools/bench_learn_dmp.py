@@ -31,6 +31,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from hocil.trajectory import minimum_jerk
 from hocil_learn.demos import Demonstration, demos_from_trajectory
 from hocil_learn.dmp import DMP, GMMDMP, EnhancedDMP, ObstacleCoupling, reproduction_rms
 
@@ -50,7 +51,7 @@ def _median_ms(
 
 def _demo(rng: np.random.Generator, n: int) -> list[Demonstration]:
     t = np.linspace(0.0, 1.0, 1000)
-    mj = 10 * t**3 - 15 * t**4 + 6 * t**5
+    mj, _, _ = minimum_jerk(t)
     x = np.column_stack([mj, 0.3 * np.sin(np.pi * mj), 0.5 * mj**2 + 0.1 * np.sin(2 * np.pi * mj)])
     if n == 1:
         return [Demonstration(t, x, name="bench")]

@@ -34,11 +34,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hocil.errors import SolverDivergedError
 from hocil_control.multitask.neural import (
     BoundedLinearSystem,
     GradientRNNConfig,
     GradientRNNSolver,
-    NeuralDivergedError,
     VPRNNConfig,
     VPRNNSolver,
     VPZNNConfig,
@@ -208,7 +208,7 @@ def gain_cap(args: argparse.Namespace) -> None:
             for k, s in enumerate(fast[1:]):
                 try:
                     res = euler.solve(s, duration=1e-3).residual
-                except NeuralDivergedError:
+                except SolverDivergedError:
                     res = math.inf
                 worst = max(worst, res)
                 if cap == math.inf and res > 1e-3:

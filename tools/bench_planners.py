@@ -45,7 +45,7 @@ def main() -> int:
         for w in args.worlds
     ]
     budgets = ",".join(b for b in args.budgets.split(",") if b and float(b) <= args.time)
-    from hocil_plan.bench.cli import run
+    from hocil.cli.bench import run
 
     return run(
         [

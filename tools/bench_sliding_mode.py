@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hocil_control.scenarios import load_scenario
+from hocil.scenarios import fuzzy_smc_reference, load_scenario
 from hocil_control.scenarios.fuzzy_smc import VARIANTS, FuzzySmcConfig, run
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     all_ok = True
     for scale in scales:
         config = _config(base, scale, variants)
-        result = run(config, None)
+        result = run(config, None, reference_builder=fuzzy_smc_reference)
         all_ok &= result.ok
         metrics = result.metrics
         bound = max(metrics["guaranteed_steady_state_bound_mm"])

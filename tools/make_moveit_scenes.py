@@ -234,13 +234,13 @@ def main() -> int:
     from ompl import util as ou
 
     ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+    from hocil.errors import InvalidStateError
+    from hocil.robot import RobotModel, RobotSpec
+    from hocil.world import EndEffectorTarget
     from hocil_plan.bench.moveit import PANDA, lock_joints, parse_scene, write_cached
     from hocil_plan.collision import CollisionChecker
-    from hocil_plan.errors import InvalidStateError
     from hocil_plan.ik import IKSettings, solve_ik
     from hocil_plan.planning import PlanningProblem
-    from hocil_plan.robot import RobotModel, RobotSpec
-    from hocil_plan.world import EndEffectorTarget
 
     urdf, srdf = PANDA.resolve(PANDA.urdf), PANDA.resolve(str(PANDA.srdf))
     locked = lock_joints(urdf.read_text(), dict.fromkeys(FINGERS, FINGER_OPENING), urdf.parent)

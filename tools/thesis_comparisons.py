@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hocil.pipeline import RunConfig, make_source, run_trajectory
+from hocil.robot import RobotModel, RobotSpec
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.plotting import comparison_figure
 from hocil_control.qp import QPOptions
@@ -37,9 +39,8 @@ from hocil_control.references import (
     FIGURE8_FAST_PERIOD,
     FIGURE8_PERIOD,
 )
-from hocil_control.run import RunConfig, TrackingLog, run_trajectory, source_for
 from hocil_control.tracker import TrackerConfig
-from hocil_plan.robot import RobotModel, RobotSpec
+from hocil_control.tracking import TrackingLog
 
 PERIODS = {
     "circle": (CIRCLE_PERIOD, CIRCLE_FAST_PERIOD),
@@ -62,7 +63,7 @@ def _run(
         duration=duration,
         tracker=TrackerConfig(options=options),
     )
-    trajectory = source_for(config, robot).trajectory(config.tracker.period)
+    trajectory = make_source(config, None, robot=robot.robot).trajectory(config.tracker.period)
     outcome = run_trajectory(trajectory, robot, config)
     log = outcome.log
     m = outcome.metrics

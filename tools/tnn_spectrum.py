@@ -22,15 +22,15 @@ import sys
 
 import numpy as np
 
+from hocil.robot import RobotModel, RobotSpec
 from hocil_control.executors import KinematicExecutor
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.qp import QuadraticProgram
 from hocil_control.references import circle_source
-from hocil_control.run import track
 from hocil_control.solvers import QPSolution, ReferenceSolver
 from hocil_control.tnn import TNNConfig, TNNSolver, _Scaled
 from hocil_control.tracker import Tracker
-from hocil_plan.robot import RobotModel, RobotSpec
+from hocil_control.tracking import track
 
 
 class _Capture(ReferenceSolver):
@@ -48,7 +48,7 @@ class _Capture(ReferenceSolver):
 def circle_qp(duration: float) -> QuadraticProgram:
     """The stage-2 QP of the period at ``duration`` s on the circle."""
     robot = ControlledRobot(RobotModel(RobotSpec(builtin="mobile_iiwa")))
-    trajectory = circle_source(robot, duration=duration).trajectory(1e-3)
+    trajectory = circle_source(robot.robot, duration=duration).trajectory(1e-3)
     solver = _Capture()
     executor = KinematicExecutor(robot, robot.initial_state(trajectory.initial_configuration))
     track(trajectory, Tracker(robot, solver), executor)

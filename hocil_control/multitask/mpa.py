@@ -75,6 +75,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hocil.errors import ModelParameterError
+
 #: Eq. (2.5): gamma [deg] = GAMMA_SLOPE * P [kPa] + GAMMA_OFFSET.
 GAMMA_SLOPE_DEG_PER_KPA = 0.160325
 GAMMA_OFFSET_DEG = -0.731885
@@ -92,10 +94,6 @@ FORCE_OFFSET_MN = 0.88828
 # derivative use their Taylor series: the closed form loses digits to
 # cancellation as u -> 0 (relative error ~ eps / u^2 in the derivative).
 _SERIES_BELOW = 1e-3
-
-
-class MPAError(ValueError):
-    """Invalid MPA parameters or inputs; the message names the field and value."""
 
 
 @dataclass(frozen=True)
@@ -142,32 +140,38 @@ class MPAParameters:
 
     def __post_init__(self) -> None:
         if isinstance(self.n_chambers, bool) or not isinstance(self.n_chambers, int):
-            raise MPAError(f"MPAParameters.n_chambers must be an integer, got {self.n_chambers!r}")
+            raise ModelParameterError(
+                f"MPAParameters.n_chambers must be an integer, got {self.n_chambers!r}"
+            )
         if self.n_chambers < 1:
-            raise MPAError(f"MPAParameters.n_chambers must be >= 1, got {self.n_chambers}")
+            raise ModelParameterError(
+                f"MPAParameters.n_chambers must be >= 1, got {self.n_chambers}"
+            )
         for name in ("wall_thickness", "chamber_length", "length", "diameter"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise MPAError(f"MPAParameters.{name} must be finite and > 0, got {value!r}")
+                raise ModelParameterError(
+                    f"MPAParameters.{name} must be finite and > 0, got {value!r}"
+                )
         if self.m < 0.0 or not math.isfinite(self.m):
-            raise MPAError(f"MPAParameters.neutral_offset must be >= 0, got {self.m!r}")
+            raise ModelParameterError(f"MPAParameters.neutral_offset must be >= 0, got {self.m!r}")
         if self.h < 0.0 or not math.isfinite(self.h):
-            raise MPAError(
+            raise ModelParameterError(
                 f"MPAParameters.tip_length must be >= 0, got {self.h!r} "
                 f"(length {self.length} m < n_chambers * chamber_length?)"
             )
         if not (math.isfinite(self.pressure_min) and math.isfinite(self.pressure_max)):
-            raise MPAError(
+            raise ModelParameterError(
                 f"MPAParameters: pressure range must be finite, got "
                 f"[{self.pressure_min!r}, {self.pressure_max!r}]"
             )
         if not self.pressure_min < self.pressure_max:
-            raise MPAError(
+            raise ModelParameterError(
                 f"MPAParameters.pressure_min ({self.pressure_min}) must be below "
                 f"pressure_max ({self.pressure_max})"
             )
         if not (math.isfinite(self.pressure_rate_limit) and self.pressure_rate_limit > 0):
-            raise MPAError(
+            raise ModelParameterError(
                 f"MPAParameters.pressure_rate_limit must be > 0, got {self.pressure_rate_limit!r}"
             )
 
@@ -252,10 +256,10 @@ class MPAModel:
         self.params = params or MPAParameters()
 
     def check_pressure(self, pressure: float) -> float:
-        """Return ``pressure`` as a float, or raise :class:`MPAError` if it is not finite."""
+        """Return ``pressure`` as a float; raise :class:`ModelParameterError` if not finite."""
         value = float(pressure)
         if not math.isfinite(value):
-            raise MPAError(f"MPA pressure must be finite, got {pressure!r}")
+            raise ModelParameterError(f"MPA pressure must be finite, got {pressure!r}")
         return value
 
     def tip(self, pressure: float) -> MPATip:

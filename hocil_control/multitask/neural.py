@@ -168,6 +168,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import get_lapack_funcs
 
+from hocil.errors import SolverConfigError, SolverDivergedError, SystemValidationError
+
 _LOG = logging.getLogger(__name__)
 
 #: Largest ``x`` with ``exp(x)`` finite in double precision (a little below ln(DBL_MAX)).
@@ -181,20 +183,6 @@ _RHO_GROWTH = 100.0
 
 
 # --------------------------------------------------------------------------- errors
-class NeuralSolverError(ValueError):
-    """Root of this module's exceptions (misuse: bad data, bad parameters)."""
-
-
-class SystemValidationError(NeuralSolverError):
-    """A :class:`BoundedLinearSystem` block or an initial state has a bad shape or value."""
-
-
-class NeuralConfigError(NeuralSolverError):
-    """A solver parameter is out of range."""
-
-
-class NeuralDivergedError(NeuralSolverError):
-    """The network state left the finite numbers (an unstable Euler step)."""
 
 
 # --------------------------------------------------------------------------- problem
@@ -379,9 +367,9 @@ class VaryingGain:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.scale) and self.scale > 0.0):
-            raise NeuralConfigError(f"gain scale must be positive and finite, got {self.scale!r}")
+            raise SolverConfigError(f"gain scale must be positive and finite, got {self.scale!r}")
         if not (self.cap >= self.scale):
-            raise NeuralConfigError(
+            raise SolverConfigError(
                 f"gain cap must be >= the gain scale {self.scale!r} (or inf), got {self.cap!r}"
             )
 
@@ -430,7 +418,7 @@ class SaturationActivation:
 
     def __post_init__(self) -> None:
         if not (self.lower < 0.0 < self.upper):
-            raise NeuralConfigError(
+            raise SolverConfigError(
                 f"saturation bounds must satisfy lower < 0 < upper (Eq. 2.67 needs "
                 f"delta * phi(delta) > 0), got lower={self.lower!r}, upper={self.upper!r}"
             )
@@ -469,7 +457,7 @@ class BipolarSigmoidActivation:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.xi) and self.xi > 0.0):
-            raise NeuralConfigError(f"activation xi must be positive and finite, got {self.xi!r}")
+            raise SolverConfigError(f"activation xi must be positive and finite, got {self.xi!r}")
 
     def __call__(self, delta: np.ndarray) -> np.ndarray:
         """``Psi(delta)``, elementwise."""
@@ -615,11 +603,11 @@ class GradientRNNConfig:
         for name in ("mu", "dt", "tolerance"):
             _positive(f"GradientRNNConfig.{name}", getattr(self, name))
         if not 0.0 < self.step_safety <= 1.0:
-            raise NeuralConfigError(
+            raise SolverConfigError(
                 f"GradientRNNConfig.step_safety must be in (0, 1], got {self.step_safety!r}"
             )
         if not (math.isfinite(self.spectrum_refresh) and self.spectrum_refresh >= 0.0):
-            raise NeuralConfigError(
+            raise SolverConfigError(
                 f"GradientRNNConfig.spectrum_refresh must be >= 0, got {self.spectrum_refresh!r}"
             )
         _at_least_one("GradientRNNConfig.max_steps", self.max_steps)
@@ -627,23 +615,23 @@ class GradientRNNConfig:
 
 def _positive(name: str, value: float) -> None:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-        raise NeuralConfigError(f"{name} must be positive and finite, got {value!r}")
+        raise SolverConfigError(f"{name} must be positive and finite, got {value!r}")
 
 
 def _at_least_one(name: str, value: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise NeuralConfigError(f"{name} must be an integer >= 1, got {value!r}")
+        raise SolverConfigError(f"{name} must be an integer >= 1, got {value!r}")
 
 
 def _validate_zeroing(config: VPRNNConfig | VPZNNConfig, cls: str) -> None:
     for name in ("dt", "proximal", "proximal_fade", "tolerance"):
         _positive(f"{cls}.{name}", getattr(config, name))
     if not 0.0 < config.anchor_ratio < 1.0:
-        raise NeuralConfigError(
+        raise SolverConfigError(
             f"{cls}.anchor_ratio must be in (0, 1), got {config.anchor_ratio!r}"
         )
     if config.scheme not in _SCHEMES:
-        raise NeuralConfigError(
+        raise SolverConfigError(
             f"{cls}.scheme must be one of {', '.join(_SCHEMES)}, got {config.scheme!r}"
         )
     if (
@@ -651,7 +639,7 @@ def _validate_zeroing(config: VPRNNConfig | VPZNNConfig, cls: str) -> None:
         or not isinstance(config.backtracking, int)
         or config.backtracking < 0
     ):
-        raise NeuralConfigError(
+        raise SolverConfigError(
             f"{cls}.backtracking must be an integer >= 0, got {config.backtracking!r}"
         )
     _at_least_one(f"{cls}.max_steps", config.max_steps)
@@ -734,7 +722,7 @@ class _NetworkSolver:
         ------
         SystemValidationError
             ``z0`` of the wrong size or not finite; ``duration`` not positive.
-        NeuralDivergedError
+        SolverDivergedError
             The state became non-finite (``scheme="euler"`` with too large a gain).
         """
         start = time.perf_counter()
@@ -758,7 +746,7 @@ class _NetworkSolver:
             n_steps = max(1, math.ceil(duration / self._step_limit(system) - 1e-9))
             z, steps = self._integrate(data, z, n_steps, duration / n_steps, offline=False)
         if not np.isfinite(z).all():
-            raise NeuralDivergedError(
+            raise SolverDivergedError(
                 f"{self.name}: the network state is not finite after {steps} steps at "
                 f"t = {self._t:.6g} s (an Euler step with gain * dt > 2 diverges)"
             )
@@ -1123,12 +1111,8 @@ __all__ = [
     "BoundedLinearSystem",
     "GradientRNNConfig",
     "GradientRNNSolver",
-    "NeuralConfigError",
-    "NeuralDivergedError",
     "NeuralSolution",
-    "NeuralSolverError",
     "SaturationActivation",
-    "SystemValidationError",
     "VPRNNConfig",
     "VPRNNSolver",
     "VPZNNConfig",

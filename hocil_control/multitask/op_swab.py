@@ -4,7 +4,7 @@ Thesis Sec. 2.1.4, Eqs. (2.8)–(2.32).
 
 Kinematics (Eqs. 2.8, 2.16)
 ---------------------------
-The configuration is ``q = (q_1..q_6, s, alpha, P)`` (:mod:`hocil_plan.robots.rfc_swab`):
+The configuration is ``q = (q_1..q_6, s, alpha, P)`` (:mod:`hocil_control.robots.rfc_swab`):
 Pinocchio computes the rigid part, and the MPA (:mod:`hocil_control.multitask.mpa`)
 adds its pressure-driven tip offset ``p(P)`` in the MPA base frame ``(o, R)``::
 
@@ -96,18 +96,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from hocil.errors import ModelParameterError
 from hocil_control.limits import merged_velocity_bounds
 from hocil_control.multitask.line_constraint import LineConstraintValue, point_line_error, skew
 from hocil_control.multitask.mpa import MPAModel, MPAParameters
 from hocil_control.qp import QuadraticProgram, VelocityBounds
-from hocil_control.solvers import ReferenceSolver
-from hocil_plan.robots.rfc_swab import (
+from hocil_control.robots.rfc_swab import (
     JOINT_NAMES,
     MPA_BASE_FRAME,
     ROD_START_FRAME,
     RfcSwabRobot,
     build_rfc_swab,
 )
+from hocil_control.solvers import ReferenceSolver
 
 if TYPE_CHECKING:
     from hocil_control.multitask.neural import BoundedLinearSystem
@@ -124,13 +125,9 @@ M_OCC = 2
 CONTROLLERS = ("reference", "vpznn", "gradient_rnn")
 
 
-class OpSwabError(ValueError):
-    """Invalid OP-swab parameters; the message names the field and value."""
-
-
 def _positive(owner: str, name: str, value: float) -> None:
     if isinstance(value, bool) or not (math.isfinite(value) and value > 0.0):
-        raise OpSwabError(f"{owner}.{name} must be finite and > 0, got {value!r}")
+        raise ModelParameterError(f"{owner}.{name} must be finite and > 0, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -159,7 +156,7 @@ class OpSwabWeights:
             _positive("OpSwabWeights", name, getattr(self, name))
         if self.joint_weights is not None:
             if len(self.joint_weights) != N_JOINTS:
-                raise OpSwabError(
+                raise ModelParameterError(
                     f"OpSwabWeights.joint_weights must have {N_JOINTS} entries, "
                     f"got {len(self.joint_weights)}"
                 )
@@ -263,7 +260,9 @@ class SwabKinematics:
         self.mpa = mpa or MPAModel()
         point = np.asarray(occ_point, dtype=float).reshape(-1)
         if point.shape != (3,) or not np.all(np.isfinite(point)):
-            raise OpSwabError(f"SwabKinematics.occ_point must be 3 finite numbers, got {occ_point}")
+            raise ModelParameterError(
+                f"SwabKinematics.occ_point must be 3 finite numbers, got {occ_point}"
+            )
         self.occ_point = point
         self.model = self.robot.model
         self.data = self.model.createData()
@@ -280,9 +279,11 @@ class SwabKinematics:
     def _check(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float).reshape(-1)
         if q.shape != (N_JOINTS,):
-            raise OpSwabError(f"configuration must have {N_JOINTS} entries, got shape {q.shape}")
+            raise ModelParameterError(
+                f"configuration must have {N_JOINTS} entries, got shape {q.shape}"
+            )
         if not np.all(np.isfinite(q)):
-            raise OpSwabError(f"configuration contains NaN or inf: {q}")
+            raise ModelParameterError(f"configuration contains NaN or inf: {q}")
         return q
 
     def tip_position(self, q: np.ndarray) -> np.ndarray:
@@ -606,7 +607,7 @@ class OpSwabController:
 
     def __post_init__(self) -> None:
         if self.kind not in CONTROLLERS:
-            raise OpSwabError(
+            raise ModelParameterError(
                 f"controller kind must be one of {', '.join(CONTROLLERS)}, got {self.kind!r}"
             )
         _positive("OpSwabController", "dt", self.dt)

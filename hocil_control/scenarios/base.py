@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-from hocil_plan.world import FieldReader
+from hocil.fields import FieldReader
 
 
 @dataclass

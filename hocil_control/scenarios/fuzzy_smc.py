@@ -4,7 +4,7 @@ Thesis Secs. 3.2.3-3.2.4 (Fig. 3.15): an enhanced DMP with obstacle coupling
 (:mod:`hocil_learn.dmp`, Eqs. 3.23-3.35) learned from demonstrations produces
 an obstacle-avoiding Cartesian trajectory, and the controller of
 :mod:`hocil_control.sliding_mode` makes the tool tip of a torque-controlled
-7-DOF LBR iiwa 14 (:mod:`hocil_plan.robots.iiwa_arm`) track it in MuJoCo
+7-DOF LBR iiwa 14 (:mod:`hocil_control.robots.iiwa_arm`) track it in MuJoCo
 under an external force it does not know.
 
 The run
@@ -117,18 +117,9 @@ from typing import Any
 
 import numpy as np
 
-from hocil_control.scenarios.base import ScenarioResult
-from hocil_control.sliding_mode import (
-    CartesianPDController,
-    FuzzyApproximator,
-    FuzzyBasis,
-    FuzzySlidingModeController,
-    NullSpacePosture,
-    SlidingModeConfigError,
-    SlidingModeGains,
-)
-from hocil_plan.errors import SimulationUnstableError
-from hocil_plan.robots.iiwa_arm import (
+from hocil.errors import ModelParameterError, SimulationUnstableError
+from hocil.fields import FieldReader
+from hocil_control.robots.iiwa_arm import (
     ArmMjcf,
     IiwaArm,
     IiwaArmSpec,
@@ -136,7 +127,15 @@ from hocil_plan.robots.iiwa_arm import (
     build_iiwa_arm,
     iiwa_arm_mjcf,
 )
-from hocil_plan.world import FieldReader
+from hocil_control.scenarios.base import ScenarioResult
+from hocil_control.sliding_mode import (
+    CartesianPDController,
+    FuzzyApproximator,
+    FuzzyBasis,
+    FuzzySlidingModeController,
+    NullSpacePosture,
+    SlidingModeGains,
+)
 
 __all__ = [
     "TYPE",
@@ -149,7 +148,6 @@ __all__ = [
     "Reference",
     "TrajectoryConfig",
     "VariantRun",
-    "build_reference",
     "parse",
     "run",
     "simulate_variant",
@@ -167,8 +165,8 @@ DEFAULT_Q0 = (-0.5, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0)
 _DIVERGENCE_FACTOR = 10.0
 
 
-def _fail(name: str, value: Any, need: str) -> SlidingModeConfigError:
-    return SlidingModeConfigError(f"{name} must be {need}, got {value!r}")
+def _fail(name: str, value: Any, need: str) -> ModelParameterError:
+    return ModelParameterError(f"{name} must be {need}, got {value!r}")
 
 
 def _vector(value: Any, name: str, length: int = 3) -> np.ndarray:
@@ -207,7 +205,7 @@ class ObstacleSpec:
     def __post_init__(self) -> None:
         _positive(self.radius, "obstacle.radius")
         if (self.center is None) == (self.on_path is None):
-            raise SlidingModeConfigError("an obstacle needs exactly one of center and on_path")
+            raise ModelParameterError("an obstacle needs exactly one of center and on_path")
         if self.center is not None:
             object.__setattr__(self, "center", _vector(self.center, "obstacle.center"))
         if self.on_path is not None and not 0.0 <= float(self.on_path) <= 1.0:
@@ -642,7 +640,7 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
     name = Path(rd.file).stem
     try:
         return FuzzySmcConfig(name=name, **kw)
-    except SlidingModeConfigError as exc:  # a cross-field check the reader cannot make
+    except ModelParameterError as exc:  # a cross-field check the reader cannot make
         raise rd.fail(path, str(exc)) from exc
 
 
@@ -750,75 +748,6 @@ class Reference:
     centres: np.ndarray
     radii: np.ndarray
     demos: list[np.ndarray]
-
-
-def build_reference(config: FuzzySmcConfig, start: np.ndarray) -> Reference:
-    """Fit the enhanced DMP and roll it out with obstacle coupling (steps 1-2 of the run).
-
-    Parameters
-    ----------
-    config : FuzzySmcConfig
-        The scenario.
-    start : ndarray, shape (3,)
-        Initial tool-tip position, m (the reference starts at
-        ``start + trajectory.start_offset``).
-
-    Returns
-    -------
-    Reference
-    """
-    from hocil_learn.demos import demos_from_trajectory, load_demonstrations
-    from hocil_learn.dmp import EnhancedDMP, ObstacleCoupling
-
-    tr = config.trajectory
-    rng = np.random.default_rng(tr.seed)
-    if tr.demo_file is not None:
-        demos = load_demonstrations(tr.demo_file)
-        if demos[0].n_dims != 3:
-            raise SlidingModeConfigError(
-                f"trajectory.demo: {tr.demo_file} holds {demos[0].n_dims}-D demonstrations, "
-                "expected 3-D positions"
-            )
-    else:
-        t = np.linspace(0.0, tr.tau, 500)
-        u = t / tr.tau
-        s = 10 * u**3 - 15 * u**4 + 6 * u**5
-        path = (
-            start[None, :]
-            + np.outer(s, tr.demo_displacement)
-            + np.outer(np.sin(np.pi * s), tr.demo_hump)
-        )
-        demos = demos_from_trajectory(t, path, tr.demo_count, tr.demo_noise, rng)
-    dmp = EnhancedDMP(n_basis=tr.n_basis).fit(demos)
-    dmp.configure(start=start + tr.start_offset, tau=tr.tau)
-    if tr.goal is not None:
-        dmp.configure(goal=tr.goal)
-    dt = config.timestep
-    _, free, _, _ = dmp.rollout(dt, duration=config.duration)
-    moving = round(tr.tau / dt)
-    centres, radii = [], []
-    for ob in tr.obstacles:
-        if ob.center is not None:
-            centres.append(ob.center)
-        else:
-            # ObstacleSpec guarantees on_path is set when center is not.
-            frac = float(ob.on_path)  # type: ignore[arg-type]
-            centres.append(free[min(round(frac * moving), free.shape[0] - 1)])
-        radii.append(ob.radius)
-    centre_arr = np.array(centres).reshape(-1, 3)
-    radius_arr = np.array(radii, dtype=float)
-    if centres:
-        dmp.configure(
-            coupling=ObstacleCoupling(
-                centre_arr,
-                gain=tr.coupling_gain,
-                alpha=tr.coupling_alpha,
-                radii=radius_arr,
-                distance_scale=tr.coupling_distance_scale,
-            )
-        )
-    t, x, xd, xdd = dmp.rollout(dt, duration=config.duration)
-    return Reference(t, x, xd, xdd, free, centre_arr, radius_arr, [d.x for d in demos])
 
 
 # --------------------------------------------------------------- simulation
@@ -1051,11 +980,17 @@ def variant_metrics(
 
 
 # --------------------------------------------------------------------- run
+#: ``builder(config, start) -> Reference``: steps 1-2 of the run (the learned DMP);
+#: :func:`hocil.scenarios.fuzzy_smc_reference` is the one ``hocil run`` uses.
+ReferenceBuilder = Callable[[FuzzySmcConfig, np.ndarray], Reference]
+
+
 def run(
     config: FuzzySmcConfig,
     out_dir: Path | None,
     *,
     progress: Callable[[float], None] | None = None,
+    reference_builder: ReferenceBuilder,
 ) -> ScenarioResult:
     """Simulate every variant, compute the metrics, write CSV and plots.
 
@@ -1067,6 +1002,10 @@ def run(
         Output folder for CSV and PNG files.
     progress : callable, optional
         Called with the completed fraction in [0, 1].
+    reference_builder : callable
+        ``builder(config, start) -> Reference``: fits the enhanced DMP and
+        rolls it out with obstacle coupling from the initial tool tip
+        ``start`` (shape (3,), m); steps 1-2 of the module docstring.
 
     Returns
     -------
@@ -1076,7 +1015,7 @@ def run(
     plant = build_iiwa_arm(config.plant.plant_spec())
     nominal = build_iiwa_arm(config.plant.model_spec())
     start = nominal.tcp_position(config.initial_joints)
-    reference = build_reference(config, start)
+    reference = reference_builder(config, start)
     spheres = [
         MarkerSphere(f"obstacle_{i}", (float(c[0]), float(c[1]), float(c[2])), float(r))
         for i, (c, r) in enumerate(zip(reference.centres, reference.radii, strict=True))

@@ -1,6 +1,6 @@
 """OP-swab sampling on an oral-cavity phantom (thesis Sec. 2.1.5, Fig. 2.12).
 
-The 9-DOF RFC robot (:mod:`hocil_plan.robots.rfc_swab`) moves the swab tip
+The 9-DOF RFC robot (:mod:`hocil_control.robots.rfc_swab`) moves the swab tip
 along a piecewise straight line, palate -> left tonsil -> right tonsil, each
 segment on a minimum-jerk time law, while its rod (link L_{n-1}) keeps
 passing through the oral cavity centre (OCC). Each listed controller runs the
@@ -62,6 +62,9 @@ from typing import Any
 
 import numpy as np
 
+from hocil.errors import ScenarioSetupError
+from hocil.fields import FieldReader
+from hocil.trajectory import minimum_jerk
 from hocil_control.multitask import mpa as mpa_module
 from hocil_control.multitask.op_swab import (
     CONTROLLERS,
@@ -73,9 +76,8 @@ from hocil_control.multitask.op_swab import (
     SwabKinematics,
     solve_configuration,
 )
+from hocil_control.robots.rfc_swab import JOINT_NAMES
 from hocil_control.scenarios.base import ScenarioResult
-from hocil_plan.robots.rfc_swab import JOINT_NAMES
-from hocil_plan.world import FieldReader
 
 logger = logging.getLogger(__name__)
 
@@ -308,7 +310,7 @@ def _solver_section(
     the section may override; the config is built once here so that a bad
     value is reported as this file's field, not at run time.
     """
-    from hocil_control.multitask.neural import NeuralSolverError
+    from hocil.errors import ControlConfigError
 
     cls = _config_class(kind)
     section = rd.mapping(value, path, tuple(f.name for f in dataclasses.fields(cls)))
@@ -322,7 +324,7 @@ def _solver_section(
             out[key] = rd.number(item, f"{path}.{key}")
     try:
         cls(**{**defaults, **out})
-    except (NeuralSolverError, TypeError, ValueError) as exc:
+    except (ControlConfigError, TypeError, ValueError) as exc:
         raise rd.fail(path, str(exc)) from exc
     return out
 
@@ -493,9 +495,8 @@ class PiecewiseMinimumJerk:
                 return self.waypoints[-1].copy(), np.zeros(3)
             tau = 1.0
         delta = self.waypoints[k + 1] - self.waypoints[k]
-        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
-        ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
-        return self.waypoints[k] + s * delta, ds * delta
+        s, ds, _ = minimum_jerk(tau)
+        return self.waypoints[k] + s * delta, ds / T * delta
 
 
 # --------------------------------------------------------------------- simulation
@@ -585,10 +586,6 @@ class Setup:
 
 #: Iterations of the placement IK; a reachable target takes 30-40 from the nominal pose.
 _IK_ITERATIONS = 400
-
-
-class ScenarioSetupError(RuntimeError):
-    """The phantom's targets cannot be reached with the OCC constraint."""
 
 
 def setup(config: OpSwabConfig) -> Setup:

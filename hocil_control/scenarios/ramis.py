@@ -5,7 +5,7 @@ The thesis' experiments (Figs. 2.19-2.22) track a "sine curve" and an
 pass through the incision, and compare the VPRNN with the RNN of [69] and a
 null-space controller on E_end, ||E_rcm|| and the manipulability mu. This
 module reproduces them kinematically on
-:class:`hocil_plan.robots.surgical_iiwa.SurgicalIiwa`: every control period
+:class:`hocil_control.robots.surgical_iiwa.SurgicalIiwa`: every control period
 (1 ms by default) a controller turns the three-task problem of
 :mod:`hocil_control.multitask.ramis` into joint velocities, and the joints
 are integrated exactly, ``q <- q + dt q_dot`` (velocity-resolved control;
@@ -71,7 +71,7 @@ Scenario file keys (``scenario:``)
 ``type: ramis`` and, all optional: ``task`` (``sinusoid``), ``sinusoid``
 (``amplitude``, ``length``, ``cycles``), ``angle`` (``leg``, ``angle_deg``),
 ``depth``, ``rcm`` (3 numbers; default the robot's
-:data:`~hocil_plan.robots.surgical_iiwa.RCM_POINT`), ``move_time`` (6 s),
+:data:`~hocil_control.robots.surgical_iiwa.RCM_POINT`), ``move_time`` (6 s),
 ``hold_time`` (1 s), ``dt`` (0.001 s), ``controllers``, ``judged``,
 ``weights`` and ``rnn_weights`` (``h0``..``h4``, ``k1``, ``k2``), ``beta``
 (1e3), ``vprnn``, ``vpznn``, ``gradient_rnn`` (fields of the solvers' config
@@ -94,6 +94,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from hocil.fields import FieldReader
+from hocil.trajectory import minimum_jerk
 from hocil_control.multitask.ramis import (
     RNN_WEIGHTS,
     JointLimits,
@@ -106,9 +108,8 @@ from hocil_control.multitask.ramis import (
     TipReference,
     place_tool,
 )
+from hocil_control.robots import surgical_iiwa
 from hocil_control.scenarios.base import ScenarioResult
-from hocil_plan.robots import surgical_iiwa
-from hocil_plan.world import FieldReader
 
 log = logging.getLogger(__name__)
 
@@ -122,15 +123,6 @@ _WEIGHT_KEYS = ("h0", "h1", "h2", "h3", "h4", "k1", "k2")
 
 
 # --------------------------------------------------------------------------- trajectories
-def minimum_jerk(tau: float) -> tuple[float, float, float]:
-    """``s, ds/dtau, d2s/dtau2`` of ``10 tau^3 - 15 tau^4 + 6 tau^5``, tau clipped to [0, 1]."""
-    t = min(max(tau, 0.0), 1.0)
-    s = t**3 * (10.0 - 15.0 * t + 6.0 * t * t)
-    ds = 30.0 * t * t * (1.0 - t) ** 2
-    dds = 60.0 * t * (1.0 - t) * (1.0 - 2.0 * t)
-    return s, ds, dds
-
-
 class TipTrajectory(Protocol):
     """A tool-tip reference ``X_d(t)``."""
 
@@ -467,12 +459,12 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
     except ValueError as exc:
         # Cross-field conditions (alpha * dt, settle_time < duration) name their fields.
         raise rd.fail(path, str(exc)) from exc
-    from hocil_control.multitask.neural import NeuralSolverError
+    from hocil.errors import ControlConfigError
 
     for kind in ("vprnn", "vpznn", "gradient_rnn"):
         try:
             _solver_class(kind)(**config.solver_options(kind))
-        except (NeuralSolverError, TypeError, ValueError) as exc:
+        except (ControlConfigError, TypeError, ValueError) as exc:
             raise rd.fail(field_path(kind), str(exc)) from exc
     return config
 

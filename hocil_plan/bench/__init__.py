@@ -14,7 +14,7 @@ The pieces, in the order a benchmark uses them:
   (:mod:`~hocil_plan.bench.ompl_log`, readable by ``ompl_benchmark_statistics``),
   a Planner Arena database (:mod:`~hocil_plan.bench.database`), the summary
   table (Markdown, CSV, terminal) and the plots (:mod:`~hocil_plan.bench.plots`);
-* :mod:`~hocil_plan.bench.cli` is the command line (``add_parser``, ``main``).
+* :mod:`hocil.cli.bench` is the command line (``add_parser``, ``main``).
 
 Python API::
 

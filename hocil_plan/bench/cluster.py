@@ -32,7 +32,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 from typing import TYPE_CHECKING, Any
 
-from hocil_plan.bench.errors import BenchConfigError
+from hocil.errors import BenchConfigError
 
 if TYPE_CHECKING:
     from hocil_plan.bench.runner import RunRecord, RunTask

@@ -21,7 +21,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from hocil_plan.bench.errors import BenchConfigError
+from hocil.errors import BenchConfigError
 
 JOURNAL = "runs.jsonl"
 MANIFEST = "manifest.json"

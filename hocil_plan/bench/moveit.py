@@ -3,7 +3,7 @@
 MotionBenchMaker publishes each problem as a ``sceneNNNN.yaml`` (a
 ``moveit_msgs/PlanningScene``) and a ``requestNNNN.yaml`` (a
 ``moveit_msgs/MotionPlanRequest``). :func:`load_moveit_problem` turns such a
-pair into a :class:`~hocil_plan.world.World` for a URDF/SRDF robot, so every
+pair into a :class:`~hocil.world.World` for a URDF/SRDF robot, so every
 tool that plans a world file plans it too.
 
 What is read
@@ -51,7 +51,7 @@ problem reads the same files.
 
 Errors
 ------
-A malformed file raises :class:`~hocil_plan.bench.errors.SceneFileError`
+A malformed file raises :class:`~hocil.errors.SceneFileError`
 naming the file and the field. A start or goal outside the joint limits or in
 collision is not a format error: the World is built and the caller's
 validation reports it.
@@ -73,12 +73,11 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
-from hocil_plan.bench.errors import SceneFileError
-from hocil_plan.errors import RobotModelError
-from hocil_plan.robot import RobotModel, RobotSpec, example_robot_data_dir
-from hocil_plan.world import Obstacle, PlannerSettings, Query, TimingSettings, World, _Reader
+from hocil.errors import RobotModelError, SceneFileError
+from hocil.fields import FieldReader, read_yaml
+from hocil.robot import RobotModel, RobotSpec, example_robot_data_dir
+from hocil.world import Obstacle, PlannerSettings, Query, TimingSettings, World
 
 log = logging.getLogger(__name__)
 
@@ -89,10 +88,6 @@ PRIMITIVE_DIMENSIONS = {"box": 3, "sphere": 1, "cylinder": 2}
 #: ``moveit_msgs/CollisionObject.operation`` values that add an object.
 ADD_OPERATIONS = {0: "add", 2: "append"}
 ROOT_FRAMES = ("", "world", "/world")
-
-# libyaml's loader is ten times faster than the pure-Python one; importing 100
-# MotionBenchMaker problems is dominated by YAML parsing otherwise.
-_YamlLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def cache_dir() -> Path:
@@ -111,16 +106,6 @@ def write_cached(stem: str, suffix: str, content: str) -> Path:
             fh.write(content)
         os.replace(tmp, path)
     return path
-
-
-def read_yaml(path: Path) -> Any:
-    """Parse a YAML file, raising :class:`SceneFileError` for a missing or invalid one."""
-    if not path.is_file():
-        raise SceneFileError(str(path), "", "file not found")
-    try:
-        return yaml.load(path.read_text(), Loader=_YamlLoader)  # CSafeLoader or SafeLoader
-    except yaml.YAMLError as exc:
-        raise SceneFileError(str(path), "", f"not valid YAML: {exc}") from exc
 
 
 # --------------------------------------------------------------------------- robot
@@ -199,7 +184,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     """
     path = Path(path)
     rd = _Fields(path)
-    raw = rd.mapping(read_yaml(path), "", _ROBOT_KEYS)
+    raw = rd.mapping(read_yaml(path, SceneFileError), "", _ROBOT_KEYS)
     folder = path.parent
 
     def file_path(key: str) -> str:
@@ -371,7 +356,7 @@ class _Fields:
 
     def __init__(self, file: Path) -> None:
         self.file = str(file)
-        self._world_fields = _Reader(file, SceneFileError)
+        self._world_fields = FieldReader(file, SceneFileError)
 
     def fail(self, path: str, reason: str) -> SceneFileError:
         return SceneFileError(self.file, path, reason)
@@ -693,7 +678,7 @@ def _allowed_pairs(rd: _Fields, raw: Any) -> list[tuple[str, str]]:
 def parse_scene(path: Path, robot: RobotModel, package_dirs: Sequence[Path] = ()) -> MoveItScene:
     """Read a planning scene YAML for ``robot`` (see the module docstring)."""
     rd = _Fields(path)
-    raw = rd.mapping(read_yaml(path), "")
+    raw = rd.mapping(read_yaml(path, SceneFileError), "")
     frames = _frames(rd, raw, robot)
     world = rd.mapping(raw.get("world") or {}, "world")
     if world.get("octomap"):
@@ -776,7 +761,7 @@ class MoveItRequest:
 def parse_request(path: Path) -> MoveItRequest:
     """Read a motion plan request YAML (see the module docstring)."""
     rd = _Fields(path)
-    raw = rd.mapping(read_yaml(path), "")
+    raw = rd.mapping(read_yaml(path, SceneFileError), "")
     start_state = rd.mapping(rd.require(raw, "start_state", ""), "start_state")
     start = (
         rd.joint_state(start_state["joint_state"], "start_state.joint_state")
@@ -857,7 +842,7 @@ def load_moveit_problem(
     config: RobotConfig = PANDA,
     name: str | None = None,
 ) -> World:
-    """Load a MotionBenchMaker scene + request pair as a :class:`~hocil_plan.world.World`.
+    """Load a MotionBenchMaker scene + request pair as a :class:`~hocil.world.World`.
 
     Parameters
     ----------
@@ -883,7 +868,7 @@ def load_moveit_problem(
     scene_path, request_path = Path(scene_path), Path(request_path)
     request = parse_request(request_path)
     # Parse the scene's robot state without the robot first: locked joints need it.
-    scene_raw = read_yaml(scene_path)
+    scene_raw = read_yaml(scene_path, SceneFileError)
     rd = _Fields(scene_path)
     state: dict[str, float] = {}
     if isinstance(scene_raw, Mapping) and isinstance(scene_raw.get("robot_state"), Mapping):

@@ -23,7 +23,7 @@ Loading a problem (:func:`prepare_problem`) builds its world, its collision
 checker and its start and goal (IK for a world's end-effector targets, with
 the world's seed, so every process finds the same configurations). A start
 or goal that is invalid under the checker raises
-:class:`~hocil_plan.errors.InvalidStateError`; :func:`load_suite` reports
+:class:`~hocil.errors.InvalidStateError`; :func:`load_suite` reports
 such problems as skipped.
 """
 
@@ -39,15 +39,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hocil_plan.bench.errors import SuiteError
+from hocil.errors import InvalidStateError, SuiteError
+from hocil.world import World, load_world
 from hocil_plan.bench.moveit import PANDA, RobotConfig, load_moveit_problem, load_robot_config
 from hocil_plan.collision import CollisionChecker
-from hocil_plan.errors import InvalidStateError
 from hocil_plan.nonholonomic import DriveConfig
 from hocil_plan.pipeline import _drive_config, make_checker, resolve_query
 from hocil_plan.planning import PlannerOptions
 from hocil_plan.timing import limits_from_robot
-from hocil_plan.world import World, load_world
 
 log = logging.getLogger(__name__)
 

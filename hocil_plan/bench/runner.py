@@ -75,7 +75,7 @@ import pinocchio as pin
 from ompl import base as ob
 from ompl import util as ou
 
-from hocil_plan.bench.errors import BenchConfigError
+from hocil.errors import BenchConfigError
 from hocil_plan.bench.journal import Journal, RunKey, key_of
 from hocil_plan.bench.problems import (
     LoadedProblem,

@@ -34,6 +34,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from hocil.trajectory import minimum_jerk
 from hocil_learn.demos import Demonstration, demos_from_trajectory
 from hocil_learn.dmp import DMP, EnhancedDMP
 from hocil_learn.pi2 import line_distance
@@ -47,7 +48,7 @@ def demonstration(rng: np.random.Generator) -> Demonstration:
     """The demonstrated stroke, 1000 samples over 2 s."""
     t = np.linspace(0.0, 2.0, 1000)
     u = t / 2.0
-    mj = 10 * u**3 - 15 * u**4 + 6 * u**5
+    mj, _, _ = minimum_jerk(u)
     x = np.column_stack([mj, 0.1 * mj + 0.35 * np.sin(np.pi * mj) ** 2])
     (demo,) = demos_from_trajectory(t, x, 1, 0.002, rng, time_warp=0.0, duration_jitter=0.0)
     return demo

@@ -16,7 +16,7 @@ start or goal invalid); 130 interrupted (completed runs are kept; continue
 with ``--resume``).
 
 ``add_parser(subparsers)`` adds the subcommand to a parser and ``main(args)``
-runs it; ``python -m hocil_plan.bench`` runs it stand-alone.
+runs it; :func:`run` parses ``hocil bench`` arguments alone (``tools/``).
 """
 
 from __future__ import annotations
@@ -102,6 +102,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument(
         "--compare", nargs=2, metavar=("DB1", "DB2"), help="compare two results.db files"
     )
+    p.set_defaults(handler=main)
     return p
 
 
@@ -178,8 +179,7 @@ def _config(args: argparse.Namespace) -> object:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``hocil bench`` with parsed arguments; returns the exit code."""
-    from hocil_plan.bench.errors import BenchConfigError, SuiteError
-    from hocil_plan.errors import WorldFileError
+    from hocil.errors import BenchConfigError, SuiteError, WorldFileError
 
     err = sys.stderr
     if args.compare:

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from hocil_plan.errors import RobotModelError
-from hocil_plan.robots import mobile_iiwa
+from hocil.errors import RobotModelError
+from hocil.robots import mobile_iiwa
 
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 BUILTIN_ROBOTS = ("mobile_iiwa",)

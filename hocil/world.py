@@ -3,7 +3,7 @@
 The schema is documented in ``worlds/README.md``. Validation is strict: an
 unknown key, a missing key, a wrong type, a negative size, an unknown planner,
 a missing mesh file or a configuration outside the joint limits raises
-:class:`~hocil_plan.errors.WorldFileError` naming the file and the field.
+:class:`~hocil.errors.WorldFileError` naming the file and the field.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from hocil_plan.errors import RobotModelError, WorldFileError
-from hocil_plan.robot import (
+from hocil.errors import RobotModelError
+from hocil.fields import FieldReader, read_yaml
+from hocil.robot import (
     BASE_TYPES,
     BUILTIN_ROBOTS,
     RobotModel,
@@ -204,78 +204,6 @@ class World:
     allowed_contacts: tuple[tuple[str, str], ...] = ()
 
 
-class _Reader:
-    """Field access with dotted paths, so that every error names the field."""
-
-    def __init__(self, file: Path, error: type[WorldFileError] = WorldFileError) -> None:
-        self.file = str(file)
-        self.error = error
-
-    def fail(self, path: str, reason: str) -> WorldFileError:
-        return self.error(self.file, path, reason)
-
-    def mapping(self, value: Any, path: str, allowed: Sequence[str]) -> Mapping[str, Any]:
-        if not isinstance(value, Mapping):
-            raise self.fail(path, f"expected a mapping, got {type(value).__name__}")
-        unknown = [k for k in value if k not in allowed]
-        if unknown:
-            raise self.fail(
-                f"{path}.{unknown[0]}" if path else str(unknown[0]),
-                f"unknown key; allowed keys: {', '.join(allowed)}",
-            )
-        return value
-
-    def require(self, m: Mapping[str, Any], key: str, path: str) -> Any:
-        if key not in m:
-            raise self.fail(_join(path, key), "missing required key")
-        return m[key]
-
-    def number(self, value: Any, path: str, positive: bool = False, nonneg: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(path, f"expected a number, got {value!r}")
-        v = float(value)
-        if not math.isfinite(v):
-            raise self.fail(path, f"must be finite, got {value!r}")
-        if positive and v <= 0:
-            raise self.fail(path, f"must be positive, got {value!r}")
-        if nonneg and v < 0:
-            raise self.fail(path, f"must be non-negative, got {value!r}")
-        return v
-
-    def integer(self, value: Any, path: str, minimum: int | None = None) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(path, f"expected an integer, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise self.fail(path, f"must be >= {minimum}, got {value}")
-        return int(value)
-
-    def vector(self, value: Any, path: str, length: int, positive: bool = False) -> np.ndarray:
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise self.fail(path, f"expected a list of {length} numbers, got {value!r}")
-        return np.array(
-            [self.number(v, f"{path}[{i}]", positive=positive) for i, v in enumerate(value)]
-        )
-
-    def string(self, value: Any, path: str) -> str:
-        if not isinstance(value, str) or not value:
-            raise self.fail(path, f"expected a non-empty string, got {value!r}")
-        return value
-
-    def boolean(self, value: Any, path: str) -> bool:
-        if not isinstance(value, bool):
-            raise self.fail(path, f"expected true or false, got {value!r}")
-        return value
-
-
-#: Public name of the strict field reader, for other file formats built on the
-#: same validation (scenario files, MoveIt scenes).
-FieldReader = _Reader
-
-
-def _join(path: str, key: str) -> str:
-    return f"{path}.{key}" if path else key
-
-
 def load_world(path: str | Path) -> World:
     """Load and validate a world file.
 
@@ -295,13 +223,8 @@ def load_world(path: str | Path) -> World:
         If the file is missing, not YAML, or any field is invalid.
     """
     path = Path(path)
-    rd = _Reader(path)
-    if not path.is_file():
-        raise WorldFileError(str(path), "", "file not found")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise WorldFileError(str(path), "", f"not valid YAML: {exc}") from exc
+    rd = FieldReader(path)
+    raw = read_yaml(path)
     top = rd.mapping(
         raw,
         "",
@@ -361,7 +284,7 @@ def load_world(path: str | Path) -> World:
     return World(path, name, description, robot, obstacles, start, goal, planner, timing, bounds)
 
 
-def _parse_robot(rd: _Reader, value: Any, folder: Path) -> RobotModel:
+def _parse_robot(rd: FieldReader, value: Any, folder: Path) -> RobotModel:
     if isinstance(value, str):
         value = {"builtin": value}
     m = rd.mapping(value, "robot", ("builtin", "urdf", "srdf", "base", "ee_frame", "package_dirs"))
@@ -413,7 +336,7 @@ def _expand(text: str, folder: Path) -> str:
     return str(p if p.is_absolute() else (folder / p))
 
 
-def _resolve_file(rd: _Reader, value: Any, path: str, folder: Path) -> Path:
+def _resolve_file(rd: FieldReader, value: Any, path: str, folder: Path) -> Path:
     text = rd.string(value, path)
     if "$EXAMPLE_ROBOT_DATA" in text and example_robot_data_dir() is None:
         raise rd.fail(
@@ -425,7 +348,7 @@ def _resolve_file(rd: _Reader, value: Any, path: str, folder: Path) -> Path:
     return p
 
 
-def _parse_orientation(rd: _Reader, value: Any, path: str) -> np.ndarray:
+def _parse_orientation(rd: FieldReader, value: Any, path: str) -> np.ndarray:
     m = rd.mapping(value, path, ("rpy", "quaternion"))
     if len(m) != 1:
         raise rd.fail(path, "give exactly one of 'rpy' (rad) or 'quaternion' (w, x, y, z)")
@@ -438,7 +361,7 @@ def _parse_orientation(rd: _Reader, value: Any, path: str) -> np.ndarray:
     return q / norm
 
 
-def _parse_obstacle(rd: _Reader, value: Any, path: str, folder: Path) -> Obstacle:
+def _parse_obstacle(rd: FieldReader, value: Any, path: str, folder: Path) -> Obstacle:
     m = rd.mapping(
         value,
         path,
@@ -487,7 +410,7 @@ def _parse_obstacle(rd: _Reader, value: Any, path: str, folder: Path) -> Obstacl
     return Obstacle(name=name, kind=kind, position=position, quaternion=quat, **kwargs)
 
 
-def _parse_configuration(rd: _Reader, value: Any, path: str, robot: RobotModel) -> np.ndarray:
+def _parse_configuration(rd: FieldReader, value: Any, path: str, robot: RobotModel) -> np.ndarray:
     """A configuration: a list of n numbers, or a mapping joint -> value over ``nominal``."""
     if isinstance(value, list):
         q = rd.vector(value, path, robot.n)
@@ -507,7 +430,7 @@ def _parse_configuration(rd: _Reader, value: Any, path: str, robot: RobotModel) 
 
 
 def _parse_query(
-    rd: _Reader, value: Any, path: str, robot: RobotModel, named: Mapping[str, np.ndarray]
+    rd: FieldReader, value: Any, path: str, robot: RobotModel, named: Mapping[str, np.ndarray]
 ) -> Query:
     if isinstance(value, str):
         value = {"configuration": value}
@@ -547,7 +470,7 @@ def _parse_query(
     return Query(target=EndEffectorTarget(pos, quat), label="ee_position")
 
 
-def _parse_planner(rd: _Reader, value: Any) -> PlannerSettings:
+def _parse_planner(rd: FieldReader, value: Any) -> PlannerSettings:
     m = rd.mapping(
         value,
         "planner",
@@ -596,7 +519,7 @@ def _parse_planner(rd: _Reader, value: Any) -> PlannerSettings:
     return s
 
 
-def _parse_timing(rd: _Reader, value: Any) -> TimingSettings:
+def _parse_timing(rd: FieldReader, value: Any) -> TimingSettings:
     keys = (
         "velocity_scale",
         "acceleration_scale",
@@ -621,3 +544,115 @@ def _parse_timing(rd: _Reader, value: Any) -> TimingSettings:
             raise rd.fail(fpath, f"is a fraction of the limit in (0, 1], got {v}")
         setattr(t, key, v)
     return t
+
+
+# --------------------------------------------------------------------------- footprints
+#: Number of points of a circle or the rim of a cylinder's end cap in a footprint.
+CIRCLE_POINTS = 72
+
+
+def _circle(center: np.ndarray, radius: float) -> np.ndarray:
+    """Points of a circle in the x-y plane, shape (CIRCLE_POINTS, 2), m."""
+    a = np.linspace(0.0, 2.0 * math.pi, CIRCLE_POINTS, endpoint=False)
+    return np.asarray(center, dtype=float)[:2] + radius * np.column_stack((np.cos(a), np.sin(a)))
+
+
+def _hull_2d(points: np.ndarray) -> np.ndarray:
+    """Convex hull of planar points, counter-clockwise, shape (M, 2).
+
+    A degenerate set (all points on a line, e.g. a flat mesh seen edge-on)
+    gives its two extreme points (M = 2); a single point gives M = 1.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
+    if len(pts) == 0:
+        return pts
+    centred = pts - pts.mean(axis=0)
+    if len(pts) >= 3 and np.linalg.matrix_rank(centred, tol=1e-12) == 2:
+        try:
+            hull = ConvexHull(pts)
+        except QhullError:
+            pass
+        else:
+            return np.asarray(pts[hull.vertices])
+    # Degenerate: project on the principal direction, keep the extremes.
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    s = centred @ vt[0]
+    extremes = pts[[int(np.argmin(s)), int(np.argmax(s))]]
+    return np.unique(extremes, axis=0)
+
+
+def _required(obstacle: Obstacle, field: str) -> float:
+    value = getattr(obstacle, field)
+    if value is None:
+        raise ValueError(f"obstacle {obstacle.name!r} ({obstacle.kind}) has no {field}")
+    return float(value)
+
+
+def _mesh_vertices(obstacle: Obstacle) -> np.ndarray:
+    """World-frame vertices of a mesh obstacle, shape (V, 3), m."""
+    import trimesh
+
+    if obstacle.mesh_file is None:
+        raise ValueError(f"obstacle {obstacle.name!r} (mesh) has no mesh_file")
+    mesh: Any = trimesh.load(str(obstacle.mesh_file), force="mesh")
+    local = np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3) * np.asarray(obstacle.scale)
+    world = local @ obstacle.rotation().T + np.asarray(obstacle.position, dtype=np.float64)
+    return np.asarray(world)
+
+
+def obstacle_footprint(obstacle: Obstacle) -> np.ndarray:
+    """Outline of an obstacle's projection on the x-y plane.
+
+    Parameters
+    ----------
+    obstacle : Obstacle
+        Any kind of :data:`~hocil.world.OBSTACLE_TYPES`. Mesh files are
+        loaded with trimesh and scaled (in the mesh frame) by ``obstacle.scale``.
+
+    Returns
+    -------
+    ndarray, shape (M, 2)
+        Vertices of the convex outline in the world frame, m, counter-clockwise
+        for M >= 3. The projection of every kind is convex, so this is exact
+        for boxes and meshes and exact up to the circle sampling
+        (:data:`CIRCLE_POINTS`) for the round kinds: a box gives the hull of
+        its 8 projected corners, a cylinder with a vertical axis a circle and
+        otherwise the hull of the rims of its two end caps, a sphere a circle,
+        a capsule the hull of two circles of its radius centred on the
+        projected ends of its axis segment, a mesh the hull of its vertices.
+        A mesh that projects on a segment gives M = 2.
+
+    Raises
+    ------
+    ValueError
+        Unknown kind, or a dimension the kind needs is missing.
+    """
+    p = np.asarray(obstacle.position, dtype=float)
+    kind = obstacle.kind
+    if kind == "box":
+        if obstacle.size is None:
+            raise ValueError(f"obstacle {obstacle.name!r} (box) has no size")
+        half = 0.5 * np.asarray(obstacle.size, dtype=float)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        corners = p + (signs * half) @ obstacle.rotation().T
+        return _hull_2d(corners[:, :2])
+    if kind == "sphere":
+        return _circle(p, _required(obstacle, "radius"))
+    if kind in ("cylinder", "capsule"):
+        r = _required(obstacle, "radius")
+        length = _required(obstacle, "length")
+        rot = obstacle.rotation()
+        axis = rot[:, 2]
+        ends = np.array([p - 0.5 * length * axis, p + 0.5 * length * axis])
+        if kind == "capsule":
+            return _hull_2d(np.vstack([_circle(e, r) for e in ends]))
+        if abs(axis[2]) > 1.0 - 1e-9:
+            return _circle(p, r)
+        a = np.linspace(0.0, 2.0 * math.pi, CIRCLE_POINTS, endpoint=False)
+        rim = r * (np.outer(np.cos(a), rot[:, 0]) + np.outer(np.sin(a), rot[:, 1]))
+        return _hull_2d(np.vstack([e + rim for e in ends])[:, :2])
+    if kind == "mesh":
+        return _hull_2d(_mesh_vertices(obstacle)[:, :2])
+    raise ValueError(f"obstacle {obstacle.name!r}: unknown kind {kind!r}")

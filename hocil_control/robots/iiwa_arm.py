@@ -6,7 +6,7 @@ controller) and Sec. 2.2 (the same arm carrying a straight surgical tool).
 Kinematics
 ----------
 The links, joints, axes, offsets and limits are those of
-:func:`hocil_plan.robots.mobile_iiwa.arm_urdf_fragment` (cited there: KUKA's
+:func:`hocil.robots.mobile_iiwa.arm_urdf_fragment` (cited there: KUKA's
 *LBR iiwa 14 R820 Specification*), mounted on a root link ``iiwa_base`` at
 ``mount_xyz``. Every link frame has the orientation of the base at the zero
 pose (arm straight up); axes A1/A3/A5/A7 are +z, A2/A6 +y, A4 -y.
@@ -51,7 +51,7 @@ merged inertia ``model.inertias``, hinge joints with the position limits,
 actuators limited to the torque limits, gravity on), so
 ``mj_fullM``/``qfrc_bias`` equal Pinocchio's ``crba``/``nonLinearEffects``
 (``tests/test_sliding_mode.py`` checks it). The collision capsules of
-:func:`hocil_plan.robots.mobile_iiwa.capsule_links` (and the tool cylinder)
+:func:`hocil.robots.mobile_iiwa.capsule_links` (and the tool cylinder)
 collide with the obstacle spheres only, never with each other or the floor.
 """
 
@@ -65,8 +65,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from hocil_plan.errors import RobotModelError
-from hocil_plan.robots import mobile_iiwa
+from hocil.errors import RobotModelError
+from hocil.robots import mobile_iiwa
 
 __all__ = [
     "IIWA14_INERTIALS",
@@ -201,7 +201,7 @@ def _inertial_element(inertial: LinkInertial) -> ET.Element:
 def iiwa_arm_urdf(spec: IiwaArmSpec | None = None) -> str:
     """URDF of the fixed-base LBR iiwa 14 with the inertias of :data:`IIWA14_INERTIALS`.
 
-    The kinematics come from :func:`~hocil_plan.robots.mobile_iiwa.arm_urdf_fragment`;
+    The kinematics come from :func:`~hocil.robots.mobile_iiwa.arm_urdf_fragment`;
     its placeholder inertias are replaced, and the tool, payload and the
     ``iiwa_tcp`` frame are added as fixed links.
 
@@ -281,7 +281,7 @@ class IiwaArm:
         from the spec and ``effortLimit`` = :data:`IIWA14_TORQUE_LIMITS`.
     collision_model : pinocchio.GeometryModel
         Capsules for the links (cylinders in the URDF, swapped as in
-        :class:`hocil_plan.robot.RobotModel`), a cylinder for the tool.
+        :class:`hocil.robot.RobotModel`), a cylinder for the tool.
     tcp_frame_id : int
         Frame id of ``iiwa_tcp``.
     joint_names : tuple of str

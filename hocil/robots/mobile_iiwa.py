@@ -45,7 +45,7 @@ Collision geometry is primitive only: boxes for the chassis, cylinders for the
 wheels, the pedestal and the arm's base casting, capsules for the arm links.
 The allowed-collision set
 (adjacent bodies and pairs touching in the nominal pose) is computed by
-:class:`hocil_plan.robot.RobotModel`.
+:class:`hocil.robot.RobotModel`.
 """
 
 from __future__ import annotations

@@ -64,7 +64,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from hocil_plan.errors import RobotModelError
+from hocil.errors import RobotModelError
 
 #: The UR5 URDF inside example-robot-data's ``robots`` folder.
 UR5_URDF = Path("ur_description") / "urdf" / "ur5_joint_limited_robot.urdf"
@@ -219,7 +219,7 @@ def ur5_urdf_path() -> Path:
     RobotModelError
         If example-robot-data is not installed.
     """
-    from hocil_plan.robot import example_robot_data_dir
+    from hocil.robot import example_robot_data_dir
 
     root = example_robot_data_dir()
     if root is None or not (root / UR5_URDF).is_file():

@@ -6,8 +6,8 @@ incision, the remote centre of motion (RCM). This module builds that robot.
 
 Arm
 ---
-The arm is the LBR iiwa 14 R820 of :mod:`hocil_plan.robots.mobile_iiwa`
-(:func:`~hocil_plan.robots.mobile_iiwa.arm_urdf_fragment`), whose link lengths,
+The arm is the LBR iiwa 14 R820 of :mod:`hocil.robots.mobile_iiwa`
+(:func:`~hocil.robots.mobile_iiwa.arm_urdf_fragment`), whose link lengths,
 joint ranges and speeds are the published ones (KUKA, *LBR iiwa 7 R800, LBR
 iiwa 14 R820 Specification*, 2016, Sec. 4.2 and the "axis data"), mounted on
 a fixed base at the world origin (z up). The thesis' experiments use an LWR4+,
@@ -56,8 +56,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from hocil_plan.errors import RobotModelError
-from hocil_plan.robots import mobile_iiwa
+from hocil.errors import RobotModelError
+from hocil.robots import mobile_iiwa
 
 #: Frame at the tool's base, on the shaft axis at the flange (``r_{m-1}`` of Eq. 2.33).
 TOOL_BASE_FRAME = "tool_base"

@@ -1,0 +1,110 @@
+"""The ``hocil`` command line: ``plan``, ``run``, ``learn`` and ``bench``.
+
+``hocil plan WORLD [--out DIR] [--planner NAME] [--time SECONDS] [--seed N]``
+
+``hocil run [WORLD] [--out DIR] [--solver NAME] [--check-solver]
+[--executor NAME] [--source NAME] [--demos FILE ... | --model FILE] ...``
+
+``hocil learn KIND (DEMOS ... | --from-world WORLD) --out MODEL [--components K]
+[--kernels N] [--seed S]``
+
+``hocil bench SUITE... [--planners ...] [--runs N] [--time T] ...``
+
+Each subcommand is a thin module (:mod:`hocil.cli.plan`, :mod:`hocil.cli.run`,
+:mod:`hocil.cli.learn`, :mod:`hocil.cli.bench`) over the pipeline. Bad input
+raises a typed exception; :func:`main` turns it into one line on stderr and
+the exit code of the one table :data:`hocil.cli.exit_codes.EXIT_CODES`
+(documented there and in the README).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from collections.abc import Sequence
+
+from hocil.cli import bench, learn, plan, run
+from hocil.cli.exit_codes import (
+    EXIT_CONTACT,
+    EXIT_CRITERION,
+    EXIT_INTERNAL,
+    EXIT_INVALID_INPUT,
+    EXIT_INVALID_QUERY,
+    EXIT_INVALID_WORLD,
+    EXIT_NO_SOLUTION,
+    EXIT_OK,
+    EXIT_TIMING,
+    EXIT_TRACKING_FAULT,
+    EXIT_USAGE,
+    classify,
+)
+from hocil.errors import HocilError
+
+__all__ = [
+    "EXIT_CONTACT",
+    "EXIT_CRITERION",
+    "EXIT_INTERNAL",
+    "EXIT_INVALID_INPUT",
+    "EXIT_INVALID_QUERY",
+    "EXIT_INVALID_WORLD",
+    "EXIT_NO_SOLUTION",
+    "EXIT_OK",
+    "EXIT_TIMING",
+    "EXIT_TRACKING_FAULT",
+    "EXIT_USAGE",
+    "build_parser",
+    "console_main",
+    "main",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``hocil`` argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="hocil", description="Hierarchical Optimization Control and Imitation Learning"
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for command in (plan, run, learn, bench):
+        command.add_parser(sub)
+    return parser
+
+
+def _quiet_ompl() -> None:
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LogLevel.LOG_WARN)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``hocil`` console script; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    _quiet_ompl()
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.handler(args))
+    except HocilError as exc:
+        code, label = classify(exc)
+        print(f"{label}: {exc}", file=sys.stderr)
+        return code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def console_main() -> None:
+    """Console-script wrapper: exit without interpreter teardown.
+
+    nanobind prints harmless "leaked instance" reports when OMPL's bindings are
+    torn down at exit (NOTES.md); every output file is closed by then, so the
+    process exits directly and the user does not see them.
+    """
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
