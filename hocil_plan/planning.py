@@ -1,4 +1,10 @@
-"""OMPL plumbing: the flat state space, the planners, path simplification.
+"""OMPL plumbing: the flat state space, the planner registry, the anytime loop, shortcuts.
+
+Planners are chosen by name from :data:`PLANNERS` (a
+:class:`~hocil.registry.Registry` of :class:`PlannerEntry`), BI²RRT* like
+OMPL's own. One anytime loop (:class:`_AnytimeRun`, run by
+:meth:`PlanningProblem.solve`) drives every planner, for ``hocil plan`` and
+``hocil bench`` alike.
 
 Every planner, OMPL's and BI²RRT*, runs on the same
 :class:`~hocil_plan.collision.CollisionChecker` and the same motion-check
@@ -17,7 +23,6 @@ and shortcuts join vertices only, so that the planned path can be driven.
 from __future__ import annotations
 
 import enum
-import logging
 import math
 import time
 from collections.abc import Callable
@@ -28,35 +33,17 @@ import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
+from hocil.registry import Registry
 from hocil_plan.bi2rrtstar import BI2RRTstar
 from hocil_plan.collision import CollisionChecker
 from hocil_plan.nonholonomic import DriveConfig, DriveMotionValidator, convert_to_drive
 from hocil_plan.shortcut import path_length, shortcut_path
-
-log = logging.getLogger(__name__)
 
 #: Extra clearance (m) that BI²RRT*'s waypoint refinement keeps for a drive.
 DRIVE_REFINE_CLEARANCE = 0.01
 #: Checked moves per refinement for a drive: a drive check sweeps hundreds of
 #: states per edge at the refinement's resolution, so checks, not moves, bound it.
 DRIVE_REFINE_CHECKS = 8
-
-#: OMPL planner constructors by the names used in world files and on the CLI.
-OMPL_PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
-    "rrtconnect": og.RRTConnect,
-    "rrtstar": og.RRTstar,
-    "informedrrtstar": og.InformedRRTstar,
-    "bitstar": og.BITstar,
-    "aorrtc": og.AORRTC,
-}
-PLANNERS = ("bi2rrtstar", *OMPL_PLANNERS)
-#: Planners that keep improving until the time limit (the others stop at the first solution).
-ANYTIME_PLANNERS = ("bi2rrtstar", "rrtstar", "informedrrtstar", "bitstar", "aorrtc")
-#: Planners that hand solutions to the ProblemDefinition only when solve() returns
-#: (and re-add their best one at every return).
-PUBLISH_ON_RETURN = ("rrtstar", "informedrrtstar", "bitstar")
-#: Planners whose solve() must not be called twice on one instance (see solve()).
-ONE_SHOT = ("aorrtc",)
 
 
 class PlanStatus(enum.Enum):
@@ -152,7 +139,7 @@ class _DriveMotionValidator(ob.MotionValidator):
         """True if the drive motion from ``s1`` to ``s2`` is valid (OMPL's signature).
 
         The overload with a ``lastValid`` output is answered like the plain one
-        and leaves ``lastValid`` unset (none of :data:`OMPL_PLANNERS` uses it;
+        and leaves ``lastValid`` unset (none of the :data:`PLANNERS` uses it;
         an exception here would abort inside OMPL's C++).
         """
         return self._check(np.array(s1[0 : self._n]), np.array(s2[0 : self._n]))
@@ -215,9 +202,15 @@ class PlanResult:
         intermediate-solution callback, or the planning time if they stop at
         the first solution).
     progress : list of (float, float)
-        ``(time_s, best_cost)`` each time the cost improved.
+        ``(time_s, best_cost)`` each time the cost was seen to improve (for
+        BI²RRT*, its own record of every improvement).
     collision_checks : int
         Configurations checked during planning.
+    iterations : int or None
+        Iterations of a planner that counts them (BI²RRT*).
+    invalid_solutions : int
+        Solutions the planner reported that do not :func:`join <joins>` start
+        and goal; they are ignored.
     """
 
     status: PlanStatus
@@ -229,6 +222,8 @@ class PlanResult:
     first_solution_time: float | None
     progress: list[tuple[float, float]] = field(default_factory=list)
     collision_checks: int = 0
+    iterations: int | None = None
+    invalid_solutions: int = 0
 
     @property
     def solved(self) -> bool:
@@ -258,6 +253,328 @@ def refinement_motion_check(
         allowed_contacts=checker.allowed_contacts,
     )
     return DriveMotionValidator(clear_checker, resolution / 4, drive)
+
+
+# --------------------------------------------------------------------------- the planners
+
+#: ``factory(problem, seed, options)``: a fresh planner on ``problem.si``.
+PlannerFactory = Callable[["PlanningProblem", int, PlannerOptions], ob.Planner]
+
+
+@dataclass(frozen=True)
+class PlannerEntry:
+    """A planner by name: how to build it, and how the anytime loop must drive it.
+
+    OMPL's planners differ in when they hand their solutions to the
+    ProblemDefinition and in which parts of the lifecycle (``setup``,
+    ``solve(ptc)`` repeatedly, ``clear``) they survive; the anytime loop of
+    :meth:`PlanningProblem.solve` reads these flags instead of the planner's name.
+
+    Attributes
+    ----------
+    factory : PlannerFactory
+        Builds a fresh planner; every solve gets a new one.
+    ompl_name : str
+        The planner's OMPL name (Planner Arena shows ``geometric_<name>``).
+    anytime : bool
+        Keeps improving its solution until the time limit (the others stop
+        at their first solution).
+    publishes_on_return : bool
+        Adds its solution to the ProblemDefinition only when ``solve``
+        returns, and re-adds its best one at every return (OMPL's RRT*
+        family); it is solved in slices. The others add each solution as they
+        find it, and are solved once under a polling termination condition.
+    single_solve : bool
+        ``solve`` must be called once per instance: OMPL 2.0.1's AORRTC spins
+        in a second ``solve``, and segfaults when reused after ``clear()``
+        (NOTES.md). Such a planner cannot be solved in slices.
+    iteration_cap : bool
+        Honours :attr:`PlannerOptions.max_iterations` (deterministic runs).
+    benchmark_default : bool
+        One of ``hocil bench``'s planners when ``--planners`` is not given.
+    """
+
+    factory: PlannerFactory
+    ompl_name: str
+    anytime: bool
+    publishes_on_return: bool = False
+    single_solve: bool = False
+    iteration_cap: bool = False
+    benchmark_default: bool = True
+
+    def __post_init__(self) -> None:
+        if self.single_solve and self.publishes_on_return:
+            raise ValueError(
+                f"{self.ompl_name}: a planner that publishes only on return is solved in "
+                "slices, so it cannot be single-solve"
+            )
+
+
+#: The planners, by the names of world files and the command line, in that order.
+PLANNERS: Registry[PlannerEntry] = Registry("planner")
+
+
+def benchmark_planners() -> tuple[str, ...]:
+    """The planners of ``hocil bench`` when ``--planners`` is not given."""
+    return tuple(name for name, entry in PLANNERS.items() if entry.benchmark_default)
+
+
+def _bi2rrtstar(problem: PlanningProblem, seed: int, options: PlannerOptions) -> ob.Planner:
+    """BI²RRT* on the problem's batched motion check (and, for a drive, its drive check)."""
+    drive = problem.drive
+    planner = BI2RRTstar(
+        problem.si,
+        motion_valid=problem.motion_validator,
+        state_valid=problem.checker.is_valid,
+        seed=seed,
+        vertex_shortcuts=drive is not None,
+        refine_motion_valid=refinement_motion_check(problem.checker, problem.resolution, drive),
+        refine_checks=None if drive is None else DRIVE_REFINE_CHECKS,
+    )
+    for param, value in (
+        ("range", options.range),
+        ("goal_bias", options.goal_bias),
+        ("rewire_factor", options.rewire_factor),
+        ("max_iterations", options.max_iterations),
+    ):
+        if value is not None:
+            planner.set_param(param, value)
+    return planner
+
+
+def _ompl(planner_class: Callable[[ob.SpaceInformation], ob.Planner]) -> PlannerFactory:
+    """A factory of one of OMPL's planners, with the options it has setters for."""
+
+    def make(problem: PlanningProblem, seed: int, options: PlannerOptions) -> ob.Planner:
+        # OMPL's planners draw from OMPL's process-wide RNG (seeded by the caller,
+        # see hocil_plan.bench.runner.seed_ompl), not from ``seed``.
+        planner = planner_class(problem.si)
+        for setter, value in (
+            ("setRange", options.range),
+            ("setGoalBias", options.goal_bias),
+            ("setRewireFactor", options.rewire_factor),
+        ):
+            if value is not None and hasattr(planner, setter):
+                getattr(planner, setter)(value)
+        return planner
+
+    return make
+
+
+PLANNERS.add(
+    "bi2rrtstar", PlannerEntry(_bi2rrtstar, "BI2RRTstar", anytime=True, iteration_cap=True)
+)
+PLANNERS.add("rrtconnect", PlannerEntry(_ompl(og.RRTConnect), "RRTConnect", anytime=False))
+# RRT* is in the registry for comparison runs; Informed RRT* supersedes it in
+# the default benchmark.
+PLANNERS.add(
+    "rrtstar",
+    PlannerEntry(
+        _ompl(og.RRTstar),
+        "RRTstar",
+        anytime=True,
+        publishes_on_return=True,
+        benchmark_default=False,
+    ),
+)
+PLANNERS.add(
+    "informedrrtstar",
+    PlannerEntry(
+        _ompl(og.InformedRRTstar), "InformedRRTstar", anytime=True, publishes_on_return=True
+    ),
+)
+PLANNERS.add(
+    "bitstar", PlannerEntry(_ompl(og.BITstar), "BITstar", anytime=True, publishes_on_return=True)
+)
+PLANNERS.add("aorrtc", PlannerEntry(_ompl(og.AORRTC), "AORRTC", anytime=True, single_solve=True))
+
+
+# --------------------------------------------------------------------------- the anytime loop
+
+
+class _AnytimeRun:
+    """The anytime solve loop of every planner, for ``hocil plan`` and ``hocil bench``.
+
+    One instance is one run (:meth:`PlanningProblem.solve`): :meth:`drive`
+    solves, keeping the best valid solution and its progress. Every solution
+    is checked with :func:`joins`; an invalid one is counted and ignored.
+
+    Attributes
+    ----------
+    best_cost : float
+        Length of the best valid solution seen, ``inf`` before one.
+    best_path : ndarray, shape (K, n), or None
+    improvements : list of (float, float)
+        ``(time_s, cost)`` each time ``best_cost`` fell.
+    invalid : int
+        Solutions seen that do not :func:`join <joins>` start and goal.
+    """
+
+    def __init__(
+        self,
+        setup: og.SimpleSetup,
+        n: int,
+        start: np.ndarray,
+        goal: np.ndarray,
+        checkpoints: tuple[float, ...],
+        progress: Callable[[float, float], None] | None,
+    ) -> None:
+        self.setup = setup
+        self.pdef = setup.getProblemDefinition()
+        self.n = n
+        self.start = start
+        self.goal = goal
+        self.best_cost = math.inf
+        self.best_path: np.ndarray | None = None
+        self.improvements: list[tuple[float, float]] = []
+        self.invalid = 0
+        self.t0 = time.perf_counter()
+        self._seen = 0
+        self._checkpoints = checkpoints
+        self._due = sorted(checkpoints)
+        self._reported = math.inf
+        self._progress = progress
+        self.error: Exception | None = None
+
+    def drive(
+        self, planner: ob.Planner, entry: PlannerEntry, time_limit: float
+    ) -> tuple[PlanStatus, float]:
+        """Drive ``planner`` (set up in :attr:`setup`) until ``time_limit`` s; (status, wall time).
+
+        The OMPL bindings expose neither the intermediate-solution callback
+        nor the progress properties to Python, and a Python planner cannot
+        declare progress properties (NOTES.md), so the best cost of every
+        planner is observed from outside, in one of two ways chosen by
+        ``entry``:
+
+        * Planners that add each solution as they find it (RRTConnect,
+          AORRTC, BI²RRT*): one ``solve`` whose termination condition is a
+          Python function that also polls the ProblemDefinition, so the times
+          are exact to one iteration. One call, so AORRTC's single-solve rule
+          holds.
+        * Planners that publish only on return (RRT*, Informed RRT*, BIT*): a
+          first ``solve`` with a cost threshold of infinity returns at the
+          first solution; then ``solve`` continues in slices that end at each
+          checkpoint and at the time limit. Each slice's solution is read and
+          stamped at the slice's end, and the ProblemDefinition is cleared so
+          that the next slice's solution is not hidden behind a stale one.
+
+        The status is the planner's last one, before :meth:`status` corrects it.
+        """
+        objective = self.setup.getOptimizationObjective()
+        deadline = self.t0 + time_limit
+        ptc = ob.PlannerTerminationCondition(lambda: self.poll(deadline))
+        if entry.publishes_on_return:
+            # They return as soon as the objective is satisfied: a threshold of
+            # infinity makes the first solve end at the first solution.
+            objective.setCostThreshold(ob.Cost(math.inf))
+            status = _status(planner.solve(ptc))
+            objective.setCostThreshold(ob.Cost(0.0))
+            self.offer(self.now())
+            if self.best_path is not None:
+                self.report(self.now())
+                self.pdef.clearSolutionPaths()
+                for until in sorted(
+                    {*(c for c in self._checkpoints if c < time_limit), time_limit}
+                ):
+                    budget = until - self.now()
+                    if budget <= 0.0 or self.error is not None:
+                        continue
+                    planner.solve(ob.timedPlannerTerminationCondition(budget))
+                    # A slice's solution is the planner's best at the slice's end
+                    # time; stamp it there, not at the return a moment later.
+                    self.offer(min(self.now(), until))
+                    self.pdef.clearSolutionPaths()
+                    self.report(self.now())
+            elapsed = self.now()
+        else:
+            objective.setCostThreshold(ob.Cost(0.0))
+            status = _status(planner.solve(ptc))
+            elapsed = self.now()
+            self.offer(elapsed)
+        self.report(elapsed, final=True)
+        if self.error is not None:
+            raise self.error
+        return status, elapsed
+
+    def status(self, last: PlanStatus) -> PlanStatus:
+        """The run's status: an exact solution if a valid path was kept.
+
+        A planner that reported solutions but none that joins start and goal
+        failed in its own way (start and goal were valid), whatever it said.
+        """
+        if self.best_path is not None:
+            return PlanStatus.EXACT_SOLUTION
+        if last is PlanStatus.EXACT_SOLUTION or self.invalid:
+            return PlanStatus.UNKNOWN
+        return last
+
+    def now(self) -> float:
+        """Seconds since the run began."""
+        return time.perf_counter() - self.t0
+
+    def offer(self, at: float) -> None:
+        """Read the ProblemDefinition's best solution; keep it if it is valid and better."""
+        if not self.pdef.hasExactSolution():
+            return
+        sol = self.setup.getSolutionPath()
+        path = np.array([sol.getState(i)[0 : self.n] for i in range(sol.getStateCount())])
+        if not joins(path, self.start, self.goal):
+            # Not cleared here: clearing the solutions from inside a running
+            # solve() (the polling termination condition) crashes AORRTC. Its
+            # zero-length path also zeroes its own best cost, so nothing
+            # better follows it anyway.
+            self.invalid += 1
+            return
+        cost = path_length(path)
+        if cost < self.best_cost - 1e-12:
+            self.best_cost, self.best_path = cost, path
+            self.improvements.append((at, cost))
+
+    def poll(self, deadline: float) -> bool:
+        """The polling termination condition: read new solutions, report, stop at ``deadline``.
+
+        OMPL calls it from inside ``solve``, where an exception would abort
+        the process, so a failing progress callback only ends the run (and
+        is raised by :meth:`drive` once ``solve`` has returned).
+        """
+        now = time.perf_counter()
+        if self.pdef.getSolutionCount() != self._seen:
+            self.offer(now - self.t0)
+            self._seen = self.pdef.getSolutionCount()
+        self.report(now - self.t0)
+        return now >= deadline or self.error is not None
+
+    def report(self, at: float, final: bool = False) -> None:
+        """Call the progress callback at the first solution and at each checkpoint passed.
+
+        Before the first solution a checkpoint reports ``inf`` (a heartbeat
+        during a long search); after it, a checkpoint reports the best cost
+        if it improved since the last report. ``final`` reports a last
+        improvement.
+        """
+        due = final
+        while self._due and self._due[0] <= at:
+            self._due.pop(0)
+            due = True
+        if self.best_cost < self._reported - 1e-12:
+            if due or self._reported == math.inf:
+                self._reported = self.best_cost
+                self._notify(at, self.best_cost)
+        elif due and self.best_cost == math.inf and not final:
+            self._notify(at, math.inf)
+
+    def _notify(self, at: float, cost: float) -> None:
+        if self._progress is None or self.error is not None:
+            return
+        try:
+            self._progress(at, cost)
+        except Exception as exc:  # raised again once OMPL's solve() has returned
+            self.error = exc
+
+
+def _status(status: ob.PlannerStatus) -> PlanStatus:
+    return _STATUS_FROM_OMPL.get(status.getStatus(), PlanStatus.UNKNOWN)
 
 
 class PlanningProblem:
@@ -320,46 +637,20 @@ class PlanningProblem:
     def make_planner(
         self, name: str, seed: int = 0, options: PlannerOptions | None = None
     ) -> ob.Planner:
-        """Create a planner by name (see :data:`PLANNERS`).
+        """A fresh planner of :data:`PLANNERS` on this problem.
 
         OMPL's C++ planners draw from OMPL's process-wide RNG, which can only be
         seeded globally (``ompl.util.RNG.setSeed``), so their runs are
-        reproducible only as the first planner of a process; BI²RRT* owns a
+        reproducible only as the first planner of a process (or after
+        :func:`hocil_plan.bench.runner.seed_ompl`); BI²RRT* owns a
         ``numpy.random.Generator`` seeded by ``seed``.
+
+        Raises
+        ------
+        UnknownNameError
+            For a name that is not registered.
         """
-        opts = options or PlannerOptions()
-        if name == "bi2rrtstar":
-            planner = BI2RRTstar(
-                self.si,
-                motion_valid=self.motion_validator,
-                state_valid=self.checker.is_valid,
-                seed=seed,
-                vertex_shortcuts=self.drive is not None,
-                refine_motion_valid=refinement_motion_check(
-                    self.checker, self.resolution, self.drive
-                ),
-                refine_checks=None if self.drive is None else DRIVE_REFINE_CHECKS,
-            )
-            for param, value in (
-                ("range", opts.range),
-                ("goal_bias", opts.goal_bias),
-                ("rewire_factor", opts.rewire_factor),
-                ("max_iterations", opts.max_iterations),
-            ):
-                if value is not None:
-                    planner.set_param(param, value)
-            return planner
-        if name not in OMPL_PLANNERS:
-            raise KeyError(f"unknown planner '{name}'; known: {', '.join(PLANNERS)}")
-        planner = OMPL_PLANNERS[name](self.si)
-        for setter, value in (
-            ("setRange", opts.range),
-            ("setGoalBias", opts.goal_bias),
-            ("setRewireFactor", opts.rewire_factor),
-        ):
-            if value is not None and hasattr(planner, setter):
-                getattr(planner, setter)(value)
-        return planner
+        return PLANNERS.get(name).factory(self, seed, options or PlannerOptions())
 
     def solve(
         self,
@@ -371,161 +662,51 @@ class PlanningProblem:
         options: PlannerOptions | None = None,
         checkpoints: tuple[float, ...] = (),
         progress_callback: Callable[[float, float], None] | None = None,
-        stop_at_first: bool = False,
     ) -> PlanResult:
         """Plan from ``start`` to ``goal`` (shape (n,) each) within ``time_limit`` seconds.
 
-        The OMPL bindings expose neither the intermediate-solution callback nor
-        the progress properties to Python, so the first-solution time and the
-        cost-versus-time of every planner are measured the same way: ``solve``
-        is called in slices (until the first exact solution, then until each of
-        ``checkpoints`` and the time limit), and every planner continues its
-        search across slices. BI²RRT* also records each improvement itself.
-        Planners that are not anytime (RRTConnect) stop at the first solution.
+        Every call plans with a fresh planner (AORRTC must not be reused) in
+        OMPL's lifecycle: ``clear`` the setup, set the query, ``setup``, then
+        the anytime loop (:class:`_AnytimeRun`) calls ``solve(ptc)``.
 
-        AORRTC cannot be sliced (a second ``solve`` on the same instance spins
-        without returning in OMPL 2.0.1), so it runs in one ``solve`` whose
-        termination condition polls the ProblemDefinition, to which AORRTC
-        adds each solution as it finds it: that gives its first-solution time
-        and progress, and keeps the best solution that :func:`joins` start and
-        goal (AORRTC ends with an invalid zero-length one when the straight
-        line is free). ``stop_at_first`` ends every planner's run at its
-        first solution.
+        Parameters
+        ----------
+        start, goal : ndarray, shape (n,)
+        planner_name : str
+            A name of :data:`PLANNERS`.
+        time_limit : float
+            Planning budget, s.
+        seed : int
+            Seed of BI²RRT*'s generator (see :meth:`make_planner`).
+        options : PlannerOptions, optional
+        checkpoints : tuple of float
+            Times (s) at which the best cost is sampled and reported (for the
+            planners that publish only on return, the ends of their solve slices).
+        progress_callback : callable, optional
+            ``progress_callback(time_s, best_cost)`` at the first solution and
+            at each checkpoint: ``inf`` before the first solution (a
+            heartbeat), the best cost when it improved.
         """
+        entry = PLANNERS.get(planner_name)
         self.setup.clear()
         self.setup.setStartAndGoalStates(self.state(start), self.state(goal))
-        planner = self.make_planner(planner_name, seed, options)
+        planner = entry.factory(self, seed, options or PlannerOptions())
         self.setup.setPlanner(planner)
         self.setup.setup()
-        pdef = self.setup.getProblemDefinition()
-        progress: list[tuple[float, float]] = []
         calls0 = self.checker.calls
-        t0 = time.perf_counter()
-        first: float | None = None
-        status = PlanStatus.TIMEOUT
-
-        def remaining(until: float) -> float:
-            return max(0.0, min(until, time_limit) - (time.perf_counter() - t0))
-
-        best: dict[str, Any] = {"cost": math.inf, "path": None}
-
-        def record() -> None:
-            # OMPL sorts solutions that met the objective's threshold first, and the
-            # first slice ran with an infinite threshold; so read the slice's
-            # solution, keep the best one here, and clear the ProblemDefinition.
-            if pdef.hasExactSolution():
-                sol = self.setup.getSolutionPath()
-                cost = float(sol.length())
-                if cost < best["cost"] - 1e-12:
-                    best["cost"] = cost
-                    best["path"] = np.array(
-                        [sol.getState(i)[0 : self.n] for i in range(sol.getStateCount())]
-                    )
-                if threshold_trick:
-                    pdef.clearSolutionPaths()
-            now = time.perf_counter() - t0
-            if best["cost"] < math.inf and (not progress or best["cost"] < progress[-1][1] - 1e-12):
-                progress.append((now, best["cost"]))
-                if progress_callback is not None:
-                    progress_callback(now, best["cost"])
-
-        deadline = t0 + time_limit
-        seen = [0]
-        invalid = [0]
-
-        def poll() -> bool:
-            # A one-shot planner (AORRTC) adds each solution to the
-            # ProblemDefinition as it finds it; read them as they come, because
-            # the last one can be invalid (see joins) and sorts first.
-            count = pdef.getSolutionCount()
-            if count != seen[0]:
-                seen[0] = count
-                offer()
-            return time.perf_counter() >= deadline
-
-        def offer() -> None:
-            if not pdef.hasExactSolution():
-                return
-            sol = self.setup.getSolutionPath()
-            path = np.array([sol.getState(i)[0 : self.n] for i in range(sol.getStateCount())])
-            cost = path_length(path)
-            if not joins(path, start, goal):
-                invalid[0] += 1
-            elif cost < best["cost"] - 1e-12:
-                best["cost"], best["path"] = cost, path
-                now = time.perf_counter() - t0
-                progress.append((now, cost))
-                if progress_callback is not None:
-                    progress_callback(now, cost)
-
-        # OMPL's RRT*-family publish solutions only when solve() returns, but they
-        # return as soon as the objective is satisfied: a threshold of infinity
-        # makes the first slice end at the first solution.
-        one_shot = planner_name in ONE_SHOT and not stop_at_first
-        threshold_trick = planner_name in PUBLISH_ON_RETURN or (
-            stop_at_first and planner_name in ONE_SHOT
-        )
-        objective = self.setup.getOptimizationObjective()
-        if threshold_trick:
-            objective.setCostThreshold(ob.Cost(math.inf))
-        # Until the first solution, stop at every checkpoint too, so that a caller
-        # sees progress (and a heartbeat) during a long search.
-        status = PlanStatus.TIMEOUT
-        schedule = (*sorted(c for c in checkpoints if c < time_limit), time_limit)
-        for until in schedule:
-            budget = remaining(until)
-            if budget <= 0.0 and until < time_limit:
-                continue
-            if one_shot:
-                ptc = ob.PlannerTerminationCondition(poll)
-            else:
-                ptc = ob.timedPlannerTerminationCondition(budget)
-            if not one_shot:
-                ptc = ob.plannerOrTerminationCondition(
-                    ptc, ob.exactSolnPlannerTerminationCondition(pdef)
-                )
-            status = _STATUS_FROM_OMPL.get(planner.solve(ptc).getStatus(), PlanStatus.UNKNOWN)
-            # RRT* and RRTConnect report an approximate solution when a slice ends
-            # without an exact one: that is a timeout of the slice, not the end.
-            if status not in (PlanStatus.TIMEOUT, PlanStatus.APPROXIMATE_SOLUTION) or one_shot:
-                break
-            if progress_callback is not None:
-                progress_callback(time.perf_counter() - t0, math.inf)
-        objective.setCostThreshold(ob.Cost(0.0))
-        if one_shot:
-            offer()
-            first = progress[0][0] if progress else None
-            if best["path"] is None and invalid[0]:
-                # The start and goal were validated before planning, so an
-                # "invalid goal" here is the planner's own failure.
-                log.warning(
-                    "%s reported %d path(s) that do not join start and goal and no valid one "
-                    "(OMPL 2.0.1's AORRTC does this when the straight line is free)",
-                    planner_name,
-                    invalid[0],
-                )
-                status = PlanStatus.UNKNOWN
-        elif status is PlanStatus.EXACT_SOLUTION:
-            first = time.perf_counter() - t0
-            record()
-            if planner_name in ANYTIME_PLANNERS and not stop_at_first:
-                for until in schedule:
-                    budget = remaining(until)
-                    if budget <= 0.0:
-                        continue
-                    planner.solve(ob.timedPlannerTerminationCondition(budget))
-                    record()
-        planning_time = time.perf_counter() - t0
-        path = np.zeros((0, self.n))
-        if best["path"] is not None:
-            status = PlanStatus.EXACT_SOLUTION
-            path = best["path"]
-        if isinstance(planner, BI2RRTstar) and planner.stats.progress:
-            # The planner's own record is exact; the slices only sample it.
-            progress = list(planner.stats.progress)
-            first = planner.stats.first_solution_time
+        run = _AnytimeRun(self.setup, self.n, start, goal, checkpoints, progress_callback)
+        last, planning_time = run.drive(planner, entry, time_limit)
+        progress, first = run.improvements, run.improvements[0][0] if run.improvements else None
+        iterations = None
+        if isinstance(planner, BI2RRTstar):
+            # The planner records every improvement itself, at its exact time.
+            iterations = int(planner.stats.iterations)
+            if planner.stats.progress and run.best_path is not None:
+                progress = [(float(t), float(c)) for t, c in planner.stats.progress]
+                first = planner.stats.first_solution_time
+        path = run.best_path if run.best_path is not None else np.zeros((0, self.n))
         return PlanResult(
-            status=status,
+            status=run.status(last),
             planner=planner_name,
             seed=seed,
             path=path,
@@ -534,6 +715,8 @@ class PlanningProblem:
             first_solution_time=first,
             progress=progress,
             collision_checks=self.checker.calls - calls0,
+            iterations=iterations,
+            invalid_solutions=run.invalid,
         )
 
     def certify_path(self, path: np.ndarray) -> bool:

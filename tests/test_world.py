@@ -456,3 +456,10 @@ def test_quaternion_orientation_is_normalised(tmp_path: Path) -> None:
     assert unit_quaternion_ok(ob.quaternion)
     np.testing.assert_allclose(ob.quaternion, np.array(raw) / np.linalg.norm(raw))
     np.testing.assert_allclose(ob.rotation(), pin.rpy.rpyToMatrix(0, 0, np.pi / 2), atol=2e-4)
+
+
+def test_planner_names_are_the_registry_names() -> None:
+    """The world-file vocabulary (the core cannot import hocil_plan) is the planner registry."""
+    from hocil_plan.planning import PLANNERS
+
+    assert PLANNER_NAMES == PLANNERS.names()

@@ -26,13 +26,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_WORLDS = ("default", "four_cubes", "doorway", "empty_room", "tabletop")
-DEFAULT_PLANNERS = ("bi2rrtstar", "rrtconnect", "rrtstar", "informedrrtstar", "bitstar", "aorrtc")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--worlds", nargs="*", default=list(DEFAULT_WORLDS))
-    parser.add_argument("--planners", default=",".join(DEFAULT_PLANNERS))
+    from hocil_plan.planning import PLANNERS
+
+    parser.add_argument("--planners", default=",".join(PLANNERS.names()), help="every planner")
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--time", type=float, default=10.0)
     parser.add_argument("--budgets", default="1,5,10", help="comma-separated seconds")

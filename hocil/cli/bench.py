@@ -49,7 +49,7 @@ def _floats(text: str) -> tuple[float, ...]:
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:  # type: ignore[type-arg]
     """Add the ``bench`` subcommand to ``subparsers`` and return its parser."""
-    from hocil_plan.bench.runner import DEFAULT_PLANNERS
+    from hocil_plan.planning import benchmark_planners
 
     p = subparsers.add_parser(
         "bench",
@@ -62,7 +62,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "suites", nargs="*", metavar="SUITE", help="world file, MoveIt problem or folder"
     )
     p.add_argument(
-        "--planners", default=",".join(DEFAULT_PLANNERS), help="comma-separated planners"
+        "--planners", default=",".join(benchmark_planners()), help="comma-separated planners"
     )
     p.add_argument("--runs", type=int, default=10, help="runs per problem and planner (default 10)")
     p.add_argument("--time", type=float, default=1.0, help="planning budget per run, s (default 1)")

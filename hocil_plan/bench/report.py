@@ -50,23 +50,13 @@ from hocil_plan.bench import __version__
 from hocil_plan.bench.database import read_summary, write_database
 from hocil_plan.bench.journal import atomic_write
 from hocil_plan.bench.ompl_log import STATUS_INDEX, Experiment, PlannerResults, write_log
-from hocil_plan.planning import ANYTIME_PLANNERS
+from hocil_plan.planning import PLANNERS
 
 if TYPE_CHECKING:
     from hocil_plan.bench.problems import LoadedProblem
     from hocil_plan.bench.runner import BenchConfig, BenchmarkResult
 
 log = logging.getLogger(__name__)
-
-#: OMPL's names of the planners (Planner Arena shows them without ``geometric_``).
-OMPL_NAMES = {
-    "bi2rrtstar": "BI2RRTstar",
-    "rrtconnect": "RRTConnect",
-    "rrtstar": "RRTstar",
-    "informedrrtstar": "InformedRRTstar",
-    "bitstar": "BITstar",
-    "aorrtc": "AORRTC",
-}
 
 #: Run properties of every log and database, in column order (OMPL sorts them too).
 RUN_PROPERTIES: list[tuple[str, str, str]] = [
@@ -151,7 +141,7 @@ def _planner_settings(
         ("clearance", repr(problem.world.planner.clearance)),
         ("simplification", f"hocil shortcut_path {100} attempts"),
     ]
-    if planner == "bi2rrtstar":
+    if PLANNERS.get(planner).iteration_cap:
         items.append(("max_iterations", "none" if s.iterations is None else str(s.iterations)))
     return items
 
@@ -189,7 +179,8 @@ def build_experiment(
             rows.append(row)
         progress: list[list[list[Any]]] = []
         progress_props: list[tuple[str, str]] = []
-        if planner in ANYTIME_PLANNERS:
+        entry = PLANNERS.get(planner)
+        if entry.anytime:
             progress_props = list(PROGRESS_PROPERTIES)
             for r in runs:
                 costs = r.get("cost_at") or [None] * len(schedule)
@@ -201,7 +192,7 @@ def build_experiment(
                 )
         results.append(
             PlannerResults(
-                name=f"geometric_{OMPL_NAMES.get(planner, planner)}",
+                name=f"geometric_{entry.ompl_name}",
                 settings=_planner_settings(problem, planner, config),
                 run_properties=[(n, k) for n, k, _ in RUN_PROPERTIES],
                 runs=rows,

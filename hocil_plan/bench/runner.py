@@ -36,9 +36,11 @@ time-limited benchmark.
 
 Measuring progress
 ------------------
-The OMPL bindings expose neither the intermediate-solution callback nor the
-planners' progress properties to Python, so the best cost is observed from
-outside, the same way for each planner family:
+Every run is planned by :meth:`~hocil_plan.planning.PlanningProblem.solve`,
+the anytime loop of ``hocil plan`` too, which observes the best cost from
+outside the same way for each planner family (the OMPL bindings expose
+neither the intermediate-solution callback nor the planners' progress
+properties to Python):
 
 * RRTConnect, AORRTC: one ``solve`` whose termination condition is a Python
   function; it also polls the ProblemDefinition, to which these planners add
@@ -65,14 +67,13 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from fnmatch import fnmatch
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 import pinocchio as pin
-from ompl import base as ob
 from ompl import util as ou
 
 from hocil.errors import BenchConfigError
@@ -87,33 +88,15 @@ from hocil_plan.bench.problems import (
 )
 from hocil_plan.collision import CollisionChecker
 from hocil_plan.nonholonomic import DriveMotionValidator
-from hocil_plan.planning import (
-    PLANNERS,
-    PUBLISH_ON_RETURN,
-    PlannerOptions,
-    PlanningProblem,
-    PlanStatus,
-    joins,
-)
+from hocil_plan.planning import PLANNERS, PlanningProblem, PlanStatus, benchmark_planners
 from hocil_plan.shortcut import path_length, shortcut_path
 
 log = logging.getLogger(__name__)
 
-#: The planners of ``hocil bench`` when ``--planners`` is not given.
-DEFAULT_PLANNERS = ("bi2rrtstar", "rrtconnect", "informedrrtstar", "bitstar", "aorrtc")
 #: File (in the output folder) that receives OMPL's messages of local runs.
 OMPL_MESSAGES = "ompl_messages.log"
 #: Shortcut attempts of the common simplification step.
 SIMPLIFY_ATTEMPTS = 100
-
-_STATUS = {
-    ob.PlannerStatus.EXACT_SOLUTION: PlanStatus.EXACT_SOLUTION,
-    ob.PlannerStatus.APPROXIMATE_SOLUTION: PlanStatus.APPROXIMATE_SOLUTION,
-    ob.PlannerStatus.TIMEOUT: PlanStatus.TIMEOUT,
-    ob.PlannerStatus.INVALID_START: PlanStatus.INVALID_START,
-    ob.PlannerStatus.INVALID_GOAL: PlanStatus.INVALID_GOAL,
-    ob.PlannerStatus.CRASH: PlanStatus.CRASH,
-}
 
 
 def run_seed(problem_id: str, run: int, base: int = 0) -> int:
@@ -404,125 +387,6 @@ class _MemoryProbe:
         return max(0.0, peak - self.start_kb) / 1024.0, peak / 1024.0
 
 
-@dataclass
-class _Planned:
-    status: PlanStatus
-    path: np.ndarray
-    time: float
-    first: float | None
-    improvements: list[tuple[float, float]]
-    iterations: int | None = None
-    invalid_solutions: int = 0
-
-
-def _solution(setup: Any, n: int) -> tuple[np.ndarray, float]:
-    sol = setup.getSolutionPath()
-    path = np.array([sol.getState(i)[0:n] for i in range(sol.getStateCount())])
-    return path, path_length(path)
-
-
-def plan_run(
-    problem: PlanningProblem,
-    start: np.ndarray,
-    goal: np.ndarray,
-    planner_name: str,
-    seed: int,
-    options: PlannerOptions,
-    time_limit: float,
-    schedule: Sequence[float],
-) -> _Planned:
-    """Plan once, observing the best cost as the module docstring describes.
-
-    Every solution the planner adds is checked with :func:`joins`; an invalid
-    one is counted and ignored, and the best valid path is kept.
-    """
-    setup = problem.setup
-    setup.clear()
-    setup.setStartAndGoalStates(problem.state(start), problem.state(goal))
-    planner = problem.make_planner(planner_name, seed, options)
-    setup.setPlanner(planner)
-    setup.setup()
-    pdef = setup.getProblemDefinition()
-    objective = setup.getOptimizationObjective()
-    n = problem.n
-    improvements: list[tuple[float, float]] = []
-    best: dict[str, Any] = {"cost": math.inf, "path": None}
-    invalid = [0]
-    t0 = time.perf_counter()
-
-    def offer(at: float) -> None:
-        """Read the ProblemDefinition's best solution; keep it if valid and better."""
-        if not pdef.hasExactSolution():
-            return
-        path, cost = _solution(setup, n)
-        if not joins(path, start, goal):
-            # Not cleared here: clearing the solutions from inside a running
-            # solve() (the polling termination condition) crashes AORRTC. Its
-            # zero-length path also zeroes its own best cost, so nothing
-            # better follows it anyway.
-            invalid[0] += 1
-            return
-        if cost < best["cost"] - 1e-12:
-            best["cost"], best["path"] = cost, path
-            improvements.append((at, cost))
-
-    if planner_name in PUBLISH_ON_RETURN:
-        # The first solve returns at the first solution (infinite threshold).
-        objective.setCostThreshold(ob.Cost(math.inf))
-        status = _STATUS.get(
-            planner.solve(ob.timedPlannerTerminationCondition(time_limit)).getStatus(),
-            PlanStatus.UNKNOWN,
-        )
-        objective.setCostThreshold(ob.Cost(0.0))
-        offer(time.perf_counter() - t0)
-        if best["path"] is not None:
-            # They re-add their best solution at every return; clear so each
-            # slice's solution is read, not a stale one sorted first.
-            pdef.clearSolutionPaths()
-            for until in schedule:
-                budget = until - (time.perf_counter() - t0)
-                if budget <= 0.0:
-                    continue
-                planner.solve(ob.timedPlannerTerminationCondition(budget))
-                # A slice's solution is the planner's best at the slice's end
-                # time; stamp it there, not at the return a moment later.
-                offer(min(time.perf_counter() - t0, until))
-                pdef.clearSolutionPaths()
-        elapsed = time.perf_counter() - t0
-    else:
-        objective.setCostThreshold(ob.Cost(0.0))
-        deadline = t0 + time_limit
-        seen = [0]
-
-        def poll() -> bool:
-            now = time.perf_counter()
-            count = pdef.getSolutionCount()
-            if count != seen[0]:
-                offer(now - t0)
-                seen[0] = pdef.getSolutionCount()
-            return now >= deadline
-
-        raw = planner.solve(ob.PlannerTerminationCondition(poll))
-        elapsed = time.perf_counter() - t0
-        status = _STATUS.get(raw.getStatus(), PlanStatus.UNKNOWN)
-        offer(elapsed)
-    first = improvements[0][0] if improvements else None
-    iterations = None
-    stats = getattr(planner, "stats", None)
-    if stats is not None:
-        # BI²RRT* records every improvement itself, at its exact time.
-        iterations = int(stats.iterations)
-        if stats.progress and best["path"] is not None:
-            improvements = [(float(t), float(c)) for t, c in stats.progress]
-            first = stats.first_solution_time
-    path = best["path"] if best["path"] is not None else np.zeros((0, n))
-    if len(path):
-        status = PlanStatus.EXACT_SOLUTION
-    elif status is PlanStatus.EXACT_SOLUTION:
-        status = PlanStatus.UNKNOWN  # it only reported invalid paths
-    return _Planned(status, path, elapsed, first, improvements, iterations, invalid[0])
-
-
 def cost_samples(
     improvements: Sequence[Sequence[float]], schedule: Sequence[float], tolerance: float = 0.0
 ) -> list[float]:
@@ -630,36 +494,30 @@ def _run_into(record: RunRecord, loaded: LoadedProblem, task: RunTask) -> None:
     seed_ompl(task.seed)
     problem = PlanningProblem(loaded.checker, loaded.resolution, drive=loaded.drive)
     options = loaded.options
-    if task.planner == "bi2rrtstar" and settings.iterations is not None:
-        options = PlannerOptions(
-            range=options.range,
-            goal_bias=options.goal_bias,
-            rewire_factor=options.rewire_factor,
-            max_iterations=settings.iterations,
-        )
+    if settings.iterations is not None and PLANNERS.get(task.planner).iteration_cap:
+        options = replace(options, max_iterations=settings.iterations)
     checker = loaded.checker
     memory = _MemoryProbe()
     record.setup_time = time.perf_counter() - t_setup
     checks0 = checker.calls
     memory.start()
-    planned = plan_run(
-        problem,
+    planned = problem.solve(
         loaded.start,
         loaded.goal,
         task.planner,
-        task.seed,
-        options,
-        settings.time_limit,
-        settings.schedule,
+        time_limit=settings.time_limit,
+        seed=task.seed,
+        options=options,
+        checkpoints=settings.schedule,
     )
     record.memory_mb, record.peak_memory_mb = memory.stop()
     record.collision_checks = checker.calls - checks0
     record.status = planned.status.value
     record.solved = planned.status is PlanStatus.EXACT_SOLUTION
     record.approximate = planned.status is PlanStatus.APPROXIMATE_SOLUTION
-    record.time = planned.time
-    record.first_solution_time = planned.first
-    record.improvements = [[t, c] for t, c in planned.improvements]
+    record.time = planned.planning_time
+    record.first_solution_time = planned.first_solution_time
+    record.improvements = [[t, c] for t, c in planned.progress]
     record.iterations = planned.iterations
     record.invalid_solutions = planned.invalid_solutions
     if planned.invalid_solutions:
@@ -667,7 +525,7 @@ def _run_into(record: RunRecord, loaded: LoadedProblem, task: RunTask) -> None:
             f"the planner reported {planned.invalid_solutions} solution(s) that do not join "
             "start and goal (ignored)"
         )
-    record.cost_at = [_finite(c) for c in cost_samples(planned.improvements, settings.schedule)]
+    record.cost_at = [_finite(c) for c in cost_samples(planned.progress, settings.schedule)]
     if not record.solved:
         return
     path = planned.path
@@ -732,7 +590,7 @@ class BenchConfig:
     """
 
     suites: tuple[str, ...]
-    planners: tuple[str, ...] = DEFAULT_PLANNERS
+    planners: tuple[str, ...] = field(default_factory=benchmark_planners)
     runs: int = 10
     run_indices: tuple[int, ...] | None = None
     only: tuple[str, ...] = ()
@@ -751,7 +609,7 @@ class BenchConfig:
         if unknown or not self.planners:
             raise BenchConfigError(
                 f"unknown planner(s) {', '.join(unknown) or '(none given)'}; "
-                f"known: {', '.join(PLANNERS)}"
+                f"known: {', '.join(PLANNERS.names())}"
             )
         if len(set(self.planners)) != len(self.planners):
             raise BenchConfigError("a planner is listed twice")
