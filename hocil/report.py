@@ -95,6 +95,147 @@ def check_keys(data: Any) -> None:
 # (PlanReport: the planning part of metrics.json, filled by hocil_plan.pipeline)
 
 
+@dataclasses.dataclass
+class PathCostReport(Report):
+    """Path lengths in configuration space (Euclidean over rad and m), per stage.
+
+    Attributes
+    ----------
+    planner : float or None
+        The planner's path; None if unsolved.
+    shortcut : float or None
+        After shortcutting (the planner's path if shortcutting is off).
+    drive : float or None
+        The differential drive's turn/drive conversion (drives only).
+    """
+
+    planner: float | None
+    shortcut: float | None = None
+    drive: float | None = optional()
+
+
+@dataclasses.dataclass
+class PlanReport(Report):
+    """``metrics.json`` of ``hocil plan`` (and the planning part of ``hocil run``'s).
+
+    The first block is written for every run; the rest as far as the run got
+    (shortcut, drive conversion, time parameterisation, verification).
+
+    Attributes
+    ----------
+    world : str
+        The world file.
+    solved : bool
+        A certified trajectory was produced.
+    status : str
+        A :class:`hocil_plan.planning.PlanStatus` value.
+    planner : str
+    seed : int
+    time_limit_s, planning_time_s : float
+        Budget and wall time of the planner (of the last replan), s.
+    first_solution_time_s : float or None
+        Time to the first solution, s.
+    path_cost : PathCostReport
+    collision_checks : int
+        Configurations checked while planning (every replan).
+    motion_resolution : float
+        Motion-check resolution of the last plan, configuration units.
+    replans : int
+        Replans at a finer resolution after a path failed its certificate.
+    progress : list of [float, float]
+        ``[time_s, best_cost]`` at each improvement.
+    start, goal : list of float
+        The resolved configurations.
+    joint_names : list of str
+    base_motion : str
+        ``differential``, ``holonomic`` or ``fixed``.
+    waypoints : int
+        Waypoints of the shortcut path.
+    path_certified : bool
+        The planner's path passed its conservative-advancement certificate.
+    drive_conversion_s : float
+        Wall time of the turn/drive conversion, s (drives only, as below).
+    drive_subdivided_edges, drive_reversed_edges : int
+        Edges the conversion split, and edges driven backwards.
+    nonholonomic_error : str
+        Why the path cannot be driven (status ``not drivable``).
+    drive_segments : int
+    drive_segment_kinds : list of str
+        ``turn`` or ``drive`` per rest-to-rest segment.
+    drive_waypoints : int
+    path_fine_check_ok : bool
+        The timed waypoints' path passed the independent 5 mm/mrad check.
+    time_parameterization_s : float
+        Wall time of TOPPRA and its checks, s.
+    nonholonomic_violation_max_m_s : float
+        Largest lateral velocity of the drive's mount point, m/s.
+    wheel_velocity_max_rad_s : float
+    min_clearance_m : float
+        Smallest clearance along the trajectory samples, m.
+    min_clearance_pair : list of str
+        The two bodies of that clearance.
+    certified_collision_free : bool
+        The trajectory's chords passed the certificate.
+    certificate_tolerance_m : float
+        Clearance each chord had to keep, m.
+    certificate_time_s : float
+    certificate_failed_at_s : float
+        Time of the first uncertified chord, s (only if it failed).
+    duration_s : float
+        Duration of the trajectory, s.
+    max_velocity_ratio, max_acceleration_ratio : float
+        Densely sampled ``|qd| / limit`` and ``|qdd| / limit``.
+    timing_gridpoints, timing_dense_samples, timing_refinements : int
+        TOPPRA gridpoints, dense-check samples and waypoint refinements.
+    collision_checks_total : int
+        Configurations checked by the whole run.
+    """
+
+    world: str
+    solved: bool
+    status: str
+    planner: str
+    seed: int
+    time_limit_s: float
+    planning_time_s: float
+    first_solution_time_s: float | None
+    path_cost: PathCostReport
+    collision_checks: int
+    motion_resolution: float
+    replans: int
+    progress: list[list[float]]
+    start: list[float]
+    goal: list[float]
+    joint_names: list[str]
+    base_motion: str
+    waypoints: int | None = optional()
+    path_certified: bool | None = optional()
+    drive_conversion_s: float | None = optional()
+    drive_subdivided_edges: int | None = optional()
+    drive_reversed_edges: int | None = optional()
+    nonholonomic_error: str | None = optional()
+    drive_segments: int | None = optional()
+    drive_segment_kinds: tuple[str, ...] | None = optional()
+    drive_waypoints: int | None = optional()
+    path_fine_check_ok: bool | None = optional()
+    time_parameterization_s: float | None = optional()
+    nonholonomic_violation_max_m_s: float | None = optional()
+    wheel_velocity_max_rad_s: float | None = optional()
+    min_clearance_m: float | None = optional()
+    min_clearance_pair: tuple[str, str] | None = optional()
+    certified_collision_free: bool | None = optional()
+    certificate_tolerance_m: float | None = optional()
+    certificate_time_s: float | None = optional()
+    certificate_failed_at_s: float | None = optional()
+    duration_s: float | None = optional()
+    max_velocity_ratio: float | None = optional()
+    max_acceleration_ratio: float | None = optional()
+    timing_gridpoints: int | None = optional()
+    timing_dense_samples: int | None = optional()
+    timing_refinements: int | None = optional()
+    collision_checks_total: int | None = optional()
+
+
 # --------------------------------------------------------------------------- tracking
 # (TrackingReport: the tracking part of metrics.json, filled by hocil_control.tracking)
 

@@ -25,18 +25,18 @@ cannot be converted is reported as the status ``not drivable``.
 from __future__ import annotations
 
 import csv
-import json
 import logging
-import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hocil.errors import InvalidStateError
+from hocil.io import atomic_open, write_json
+from hocil.report import PathCostReport, PlanReport
 from hocil.trajectory import JointTrajectory
 from hocil.world import Query, World
 from hocil_plan.collision import CollisionChecker, fine_check_path
@@ -53,6 +53,7 @@ from hocil_plan.planning import PlannerOptions, PlanningProblem, PlanResult, Pla
 from hocil_plan.shortcut import path_length
 from hocil_plan.timing import (
     TimingLimits,
+    TimingOptions,
     TimingReport,
     limits_from_robot,
     time_parameterize,
@@ -84,6 +85,8 @@ class PlanOutcome:
     path : ndarray, shape (K, n)
         The shortcut path (empty if unsolved); for a holonomic or fixed base
         the path that was time-parameterised.
+    report : PlanReport
+        What ``metrics.json`` says (:attr:`metrics` is its JSON form).
     trajectory : JointTrajectory or None
         For a differential drive a :class:`~hocil_plan.timing.PiecewiseTrajectory`.
     timing : TimingReport or None
@@ -91,8 +94,6 @@ class PlanOutcome:
     drive : DrivePath or None
         The differential-drive conversion of ``path`` that was
         time-parameterised (None for other bases or before conversion).
-    metrics : dict
-        The content of ``metrics.json``.
     """
 
     world: World
@@ -101,16 +102,21 @@ class PlanOutcome:
     goal: np.ndarray
     plan: PlanResult
     path: np.ndarray
+    report: PlanReport
     trajectory: JointTrajectory | None = None
     timing: TimingReport | None = None
     checker: CollisionChecker | None = None
-    metrics: dict[str, Any] = field(default_factory=dict)
     drive: DrivePath | None = None
 
     @property
     def solved(self) -> bool:
         """True if a path was found and time-parameterised."""
         return self.status is PlanStatus.EXACT_SOLUTION and self.trajectory is not None
+
+    @property
+    def metrics(self) -> dict[str, Any]:
+        """The content of ``metrics.json``: :attr:`report` as JSON data (a new dict)."""
+        return self.report.to_dict()
 
 
 def make_checker(world: World, num_threads: int = 1) -> CollisionChecker:
@@ -169,13 +175,19 @@ def plan_world(
 ) -> PlanOutcome:
     """Plan, shortcut and time-parameterise the query of ``world``.
 
+    The steps: resolve the start and the goal (IK for a task-space goal),
+    plan with replanning until the path passes its certificate, shortcut,
+    convert to turns and drives (differential drive), time-parameterise
+    with TOPPRA, and verify the trajectory. The report says how far it got.
+
     Parameters
     ----------
     world : World
     planner, time_limit, seed : optional
         Override the world's planner settings.
     progress : callable, optional
-        ``progress(time_s, best_cost)`` on each measured improvement.
+        ``progress(time_s, best_cost)`` at the first solution and at each
+        checkpoint (see :meth:`~hocil_plan.planning.PlanningProblem.solve`).
     checkpoints : tuple of float
         Times (s) at which the planner's best cost is sampled.
 
@@ -184,157 +196,217 @@ def plan_world(
     PlanOutcome
     """
     settings = world.planner
-    name = planner or settings.name
-    limit = float(time_limit if time_limit is not None else settings.time_limit)
-    seed_value = int(seed if seed is not None else settings.seed)
-    checker = make_checker(world)
-    rng = np.random.default_rng(seed_value)
-    start = resolve_query(world, checker, world.start, "start", rng)
-    goal = resolve_query(world, checker, world.goal, "goal", rng, reference=start)
-    resolution = settings.motion_resolution
-    limits = limits_from_robot(world.robot, world.timing)
-    base = world.robot.drive
-    drive_config = _drive_config(base.mount_offset, limits) if base is not None else None
-    checker.reset_counter()
-    replans = 0
-    while True:
-        problem = PlanningProblem(checker, resolution, drive=drive_config)
-        result = problem.solve(
-            start,
-            goal,
-            name,
-            time_limit=limit,
-            seed=seed_value,
-            options=PlannerOptions(
-                range=settings.range,
-                goal_bias=settings.goal_bias,
-                rewire_factor=settings.rewire_factor,
-                max_iterations=settings.max_iterations,
-            ),
-            checkpoints=checkpoints,
-            progress_callback=progress,
-        )
-        # A check at a resolution can miss a grazing contact between two checked
-        # states (NOTES.md); the conservative-advancement certificate cannot.
-        certified = result.solved and problem.certify_path(result.path)
-        if not result.solved or certified or replans >= MAX_REPLANS:
-            break
-        replans += 1
-        resolution *= 0.5
-        log.warning(
-            "planned path grazes an obstacle between checked states; replanning at resolution %g",
-            resolution,
-        )
-    planning_checks = checker.calls
-    outcome = PlanOutcome(
-        world, result.status, start, goal, result, np.zeros((0, world.robot.n)), checker=checker
+    run = _PlanRun(
+        world,
+        planner or settings.name,
+        float(time_limit if time_limit is not None else settings.time_limit),
+        int(seed if seed is not None else settings.seed),
     )
-    metrics: dict[str, Any] = {
-        "world": str(world.path),
-        "solved": False,
-        "status": result.status.value,
-        "planner": name,
-        "seed": seed_value,
-        "time_limit_s": limit,
-        "planning_time_s": result.planning_time,
-        "first_solution_time_s": result.first_solution_time,
-        "path_cost": {"planner": _finite(result.path_cost), "shortcut": None},
-        "collision_checks": planning_checks,
-        "motion_resolution": resolution,
-        "replans": replans,
-        "progress": [[t, c] for t, c in result.progress],
-        "start": start.tolist(),
-        "goal": goal.tolist(),
-        "joint_names": list(world.robot.joint_names),
-        "base_motion": world.robot.base_motion,
-    }
-    outcome.metrics = metrics
+    start, goal = run.resolve()
+    problem, result, certified = run.plan(start, goal, progress, checkpoints)
+    outcome = PlanOutcome(
+        world,
+        result.status,
+        start,
+        goal,
+        result,
+        np.zeros((0, world.robot.n)),
+        run.new_report(start, goal, result),
+        checker=run.checker,
+    )
     if not result.solved:
         return outcome
+    report = outcome.report
     # Shortcutting keeps a certified path certified (PlanningProblem.simplify).
-    path = problem.simplify(result.path, seed=seed_value) if settings.simplify else result.path
+    path = problem.simplify(result.path, seed=run.seed) if settings.simplify else result.path
     outcome.path = path
-    metrics["path_cost"]["shortcut"] = path_length(path)
-    metrics["waypoints"] = len(path)
-    metrics["path_certified"] = certified
-    tolerance = certificate_tolerance(checker, SAMPLE_PERIOD, limits.acceleration)
-    drive: DrivePath | None = None
-    if drive_config is not None:
-        t0 = time.perf_counter()
-        drive = convert_to_drive(path, checker, drive_config)
-        outcome.drive = drive
-        metrics.update(
-            {
-                "drive_conversion_s": time.perf_counter() - t0,
-                "drive_subdivided_edges": drive.subdivided_edges,
-                "drive_reversed_edges": drive.reversed_edges,
-            }
-        )
-        if not drive.ok:
-            log.warning("%s", drive.message)
+    report.path_cost.shortcut = path_length(path)
+    report.waypoints = len(path)
+    report.path_certified = certified
+    if run.drive_config is not None:
+        outcome.drive = run.convert(path, report)
+        if not outcome.drive.ok:
             outcome.status = PlanStatus.NOT_DRIVABLE
-            metrics["status"] = PlanStatus.NOT_DRIVABLE.value
-            metrics["nonholonomic_error"] = drive.message
-            metrics["collision_checks_total"] = checker.calls
             return outcome
-        metrics["path_cost"]["drive"] = drive.length
-        metrics["drive_segments"] = len(drive.segments)
-        metrics["drive_segment_kinds"] = list(drive.kinds)
-        metrics["drive_waypoints"] = len(drive.waypoints)
     # The independent check covers the waypoints that are timed: for a
     # differential drive its turns and drives, not the planner's straight edges.
-    followed = drive.waypoints if drive is not None else path
-    fine_ok, _ = fine_check_path(checker, followed, resolution=0.005)
-    metrics["path_fine_check_ok"] = fine_ok
-
-    t0 = time.perf_counter()
-    trajectory: JointTrajectory
-    if drive is not None:
-        trajectory, report = time_parameterize_segments(
-            drive.segments,
-            limits,
-            world.robot.joint_names,
-            is_valid_batch=checker.check_batch,
-            gridpoints=world.timing.gridpoints,
-            sample_period=SAMPLE_PERIOD,
-        )
-    else:
-        trajectory, report = time_parameterize(
-            path,
-            limits,
-            world.robot.joint_names,
-            is_valid_batch=checker.check_batch,
-            gridpoints=world.timing.gridpoints,
-            sample_period=SAMPLE_PERIOD,
-        )
-    metrics["time_parameterization_s"] = time.perf_counter() - t0
-    outcome.trajectory, outcome.timing = trajectory, report
-    if base is not None:
-        q, qd, _ = trajectory.sample(dense_times(trajectory, NONHOLONOMIC_CHECK_PERIOD))
-        lateral = lateral_velocity(q, qd, base.mount_offset)
-        metrics["nonholonomic_violation_max_m_s"] = float(np.max(np.abs(lateral)))
-        metrics["wheel_velocity_max_rad_s"] = float(np.max(np.abs(wheel_rates(q, qd, base))))
-    metrics.update(_verify_trajectory(checker, trajectory, tolerance))
-    metrics.update(
-        {
-            "solved": True,
-            "duration_s": trajectory.duration,
-            "max_velocity_ratio": report.max_velocity_ratio,
-            "max_acceleration_ratio": report.max_acceleration_ratio,
-            "timing_gridpoints": report.gridpoints,
-            "timing_dense_samples": report.dense_samples,
-            "timing_refinements": report.refinements,
-            "collision_checks_total": checker.calls,
-        }
-    )
+    followed = outcome.drive.waypoints if outcome.drive is not None else path
+    report.path_fine_check_ok = fine_check_path(run.checker, followed, resolution=0.005)[0]
+    outcome.trajectory, outcome.timing = run.time_parameterize(path, outcome.drive, report)
+    run.verify(outcome.trajectory, report)
     return outcome
 
 
-def _finite(value: float) -> float | None:
-    return value if math.isfinite(value) else None
+class _PlanRun:
+    """The steps of :func:`plan_world` for one world and its resolved settings.
+
+    Attributes
+    ----------
+    world : World
+    name : str
+        The planner.
+    limit : float
+        Planning time limit, s.
+    seed : int
+        Seed of the IK, the planner and the shortcutter.
+    checker : CollisionChecker
+    limits : TimingLimits
+    drive_config : DriveConfig or None
+        For a differential drive.
+    """
+
+    def __init__(self, world: World, name: str, limit: float, seed: int) -> None:
+        self.world = world
+        self.name = name
+        self.limit = limit
+        self.seed = seed
+        self.checker = make_checker(world)
+        self.limits = limits_from_robot(world.robot, world.timing)
+        base = world.robot.drive
+        self.drive_config = drive_config(base.mount_offset, self.limits) if base else None
+        self.resolution = world.planner.motion_resolution
+        self.replans = 0
+
+    def resolve(self) -> tuple[np.ndarray, np.ndarray]:
+        """The start and goal configurations, shape (n,) each (IK from one seeded generator)."""
+        world, rng = self.world, np.random.default_rng(self.seed)
+        start = resolve_query(world, self.checker, world.start, "start", rng)
+        goal = resolve_query(world, self.checker, world.goal, "goal", rng, reference=start)
+        return start, goal
+
+    def plan(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        progress: Callable[[float, float], None] | None,
+        checkpoints: tuple[float, ...],
+    ) -> tuple[PlanningProblem, PlanResult, bool]:
+        """Plan, replanning at half the resolution while the path fails its certificate.
+
+        A check at a resolution can miss a grazing contact between two
+        checked states (NOTES.md); the conservative-advancement certificate
+        cannot. Returns the last problem, its result and whether it is certified.
+        """
+        self.checker.reset_counter()
+        options = PlannerOptions.from_settings(self.world.planner)
+        while True:
+            problem = PlanningProblem(self.checker, self.resolution, drive=self.drive_config)
+            result = problem.solve(
+                start,
+                goal,
+                self.name,
+                time_limit=self.limit,
+                seed=self.seed,
+                options=options,
+                checkpoints=checkpoints,
+                progress_callback=progress,
+            )
+            certified = result.solved and problem.certify_path(result.path)
+            if not result.solved or certified or self.replans >= MAX_REPLANS:
+                break
+            self.replans += 1
+            self.resolution *= 0.5
+            log.warning(
+                "planned path grazes an obstacle between checked states; "
+                "replanning at resolution %g",
+                self.resolution,
+            )
+        if result.invalid_solutions and not result.solved:
+            # The start and goal were validated before planning, so the
+            # planner's "invalid goal" is its own failure.
+            log.warning(
+                "%s reported %d path(s) that do not join start and goal and no valid one "
+                "(OMPL 2.0.1's AORRTC does this when the straight line is free)",
+                self.name,
+                result.invalid_solutions,
+            )
+        return problem, result, certified
+
+    def new_report(self, start: np.ndarray, goal: np.ndarray, result: PlanResult) -> PlanReport:
+        """The report of the planning step (what every run writes)."""
+        robot = self.world.robot
+        return PlanReport(
+            world=str(self.world.path),
+            solved=False,
+            status=result.status.value,
+            planner=self.name,
+            seed=self.seed,
+            time_limit_s=self.limit,
+            planning_time_s=result.planning_time,
+            first_solution_time_s=result.first_solution_time,
+            path_cost=PathCostReport(planner=result.path_cost),
+            collision_checks=self.checker.calls,
+            motion_resolution=self.resolution,
+            replans=self.replans,
+            progress=[[t, c] for t, c in result.progress],
+            start=start.tolist(),
+            goal=goal.tolist(),
+            joint_names=list(robot.joint_names),
+            base_motion=robot.base_motion,
+        )
+
+    def convert(self, path: np.ndarray, report: PlanReport) -> DrivePath:
+        """The differential drive's certified turns and drives along ``path``."""
+        assert self.drive_config is not None
+        t0 = time.perf_counter()
+        drive = convert_to_drive(path, self.checker, self.drive_config)
+        report.drive_conversion_s = time.perf_counter() - t0
+        report.drive_subdivided_edges = drive.subdivided_edges
+        report.drive_reversed_edges = drive.reversed_edges
+        if not drive.ok:
+            log.warning("%s", drive.message)
+            report.status = PlanStatus.NOT_DRIVABLE.value
+            report.nonholonomic_error = drive.message
+            report.collision_checks_total = self.checker.calls
+            return drive
+        report.path_cost.drive = drive.length
+        report.drive_segments = len(drive.segments)
+        report.drive_segment_kinds = tuple(drive.kinds)
+        report.drive_waypoints = len(drive.waypoints)
+        return drive
+
+    def time_parameterize(
+        self, path: np.ndarray, drive: DrivePath | None, report: PlanReport
+    ) -> tuple[JointTrajectory, TimingReport]:
+        """TOPPRA along the path, or rest to rest along each turn and drive."""
+        world = self.world
+        options = TimingOptions(gridpoints=world.timing.gridpoints, sample_period=SAMPLE_PERIOD)
+        t0 = time.perf_counter()
+        valid = self.checker.check_batch
+        names = world.robot.joint_names
+        trajectory: JointTrajectory
+        if drive is not None:
+            trajectory, timing = time_parameterize_segments(
+                drive.segments, self.limits, names, is_valid_batch=valid, options=options
+            )
+        else:
+            trajectory, timing = time_parameterize(
+                path, self.limits, names, is_valid_batch=valid, options=options
+            )
+        report.time_parameterization_s = time.perf_counter() - t0
+        base = world.robot.drive
+        if base is not None:
+            q, qd, _ = trajectory.sample(dense_times(trajectory, NONHOLONOMIC_CHECK_PERIOD))
+            lateral = lateral_velocity(q, qd, base.mount_offset)
+            report.nonholonomic_violation_max_m_s = float(np.max(np.abs(lateral)))
+            report.wheel_velocity_max_rad_s = float(np.max(np.abs(wheel_rates(q, qd, base))))
+        report.duration_s = trajectory.duration
+        report.max_velocity_ratio = timing.max_velocity_ratio
+        report.max_acceleration_ratio = timing.max_acceleration_ratio
+        report.timing_gridpoints = timing.gridpoints
+        report.timing_dense_samples = timing.dense_samples
+        report.timing_refinements = timing.refinements
+        return trajectory, timing
+
+    def verify(self, trajectory: JointTrajectory, report: PlanReport) -> None:
+        """Clearance along the trajectory and its certificate; the run is then solved."""
+        tolerance = certificate_tolerance(self.checker, SAMPLE_PERIOD, self.limits.acceleration)
+        _verify_trajectory(self.checker, trajectory, tolerance, report)
+        report.solved = True
+        report.collision_checks_total = self.checker.calls
 
 
-def _drive_config(mount_offset: float, limits: TimingLimits) -> DriveConfig:
+def drive_config(mount_offset: float, limits: TimingLimits) -> DriveConfig:
     """Drive settings (planning check and conversion); a turn's arm share follows its min. time."""
     speed = limits.base_linear_velocity
     weight = speed / float(limits.velocity[2]) if speed is not None else 1.0
@@ -356,8 +428,8 @@ def certificate_tolerance(
 
 
 def _verify_trajectory(
-    checker: CollisionChecker, trajectory: JointTrajectory, tolerance: float
-) -> dict[str, Any]:
+    checker: CollisionChecker, trajectory: JointTrajectory, tolerance: float, report: PlanReport
+) -> None:
     """Clearance along the trajectory and a conservative-advancement certificate.
 
     The trajectory is certified on the chords between its samples, each keeping
@@ -374,14 +446,13 @@ def _verify_trajectory(
         if len(q) > 1
         else (worst.distance > tolerance, -1)
     )
-    return {
-        "min_clearance_m": worst.distance,
-        "min_clearance_pair": list(worst.pair),
-        "certified_collision_free": certified,
-        "certificate_tolerance_m": tolerance,
-        "certificate_time_s": time.perf_counter() - t0,
-        **({"certificate_failed_at_s": float(trajectory.t[bad])} if not certified else {}),
-    }
+    report.min_clearance_m = worst.distance
+    report.min_clearance_pair = worst.pair
+    report.certified_collision_free = certified
+    report.certificate_tolerance_m = tolerance
+    report.certificate_time_s = time.perf_counter() - t0
+    if not certified:
+        report.certificate_failed_at_s = float(trajectory.t[bad])
 
 
 def save_outputs(outcome: PlanOutcome, out_dir: str | Path, plot: bool = True) -> dict[str, Path]:
@@ -396,7 +467,7 @@ def save_outputs(outcome: PlanOutcome, out_dir: str | Path, plot: bool = True) -
     names = list(outcome.world.robot.joint_names)
     if traj is not None:
         csv_path = out / "trajectory.csv"
-        with csv_path.open("w", newline="") as fh:
+        with atomic_open(csv_path, "w") as fh:
             writer = csv.writer(fh)
             writer.writerow(["t", *names, *(f"d_{n}" for n in names)])
             for k in range(len(traj.t)):
@@ -420,11 +491,10 @@ def save_outputs(outcome: PlanOutcome, out_dir: str | Path, plot: bool = True) -
         if outcome.drive is not None:
             # The waypoints that were timed: the turn/drive conversion of ``path``.
             arrays["drive_path"] = outcome.drive.waypoints
-        np.savez(npz_path, **arrays)  # type: ignore[arg-type]
+        with atomic_open(npz_path, "wb") as fh:
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
         written["npz"] = npz_path
-    metrics_path = out / "metrics.json"
-    metrics_path.write_text(json.dumps(outcome.metrics, indent=2, default=_json_default) + "\n")
-    written["metrics"] = metrics_path
+    written["metrics"] = write_json(out / "metrics.json", outcome.report)
     if plot and traj is not None:
         from hocil_plan.plotting import plot_plan
 
@@ -445,13 +515,3 @@ def save_outputs(outcome: PlanOutcome, out_dir: str | Path, plot: bool = True) -
         )
         written["png"] = png
     return written
-
-
-def _json_default(value: object) -> object:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    if isinstance(value, np.bool_):
-        return bool(value)
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

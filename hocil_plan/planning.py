@@ -34,6 +34,7 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from hocil.registry import Registry
+from hocil.world import PlannerSettings
 from hocil_plan.bi2rrtstar import BI2RRTstar
 from hocil_plan.collision import CollisionChecker
 from hocil_plan.nonholonomic import DriveConfig, DriveMotionValidator, convert_to_drive
@@ -180,6 +181,16 @@ class PlannerOptions:
     goal_bias: float | None = None
     rewire_factor: float | None = None
     max_iterations: int | None = None
+
+    @classmethod
+    def from_settings(cls, settings: PlannerSettings) -> PlannerOptions:
+        """The options of a world file's ``planner`` section."""
+        return cls(
+            range=settings.range,
+            goal_bias=settings.goal_bias,
+            rewire_factor=settings.rewire_factor,
+            max_iterations=settings.max_iterations,
+        )
 
 
 @dataclass

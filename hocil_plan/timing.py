@@ -44,7 +44,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import toppra
@@ -223,25 +223,10 @@ class PiecewiseTrajectory(JointTrajectory):
     start_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Evaluate the continuous trajectory.
+        """Evaluate the continuous trajectory (as :meth:`JointTrajectory.sample`).
 
         At a boundary between two pieces both are at rest at the same
         configuration; the later piece is evaluated there.
-
-        Parameters
-        ----------
-        times : ndarray, shape (M,)
-            Times, s. Before 0 and after ``duration`` the robot rests at the
-            first / last configuration (zero velocity and acceleration).
-
-        Returns
-        -------
-        q : ndarray, shape (M, n)
-            Positions, rad or m.
-        qd : ndarray, shape (M, n)
-            Velocities, rad/s or m/s.
-        qdd : ndarray, shape (M, n)
-            Accelerations, rad/s^2 or m/s^2.
         """
         t = np.asarray(times, dtype=float).reshape(-1)
         if not self.pieces:
@@ -603,17 +588,56 @@ def _sample_times(duration: float, sample_period: float) -> np.ndarray:
     return np.concatenate([t, [duration]])
 
 
+@dataclass(frozen=True)
+class TimingOptions:
+    """Settings of the time parameterisation.
+
+    Attributes
+    ----------
+    gridpoints : int
+        Points of the uniform TOPPRA grid over a path (the spline knots are
+        added to it); for rest-to-rest segments, over each segment (fewer lose
+        time optimality on short, curved segments: 5.6 s instead of 3.9 s for
+        a turn at 60 points).
+    dense_factor : int
+        Samples per grid interval of the dense limit check.
+    max_refinements : int
+        Maximum number of waypoint densifications.
+    sample_period : float
+        Period of :attr:`JointTrajectory.t`, s.
+    check_resolution : float
+        Maximum change of any coordinate between validity samples of the
+        spline, rad or m.
+
+    Raises
+    ------
+    TimeParameterizationError
+        For a value out of range.
+    """
+
+    gridpoints: int = 600
+    dense_factor: int = 20
+    max_refinements: int = 6
+    sample_period: float = 0.01
+    check_resolution: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.gridpoints < 2 or self.dense_factor < 1 or self.max_refinements < 0:
+            raise TimeParameterizationError(
+                f"need gridpoints >= 2, dense_factor >= 1, max_refinements >= 0; got "
+                f"{self.gridpoints}, {self.dense_factor}, {self.max_refinements}"
+            )
+        if not (self.sample_period > 0 and self.check_resolution > 0):
+            raise TimeParameterizationError("sample_period and check_resolution must be positive")
+
+
 def time_parameterize(
     waypoints: np.ndarray,
     limits: TimingLimits,
     joint_names: Sequence[str],
     *,
     is_valid_batch: ValidityFunction | None = None,
-    gridpoints: int = 600,
-    dense_factor: int = 20,
-    max_refinements: int = 6,
-    sample_period: float = 0.01,
-    check_resolution: float = 0.01,
+    options: TimingOptions | None = None,
 ) -> tuple[JointTrajectory, TimingReport]:
     """Time-optimal, rest-to-rest trajectory along a piecewise-linear path.
 
@@ -629,24 +653,14 @@ def time_parameterize(
         ``(M, n) -> bool (M,)``, e.g. :meth:`CollisionChecker.check_batch`.
         If given, the spline is made valid by refinement and the time samples
         are checked.
-    gridpoints : int
-        Points of the uniform TOPPRA grid over the path (the spline knots are
-        added to it).
-    dense_factor : int
-        Samples per grid interval of the dense limit check.
-    max_refinements : int
-        Maximum number of waypoint densifications.
-    sample_period : float
-        Period of :attr:`JointTrajectory.t`, s.
-    check_resolution : float
-        Maximum change of any coordinate between validity samples of the
-        spline, rad or m.
+    options : TimingOptions, optional
+        Grid, checks and sample period (the defaults of :class:`TimingOptions`).
 
     Returns
     -------
     trajectory : JointTrajectory
-        Samples at ``sample_period`` (plus the final time) and the continuous
-        trajectory.
+        Samples at ``options.sample_period`` (plus the final time) and the
+        continuous trajectory.
     report : TimingReport
         Densely sampled limit ratios (both <= 1.01) and effort counters.
 
@@ -656,17 +670,10 @@ def time_parameterize(
         Bad input, a spline that stays invalid after ``max_refinements``,
         a TOPPRA failure, or limits that cannot be verified within 1 %.
     """
+    opts = options or TimingOptions()
     names = tuple(str(j) for j in joint_names)
     wp = _validate_waypoints(waypoints, names)
-    n = wp.shape[1]
-    vel, acc = _validate_limits(limits, n)
-    if gridpoints < 2 or dense_factor < 1 or max_refinements < 0:
-        raise TimeParameterizationError(
-            f"need gridpoints >= 2, dense_factor >= 1, max_refinements >= 0; got "
-            f"{gridpoints}, {dense_factor}, {max_refinements}"
-        )
-    if not (sample_period > 0 and check_resolution > 0):
-        raise TimeParameterizationError("sample_period and check_resolution must be positive")
+    vel, acc = _validate_limits(limits, wp.shape[1])
     if is_valid_batch is not None:
         ok = _check_validity(is_valid_batch, wp)
         if not ok.all():
@@ -681,18 +688,50 @@ def time_parameterize(
             JointTrajectory(np.zeros(1), q0, zeros, zeros.copy(), names, 0.0),
             TimingReport(0.0, 0.0, 1, 0, 0),
         )
-
     if is_valid_batch is None:
         ss = _chord_parameters(wp)
         path = _fit_spline(ss, wp)
         refinements = 0
     else:
         wp, ss, path, refinements = _refine_until_valid(
-            wp, is_valid_batch, max_refinements, check_resolution
+            wp, is_valid_batch, opts.max_refinements, opts.check_resolution
         )
-    grid = _make_grid(ss, gridpoints)
+    grid = _make_grid(ss, opts.gridpoints)
     base_speed = limits.base_linear_velocity if limits.planar_base else None
+    timed, report = _search_margins(path, grid, vel, acc, base_speed, opts.dense_factor)
+    report = replace(report, refinements=refinements)
+    t = _sample_times(timed.duration, opts.sample_period)
+    q, qd, qdd = timed(t)
+    _check_samples(is_valid_batch, t, q)
+    logger.info(
+        "time parameterisation: %.3f s, %d gridpoints, %d refinements, %d TOPPRA runs, "
+        "ratios v=%.4f a=%.4f",
+        timed.duration,
+        len(grid),
+        refinements,
+        report.toppra_runs,
+        report.max_velocity_ratio,
+        report.max_acceleration_ratio,
+    )
+    return JointTrajectory(t, q, qd, qdd, names, timed.duration, timed), report
 
+
+def _search_margins(
+    path: toppra.SplineInterpolator,
+    grid: np.ndarray,
+    vel: np.ndarray,
+    acc: np.ndarray,
+    base_speed: float | None,
+    dense_factor: int,
+) -> tuple[TimedSplinePath, TimingReport]:
+    """Run TOPPRA with shrinking margins until the dense check passes (step 4 of the module doc).
+
+    Raises
+    ------
+    TimeParameterizationError
+        If the dense ratios still exceed :data:`MAX_RATIO` after
+        :data:`MAX_TOPPRA_RUNS` runs.
+    """
     v_margin = a_margin = INITIAL_MARGIN
     runs = 0
     while True:
@@ -720,38 +759,29 @@ def time_parameterize(
             f"{v_ratio:.4f}, acceleration ratio {a_ratio:.4f} (allowed {MAX_RATIO}); "
             f"use more gridpoints"
         )
-
-    t = _sample_times(timed.duration, sample_period)
-    q, qd, qdd = timed(t)
-    if is_valid_batch is not None:
-        ok = _check_validity(is_valid_batch, q)
-        if not ok.all():
-            i = int(np.argmin(ok))
-            raise TimeParameterizationError(
-                f"the timed trajectory is invalid at t={t[i]:.4g} s (sample {i} of {len(t)})"
-            )
-    trajectory = JointTrajectory(t, q, qd, qdd, names, timed.duration, timed)
     report = TimingReport(
         max_velocity_ratio=v_ratio,
         max_acceleration_ratio=a_ratio,
         dense_samples=n_dense,
         gridpoints=len(grid),
-        refinements=refinements,
+        refinements=0,
         velocity_margin=v_margin,
         acceleration_margin=a_margin,
         toppra_runs=runs,
     )
-    logger.info(
-        "time parameterisation: %.3f s, %d gridpoints, %d refinements, %d TOPPRA runs, "
-        "ratios v=%.4f a=%.4f",
-        timed.duration,
-        len(grid),
-        refinements,
-        runs,
-        v_ratio,
-        a_ratio,
-    )
-    return trajectory, report
+    return timed, report
+
+
+def _check_samples(is_valid_batch: ValidityFunction | None, t: np.ndarray, q: np.ndarray) -> None:
+    """Raise if a sample ``q[i]`` (at ``t[i]``, s) of a timed trajectory is invalid."""
+    if is_valid_batch is None:
+        return
+    ok = _check_validity(is_valid_batch, q)
+    if not ok.all():
+        i = int(np.argmin(ok))
+        raise TimeParameterizationError(
+            f"the timed trajectory is invalid at t={t[i]:.4g} s (sample {i} of {len(t)})"
+        )
 
 
 def time_parameterize_segments(
@@ -760,11 +790,7 @@ def time_parameterize_segments(
     joint_names: Sequence[str],
     *,
     is_valid_batch: ValidityFunction | None = None,
-    gridpoints: int = 600,
-    dense_factor: int = 20,
-    max_refinements: int = 6,
-    sample_period: float = 0.01,
-    check_resolution: float = 0.01,
+    options: TimingOptions | None = None,
 ) -> tuple[PiecewiseTrajectory, TimingReport]:
     """Time-optimal trajectory that comes to rest at the end of every segment.
 
@@ -772,14 +798,6 @@ def time_parameterize_segments(
     (so no spline is fitted across a segment boundary, and a corner between
     two segments is traversed exactly, at rest), and the pieces are played one
     after the other as a :class:`PiecewiseTrajectory`.
-
-    TOPPRA 0.6.10 occasionally returns a nearly stalled profile for one grid
-    (measured: a 2.35 rad turn in place took 199 s instead of 3.9 s at 100
-    gridpoints, ``sd`` = 2.6e-4 at the gridpoint before the end, while 80 or
-    120 gridpoints were fine). A segment that takes more than
-    :data:`STALL_FACTOR` times the rest-to-rest bang-bang time of its largest
-    coordinate displacement is therefore parameterised again on other grids,
-    and the fastest result is kept.
 
     Parameters
     ----------
@@ -792,18 +810,14 @@ def time_parameterize_segments(
         Coordinate names, length n.
     is_valid_batch : callable, optional
         As for :func:`time_parameterize`; the concatenated samples are checked too.
-    gridpoints : int
-        Points of the uniform TOPPRA grid of each segment (fewer lose time
-        optimality on short, curved segments: 5.6 s instead of 3.9 s for a
-        turn at 60 points).
-    dense_factor, max_refinements, sample_period, check_resolution
-        As for :func:`time_parameterize`.
+    options : TimingOptions, optional
+        As for :func:`time_parameterize`; ``gridpoints`` is per segment.
 
     Returns
     -------
     trajectory : PiecewiseTrajectory
-        Samples at ``sample_period`` over the whole duration (plus the final
-        time) and the continuous pieces.
+        Samples at ``options.sample_period`` over the whole duration (plus the
+        final time) and the continuous pieces.
     report : TimingReport
         Over all segments: the maximum dense ratios, the total numbers of
         dense samples, gridpoints, refinements and TOPPRA runs, and the
@@ -815,52 +829,18 @@ def time_parameterize_segments(
         No segments, segments that do not join up, or any failure of
         :func:`time_parameterize` on a segment (the message names the segment).
     """
+    opts = options or TimingOptions()
     names = tuple(str(j) for j in joint_names)
-    if len(segments) == 0:
-        raise TimeParameterizationError("no segments to time-parameterise")
-    if gridpoints < 2:
-        raise TimeParameterizationError(f"need gridpoints >= 2, got {gridpoints}")
-    wps = [_validate_waypoints(seg, names) for seg in segments]
-    for k in range(1, len(wps)):
-        gap = float(np.max(np.abs(wps[k][0] - wps[k - 1][-1])))
-        if gap > 1e-9:
-            raise TimeParameterizationError(
-                f"segment {k} starts {gap:.3g} away from the end of segment {k - 1}"
-            )
+    wps = _validate_segments(segments, names)
     vel, acc = _validate_limits(limits, wps[0].shape[1])
     pieces: list[JointTrajectory] = []
     reports: list[TimingReport] = []
     for k, wp in enumerate(wps):
         bound = float(np.max(_bang_bang_time(np.abs(wp[-1] - wp[0]), vel, acc)))
-        best: tuple[JointTrajectory, TimingReport] | None = None
-        for grid in (gridpoints, gridpoints + gridpoints // 3 + 1, 2 * gridpoints + 3):
-            try:
-                candidate = time_parameterize(
-                    wp,
-                    limits,
-                    names,
-                    is_valid_batch=is_valid_batch,
-                    gridpoints=grid,
-                    dense_factor=dense_factor,
-                    max_refinements=max_refinements,
-                    sample_period=sample_period,
-                    check_resolution=check_resolution,
-                )
-            except TimeParameterizationError as exc:
-                raise TimeParameterizationError(f"segment {k} of {len(wps)}: {exc}") from exc
-            if best is None or candidate[0].duration < best[0].duration:
-                best = candidate
-            if best[0].duration <= STALL_FACTOR * bound + STALL_SLACK:
-                break
-            logger.debug(
-                "segment %d: %.3f s at %d gridpoints, bang-bang bound %.3f s: another grid",
-                k,
-                candidate[0].duration,
-                grid,
-                bound,
-            )
-        assert best is not None
-        piece, report = best
+        try:
+            piece, report = _time_segment(wp, limits, names, is_valid_batch, opts, bound)
+        except TimeParameterizationError as exc:
+            raise TimeParameterizationError(f"segment {k} of {len(wps)}: {exc}") from exc
         reports.append(report)
         if piece.duration > 0.0:
             pieces.append(piece)
@@ -869,15 +849,9 @@ def time_parameterize_segments(
     durations = np.array([p.duration for p in pieces])
     starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
     duration = float(durations.sum())
-    t = _sample_times(duration, sample_period) if duration > 0 else np.zeros(1)
+    t = _sample_times(duration, opts.sample_period) if duration > 0 else np.zeros(1)
     q, qd, qdd = _sample_pieces(pieces, starts, t)
-    if is_valid_batch is not None:
-        ok = _check_validity(is_valid_batch, q)
-        if not ok.all():
-            i = int(np.argmin(ok))
-            raise TimeParameterizationError(
-                f"the timed trajectory is invalid at t={t[i]:.4g} s (sample {i} of {len(t)})"
-            )
+    _check_samples(is_valid_batch, t, q)
     trajectory = PiecewiseTrajectory(
         t, q, qd, qdd, names, duration, None, pieces=tuple(pieces), start_times=starts
     )
@@ -900,3 +874,60 @@ def time_parameterize_segments(
         report.max_acceleration_ratio,
     )
     return trajectory, report
+
+
+def _validate_segments(segments: Sequence[np.ndarray], names: tuple[str, ...]) -> list[np.ndarray]:
+    """The segments as float arrays; each must start where the previous one ends."""
+    if len(segments) == 0:
+        raise TimeParameterizationError("no segments to time-parameterise")
+    wps = [_validate_waypoints(seg, names) for seg in segments]
+    for k in range(1, len(wps)):
+        gap = float(np.max(np.abs(wps[k][0] - wps[k - 1][-1])))
+        if gap > 1e-9:
+            raise TimeParameterizationError(
+                f"segment {k} starts {gap:.3g} away from the end of segment {k - 1}"
+            )
+    return wps
+
+
+def _time_segment(
+    wp: np.ndarray,
+    limits: TimingLimits,
+    names: tuple[str, ...],
+    is_valid_batch: ValidityFunction | None,
+    options: TimingOptions,
+    bound: float,
+) -> tuple[JointTrajectory, TimingReport]:
+    """One rest-to-rest segment, re-timed on other grids if TOPPRA stalled.
+
+    TOPPRA 0.6.10 occasionally returns a nearly stalled profile for one grid
+    (measured: a 2.35 rad turn in place took 199 s instead of 3.9 s at 100
+    gridpoints, ``sd`` = 2.6e-4 at the gridpoint before the end, while 80 or
+    120 gridpoints were fine). A segment that takes more than
+    :data:`STALL_FACTOR` times ``bound`` (the rest-to-rest bang-bang time of
+    its largest coordinate displacement, s) plus :data:`STALL_SLACK` is
+    therefore parameterised again on other grids, and the fastest result is
+    kept.
+    """
+    n = options.gridpoints
+    best: tuple[JointTrajectory, TimingReport] | None = None
+    for grid in (n, n + n // 3 + 1, 2 * n + 3):
+        candidate = time_parameterize(
+            wp,
+            limits,
+            names,
+            is_valid_batch=is_valid_batch,
+            options=replace(options, gridpoints=grid),
+        )
+        if best is None or candidate[0].duration < best[0].duration:
+            best = candidate
+        if best[0].duration <= STALL_FACTOR * bound + STALL_SLACK:
+            break
+        logger.debug(
+            "%.3f s at %d gridpoints, bang-bang bound %.3f s: another grid",
+            candidate[0].duration,
+            grid,
+            bound,
+        )
+    assert best is not None
+    return best

@@ -11,7 +11,13 @@ from hocil.errors import HocilError, TimeParameterizationError
 from hocil.robot import RobotModel, RobotSpec
 from hocil.trajectory import JointTrajectory
 from hocil.world import TimingSettings
-from hocil_plan.timing import TimingLimits, TimingReport, limits_from_robot, time_parameterize
+from hocil_plan.timing import (
+    TimingLimits,
+    TimingOptions,
+    TimingReport,
+    limits_from_robot,
+    time_parameterize,
+)
 
 NAMES10 = tuple(f"j{i}" for i in range(10))
 
@@ -62,7 +68,7 @@ def test_random_paths_respect_limits_between_gridpoints(seed: int) -> None:
 
 def test_sample_matches_toppra_trajectory_and_differentiates() -> None:
     wp, limits = random_problem(5, n_waypoints=8)
-    traj, _ = time_parameterize(wp, limits, NAMES10, gridpoints=200)
+    traj, _ = time_parameterize(wp, limits, NAMES10, options=TimingOptions(gridpoints=200))
     assert traj.timed_path is not None
     tp = traj.timed_path.toppra_trajectory
     assert tp is not None
@@ -85,7 +91,7 @@ def test_sample_matches_toppra_trajectory_and_differentiates() -> None:
 def test_few_gridpoints_margin_search_keeps_limits() -> None:
     # At 40 gridpoints toppra alone overshoots by several percent between gridpoints.
     wp, limits = random_problem(3)
-    traj, report = time_parameterize(wp, limits, NAMES10, gridpoints=40)
+    traj, report = time_parameterize(wp, limits, NAMES10, options=TimingOptions(gridpoints=40))
     _, qd, qdd = traj.sample(np.linspace(0.0, traj.duration, 40 * report.gridpoints))
     assert np.max(np.abs(qd) / limits.velocity) <= 1.01
     assert np.max(np.abs(qdd) / limits.acceleration) <= 1.01
@@ -178,7 +184,11 @@ def test_refinement_keeps_spline_in_corridor() -> None:
     # Without refinement the same corridor is refused, naming s and the count.
     with pytest.raises(TimeParameterizationError, match=r"s=.*after 0 refinements"):
         time_parameterize(
-            CORRIDOR, limits, ("x", "y"), is_valid_batch=in_corridor, max_refinements=0
+            CORRIDOR,
+            limits,
+            ("x", "y"),
+            is_valid_batch=in_corridor,
+            options=TimingOptions(max_refinements=0),
         )
 
 

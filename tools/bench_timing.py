@@ -26,7 +26,7 @@ def main() -> int:
     import toppra.algorithm
     import toppra.constraint
 
-    from hocil_plan.timing import TimingLimits, time_parameterize
+    from hocil_plan.timing import TimingLimits, TimingOptions, time_parameterize
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--waypoints", type=int, default=20)
@@ -44,7 +44,9 @@ def main() -> int:
     for _ in range(args.repeats):
         wp = np.cumsum(rng.uniform(-0.5, 0.5, size=(args.waypoints, args.dof)), axis=0)
         t0 = time.perf_counter()
-        _, report = time_parameterize(wp, limits, names, gridpoints=args.gridpoints)
+        _, report = time_parameterize(
+            wp, limits, names, options=TimingOptions(gridpoints=args.gridpoints)
+        )
         ours.append(time.perf_counter() - t0)
         ratios.append(max(report.max_velocity_ratio, report.max_acceleration_ratio))
         t0 = time.perf_counter()

@@ -44,7 +44,7 @@ from hocil.world import World, load_world
 from hocil_plan.bench.moveit import PANDA, RobotConfig, load_moveit_problem, load_robot_config
 from hocil_plan.collision import CollisionChecker
 from hocil_plan.nonholonomic import DriveConfig
-from hocil_plan.pipeline import _drive_config, make_checker, resolve_query
+from hocil_plan.pipeline import drive_config, make_checker, resolve_query
 from hocil_plan.planning import PlannerOptions
 from hocil_plan.timing import limits_from_robot
 
@@ -296,7 +296,7 @@ def prepare_problem(
     drive = None
     base = world.robot.drive
     if base is not None:
-        drive = _drive_config(base.mount_offset, limits_from_robot(world.robot, world.timing))
+        drive = drive_config(base.mount_offset, limits_from_robot(world.robot, world.timing))
     options = PlannerOptions(
         range=settings.range, goal_bias=settings.goal_bias, rewire_factor=settings.rewire_factor
     )
