@@ -496,22 +496,21 @@ def save_outputs(outcome: PlanOutcome, out_dir: str | Path, plot: bool = True) -
         written["npz"] = npz_path
     written["metrics"] = write_json(out / "metrics.json", outcome.report)
     if plot and traj is not None:
-        from hocil_plan.plotting import plot_plan
+        from hocil_plan.plotting import PlanPlot, plot_plan
 
         robot = outcome.world.robot
-        ee = np.array([robot.ee_position(x) for x in traj.q])
         png = out / "plan.png"
-        plot_plan(
-            png,
+        figure = PlanPlot(
             obstacles=outcome.world.obstacles,
             t=traj.t,
             q=traj.q,
             joint_names=names,
             base_xy=traj.q[:, :2] if robot.is_planar else None,
-            ee_xyz=ee,
+            ee_xyz=np.array([robot.ee_position(x) for x in traj.q]),
             bounds=outcome.world.base_bounds,
             title=f"{outcome.world.name}: {outcome.plan.planner}, seed {outcome.plan.seed}",
             waypoints_base_xy=outcome.path[:, :2] if robot.is_planar else None,
         )
+        plot_plan(png, figure)
         written["png"] = png
     return written

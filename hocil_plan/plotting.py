@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from hocil.io import atomic_open
 from hocil.world import Obstacle, obstacle_footprint
 
 #: Figure size, in, and resolution, dots per inch, of :func:`plot_plan`.
@@ -39,37 +41,76 @@ def _as_array(value: object, name: str, ndim: int) -> np.ndarray:
     return arr
 
 
-def _check_inputs(
-    t: np.ndarray,
-    q: np.ndarray,
-    joint_names: Sequence[str],
-    base_xy: np.ndarray | None,
-    ee_xyz: np.ndarray,
-    waypoints_base_xy: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]:
-    t = _as_array(t, "t", 1)
-    q = _as_array(q, "q", 2)
-    ee_xyz = _as_array(ee_xyz, "ee_xyz", 2)
-    k = len(t)
-    if k == 0:
-        raise ValueError("the trajectory is empty (t has no samples)")
-    if q.shape[0] != k:
-        raise ValueError(f"q has {q.shape[0]} samples, t has {k}")
-    if len(joint_names) != q.shape[1]:
-        raise ValueError(f"{len(joint_names)} joint names for {q.shape[1]} columns of q")
-    if ee_xyz.shape != (k, 3):
-        raise ValueError(f"ee_xyz must have shape ({k}, 3), has {ee_xyz.shape}")
-    base = None
-    if base_xy is not None:
-        base = _as_array(base_xy, "base_xy", 2)
-        if base.shape[1] != 2 or len(base) == 0:
-            raise ValueError(f"base_xy must have shape (K, 2), has {base.shape}")
-    way = None
-    if waypoints_base_xy is not None:
-        way = _as_array(waypoints_base_xy, "waypoints_base_xy", 2)
-        if way.shape[1] != 2:
-            raise ValueError(f"waypoints_base_xy must have shape (W, 2), has {way.shape}")
-    return t, q, base, ee_xyz, way
+@dataclass(frozen=True)
+class PlanPlot:
+    """What the plan figure shows; shapes are checked on construction.
+
+    Attributes
+    ----------
+    obstacles : sequence of Obstacle
+        Static obstacles. An unreadable mesh file gives a warning and a marker
+        at the obstacle's position instead of an error.
+    t : ndarray, shape (K,)
+        Sample times, s (K >= 1).
+    q : ndarray, shape (K, n)
+        Configurations at ``t``; rad for revolute joints, m for prismatic ones
+        and the base translation.
+    joint_names : sequence of str, length n
+        Names of the columns of ``q``, used as legend labels.
+    base_xy : ndarray, shape (K', 2), or None
+        Base position in the world x-y plane, m; None for a fixed-base robot
+        (no base path and no base markers are drawn).
+    ee_xyz : ndarray, shape (K, 3)
+        End-effector position in the world frame at ``t``, m.
+    bounds : ((x_min, x_max), (y_min, y_max)), optional
+        Room bounds, m, drawn as a dashed rectangle.
+    title : str, optional
+        Figure title.
+    waypoints_base_xy : ndarray, shape (W, 2), optional
+        Planner waypoints projected on the x-y plane (base position), m.
+
+    Raises
+    ------
+    ValueError
+        Inconsistent shapes.
+    """
+
+    obstacles: Sequence[Obstacle]
+    t: np.ndarray
+    q: np.ndarray
+    joint_names: Sequence[str]
+    base_xy: np.ndarray | None
+    ee_xyz: np.ndarray
+    bounds: Bounds | None = None
+    title: str = ""
+    waypoints_base_xy: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        t = _as_array(self.t, "t", 1)
+        q = _as_array(self.q, "q", 2)
+        ee_xyz = _as_array(self.ee_xyz, "ee_xyz", 2)
+        k = len(t)
+        if k == 0:
+            raise ValueError("the trajectory is empty (t has no samples)")
+        if q.shape[0] != k:
+            raise ValueError(f"q has {q.shape[0]} samples, t has {k}")
+        if len(self.joint_names) != q.shape[1]:
+            raise ValueError(f"{len(self.joint_names)} joint names for {q.shape[1]} columns of q")
+        if ee_xyz.shape != (k, 3):
+            raise ValueError(f"ee_xyz must have shape ({k}, 3), has {ee_xyz.shape}")
+        base = None
+        if self.base_xy is not None:
+            base = _as_array(self.base_xy, "base_xy", 2)
+            if base.shape[1] != 2 or len(base) == 0:
+                raise ValueError(f"base_xy must have shape (K, 2), has {base.shape}")
+        way = None
+        if self.waypoints_base_xy is not None:
+            way = _as_array(self.waypoints_base_xy, "waypoints_base_xy", 2)
+            if way.shape[1] != 2:
+                raise ValueError(f"waypoints_base_xy must have shape (W, 2), has {way.shape}")
+        for name, value in (("t", t), ("q", q), ("ee_xyz", ee_xyz), ("base_xy", base)):
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "waypoints_base_xy", way)
 
 
 def _draw_obstacles(ax: Axes, obstacles: Sequence[Obstacle]) -> None:
@@ -116,18 +157,7 @@ def _draw_obstacles(ax: Axes, obstacles: Sequence[Obstacle]) -> None:
         )
 
 
-def plan_figure(
-    *,
-    obstacles: Sequence[Obstacle],
-    t: np.ndarray,
-    q: np.ndarray,
-    joint_names: Sequence[str],
-    base_xy: np.ndarray | None,
-    ee_xyz: np.ndarray,
-    bounds: Bounds | None = None,
-    title: str = "",
-    waypoints_base_xy: np.ndarray | None = None,
-) -> Figure:
+def plan_figure(plot: PlanPlot) -> Figure:
     """Build the plan figure without writing it; see :func:`plot_plan`.
 
     Returns
@@ -137,19 +167,29 @@ def plan_figure(
         the top view (left, spanning the height), the joint trajectories
         (top right) and the end-effector height (bottom right).
     """
-    t, q, base, ee, way = _check_inputs(t, q, joint_names, base_xy, ee_xyz, waypoints_base_xy)
-
     fig = Figure(figsize=FIGSIZE, dpi=DPI, layout="constrained")
     grid = fig.add_gridspec(2, 2, width_ratios=(1.3, 1.0))
     ax_top = fig.add_subplot(grid[:, 0])
     ax_q = fig.add_subplot(grid[0, 1])
     ax_z = fig.add_subplot(grid[1, 1], sharex=ax_q)
+    _draw_top_view(ax_top, plot)
+    _draw_joints(ax_q, plot)
+    ax_z.plot(plot.t, plot.ee_xyz[:, 2], color="tab:orange", lw=1.5)
+    ax_z.set_xlabel("t (s)")
+    ax_z.set_ylabel("end-effector z (m)")
+    ax_z.set_title("end-effector height")
+    ax_z.grid(True, alpha=0.3)
+    if plot.title:
+        fig.suptitle(plot.title)
+    return fig
 
-    # Top view.
-    _draw_obstacles(ax_top, obstacles)
-    if bounds is not None:
-        (x0, x1), (y0, y1) = bounds
-        ax_top.add_patch(
+
+def _draw_top_view(ax: Axes, plot: PlanPlot) -> None:
+    """Obstacles, room bounds, planner waypoints, base and end-effector paths, x-y."""
+    _draw_obstacles(ax, plot.obstacles)
+    if plot.bounds is not None:
+        (x0, x1), (y0, y1) = plot.bounds
+        ax.add_patch(
             Rectangle(
                 (x0, y0),
                 x1 - x0,
@@ -162,8 +202,9 @@ def plan_figure(
                 zorder=0,
             )
         )
+    way, base, ee = plot.waypoints_base_xy, plot.base_xy, plot.ee_xyz
     if way is not None and len(way):
-        ax_top.plot(
+        ax.plot(
             way[:, 0],
             way[:, 1],
             ":",
@@ -176,12 +217,10 @@ def plan_figure(
             zorder=3,
         )
     if base is not None:
-        ax_top.plot(
-            base[:, 0], base[:, 1], "-", color="tab:blue", lw=2.0, label="base path", zorder=3
-        )
-        ax_top.plot(*base[0], "s", color="tab:green", ms=9, mec="k", label="start (base)", zorder=4)
-        ax_top.plot(*base[-1], "s", color="tab:red", ms=9, mec="k", label="goal (base)", zorder=4)
-    ax_top.plot(
+        ax.plot(base[:, 0], base[:, 1], "-", color="tab:blue", lw=2.0, label="base path", zorder=3)
+        ax.plot(*base[0], "s", color="tab:green", ms=9, mec="k", label="start (base)", zorder=4)
+        ax.plot(*base[-1], "s", color="tab:red", ms=9, mec="k", label="goal (base)", zorder=4)
+    ax.plot(
         ee[:, 0],
         ee[:, 1],
         "-",
@@ -190,31 +229,29 @@ def plan_figure(
         label="end-effector path (x-y)",
         zorder=3,
     )
-    ax_top.plot(
-        ee[0, 0], ee[0, 1], "o", color="tab:green", ms=8, mec="k", label="start (EE)", zorder=4
-    )
-    ax_top.plot(
-        ee[-1, 0], ee[-1, 1], "*", color="tab:red", ms=13, mec="k", label="goal (EE)", zorder=4
-    )
-    ax_top.set_aspect("equal", adjustable="datalim")
-    ax_top.autoscale_view()
-    ax_top.margins(0.05)
-    ax_top.set_xlabel("x (m)")
-    ax_top.set_ylabel("y (m)")
-    ax_top.set_title("top view")
-    ax_top.grid(True, alpha=0.3)
-    ax_top.legend(loc="best", fontsize=8, framealpha=0.85)
+    ax.plot(ee[0, 0], ee[0, 1], "o", color="tab:green", ms=8, mec="k", label="start (EE)", zorder=4)
+    ax.plot(ee[-1, 0], ee[-1, 1], "*", color="tab:red", ms=13, mec="k", label="goal (EE)", zorder=4)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.margins(0.05)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("top view")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8, framealpha=0.85)
 
-    # Joint trajectories.
-    n = q.shape[1]
+
+def _draw_joints(ax: Axes, plot: PlanPlot) -> None:
+    """Every joint trajectory q_j(t), with a legend of the joint names."""
+    n = plot.q.shape[1]
     cmap = colormaps["tab10" if n <= 10 else "tab20"]
-    for j, name in enumerate(joint_names):
-        ax_q.plot(t, q[:, j], lw=1.3, color=cmap(j % cmap.N), label=str(name))
-    ax_q.set_ylabel("q (rad; m for prismatic)")
-    ax_q.set_title("joint trajectories")
-    ax_q.grid(True, alpha=0.3)
-    ax_q.tick_params(labelbottom=False)
-    ax_q.legend(
+    for j, name in enumerate(plot.joint_names):
+        ax.plot(plot.t, plot.q[:, j], lw=1.3, color=cmap(j % cmap.N), label=str(name))
+    ax.set_ylabel("q (rad; m for prismatic)")
+    ax.set_title("joint trajectories")
+    ax.grid(True, alpha=0.3)
+    ax.tick_params(labelbottom=False)
+    ax.legend(
         loc="upper left",
         bbox_to_anchor=(1.01, 1.0),
         fontsize=7,
@@ -222,32 +259,9 @@ def plan_figure(
         borderaxespad=0.0,
     )
 
-    # End-effector height.
-    ax_z.plot(t, ee[:, 2], color="tab:orange", lw=1.5)
-    ax_z.set_xlabel("t (s)")
-    ax_z.set_ylabel("end-effector z (m)")
-    ax_z.set_title("end-effector height")
-    ax_z.grid(True, alpha=0.3)
 
-    if title:
-        fig.suptitle(title)
-    return fig
-
-
-def plot_plan(
-    path: Path,
-    *,
-    obstacles: Sequence[Obstacle],
-    t: np.ndarray,
-    q: np.ndarray,
-    joint_names: Sequence[str],
-    base_xy: np.ndarray | None,
-    ee_xyz: np.ndarray,
-    bounds: Bounds | None = None,
-    title: str = "",
-    waypoints_base_xy: np.ndarray | None = None,
-) -> None:
-    """Write the plan figure as a PNG.
+def plot_plan(path: str | Path, plot: PlanPlot) -> None:
+    """Write the plan figure as a PNG (atomically).
 
     The left panel is a top view (x-y, equal aspect) of the obstacle
     footprints (:func:`obstacle_footprint`, labelled with their names), the
@@ -257,54 +271,24 @@ def plot_plan(
 
     Parameters
     ----------
-    path : Path
+    path : str or Path
         Output file (PNG whatever its suffix); missing parent folders are created.
-    obstacles : sequence of Obstacle
-        Static obstacles. An unreadable mesh file gives a warning and a marker
-        at the obstacle's position instead of an error.
-    t : ndarray, shape (K,)
-        Sample times, s (K >= 1).
-    q : ndarray, shape (K, n)
-        Configurations at ``t``; rad for revolute joints, m for prismatic ones
-        and the base translation.
-    joint_names : sequence of str, length n
-        Names of the columns of ``q``, used as legend labels.
-    base_xy : ndarray, shape (K', 2), or None
-        Base position in the world x-y plane, m; None for a fixed-base robot
-        (no base path and no base markers are drawn).
-    ee_xyz : ndarray, shape (K, 3)
-        End-effector position in the world frame at ``t``, m.
-    bounds : ((x_min, x_max), (y_min, y_max)), optional
-        Room bounds, m, drawn as a dashed rectangle.
-    title : str, optional
-        Figure title.
-    waypoints_base_xy : ndarray, shape (W, 2), optional
-        Planner waypoints projected on the x-y plane (base position), m.
+    plot : PlanPlot
+        What to draw.
 
     Raises
     ------
     ValueError
-        Inconsistent shapes, or an obstacle lacking a dimension its kind needs.
+        An obstacle lacking a dimension its kind needs.
 
     Notes
     -----
     The figure is :data:`FIGSIZE` inches at :data:`DPI` dots per inch
     (1540 x 770 pixels). It is drawn with the Agg canvas and never shown.
     """
-    fig = plan_figure(
-        obstacles=obstacles,
-        t=t,
-        q=q,
-        joint_names=joint_names,
-        base_xy=base_xy,
-        ee_xyz=ee_xyz,
-        bounds=bounds,
-        title=title,
-        waypoints_base_xy=waypoints_base_xy,
-    )
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    fig = plan_figure(plot)
     try:
-        fig.savefig(out, format="png", dpi=DPI)
+        with atomic_open(path, "wb", fsync=False) as fh:
+            fig.savefig(fh, format="png", dpi=DPI)
     finally:
         fig.clear()

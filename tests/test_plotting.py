@@ -13,7 +13,7 @@ import pytest
 import trimesh
 
 from hocil.world import Obstacle, obstacle_footprint, quaternion_from_rpy
-from hocil_plan.plotting import DPI, FIGSIZE, plan_figure, plot_plan
+from hocil_plan.plotting import DPI, FIGSIZE, PlanPlot, plan_figure, plot_plan
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 PNG_SHAPE = (round(FIGSIZE[1] * DPI), round(FIGSIZE[0] * DPI))
@@ -128,41 +128,34 @@ def test_footprints_are_exact(tmp_path: Path) -> None:
     np.testing.assert_allclose(fp.mean(axis=0), [-2.0, 0.5], atol=1e-12)
 
 
-def test_plot_plan_mobile(tmp_path: Path) -> None:
-    obstacles = make_obstacles(tmp_path)
-    names = ["base_x", "base_y", "base_theta"] + [f"joint{i}" for i in range(1, 8)]
+def mobile_plot(tmp_path: Path, names: list[str], title: str) -> PlanPlot:
+    """A mobile robot's plot with every element: obstacles, bounds, waypoints, base path."""
     t, q, base_xy, ee = make_trajectory(len(names))
-    out = tmp_path / "out" / "nested" / "plan.png"  # parent folders do not exist yet
-    plot_plan(
-        out,
-        obstacles=obstacles,
+    return PlanPlot(
+        obstacles=make_obstacles(tmp_path),
         t=t,
         q=q,
         joint_names=names,
         base_xy=base_xy,
         ee_xyz=ee,
         bounds=((-3.0, 3.0), (-2.5, 2.5)),
-        title="mobile test",
+        title=title,
         waypoints_base_xy=base_xy[::10],
     )
+
+
+def test_plot_plan_mobile(tmp_path: Path) -> None:
+    names = ["base_x", "base_y", "base_theta"] + [f"joint{i}" for i in range(1, 8)]
+    out = tmp_path / "out" / "nested" / "plan.png"  # parent folders do not exist yet
+    plot_plan(out, mobile_plot(tmp_path, names, "mobile test"))
     check_png(out)
 
 
 def test_plan_figure_panels(tmp_path: Path) -> None:
-    obstacles = make_obstacles(tmp_path)
     names = ["base_x", "base_y", "base_theta", "j1", "j2"]
-    t, q, base_xy, ee = make_trajectory(len(names))
-    fig = plan_figure(
-        obstacles=obstacles,
-        t=t,
-        q=q,
-        joint_names=names,
-        base_xy=base_xy,
-        ee_xyz=ee,
-        bounds=((-3.0, 3.0), (-2.5, 2.5)),
-        title="panels",
-        waypoints_base_xy=base_xy[::10],
-    )
+    plot = mobile_plot(tmp_path, names, "panels")
+    obstacles, q, ee = plot.obstacles, plot.q, plot.ee_xyz
+    fig = plan_figure(plot)
     top, ax_q, ax_z = fig.axes
     fig.canvas.draw()
     # Two panels: the top view on the left, the two time plots stacked on the right.
@@ -209,9 +202,10 @@ def test_plot_plan_fixed_base(tmp_path: Path) -> None:
     names = [f"panda_joint{i}" for i in range(1, 8)]
     t, q, _, ee = make_trajectory(len(names), k=25)
     out = tmp_path / "fixed.png"
-    plot_plan(out, obstacles=obstacles, t=t, q=q, joint_names=names, base_xy=None, ee_xyz=ee)
+    plot = PlanPlot(obstacles=obstacles, t=t, q=q, joint_names=names, base_xy=None, ee_xyz=ee)
+    plot_plan(out, plot)
     check_png(out)
-    fig = plan_figure(obstacles=obstacles, t=t, q=q, joint_names=names, base_xy=None, ee_xyz=ee)
+    fig = plan_figure(plot)
     legend = fig.axes[0].get_legend()
     assert legend is not None
     labels = {tx.get_text() for tx in legend.get_texts()}
@@ -221,8 +215,7 @@ def test_plot_plan_fixed_base(tmp_path: Path) -> None:
 
 def test_single_sample_and_no_obstacles(tmp_path: Path) -> None:
     out = tmp_path / "one.png"
-    plot_plan(
-        out,
+    plot = PlanPlot(
         obstacles=[],
         t=np.zeros(1),
         q=np.zeros((1, 2)),
@@ -231,6 +224,7 @@ def test_single_sample_and_no_obstacles(tmp_path: Path) -> None:
         ee_xyz=np.array([[0.3, 0.0, 0.5]]),
         bounds=((-1, 1), (-1, 1)),
     )
+    plot_plan(out, plot)
     assert out.is_file()
     assert matplotlib.image.imread(out).shape[:2] == PNG_SHAPE
 
@@ -240,7 +234,10 @@ def test_missing_mesh_warns(tmp_path: Path) -> None:
     t, q, base_xy, ee = make_trajectory(2, k=10)
     out = tmp_path / "ghost.png"
     with pytest.warns(UserWarning, match="ghost"):
-        plot_plan(out, obstacles=[ob], t=t, q=q, joint_names=["a", "b"], base_xy=base_xy, ee_xyz=ee)
+        plot_plan(
+            out,
+            PlanPlot(obstacles=[ob], t=t, q=q, joint_names=["a", "b"], base_xy=base_xy, ee_xyz=ee),
+        )
     assert out.is_file()
 
 
@@ -262,16 +259,15 @@ def test_bad_shapes(tmp_path: Path) -> None:
         ({"t": np.zeros(0), "q": np.zeros((0, 3)), "ee_xyz": np.zeros((0, 3))}, "empty"),
     ):
         with pytest.raises(ValueError, match=match):
-            plot_plan(tmp_path / "bad.png", **{**kw, **bad})  # type: ignore[arg-type]
-    assert not (tmp_path / "bad.png").exists()
+            PlanPlot(**{**kw, **bad})  # type: ignore[arg-type]
 
 
 def test_does_not_import_pyplot(tmp_path: Path) -> None:
     code = (
         "import sys, numpy as np\n"
-        "from hocil_plan.plotting import plot_plan\n"
-        f"plot_plan({str(tmp_path / 'p.png')!r}, obstacles=[], t=np.arange(3.0),"
-        " q=np.zeros((3, 1)), joint_names=['a'], base_xy=None, ee_xyz=np.ones((3, 3)))\n"
+        "from hocil_plan.plotting import PlanPlot, plot_plan\n"
+        f"plot_plan({str(tmp_path / 'p.png')!r}, PlanPlot(obstacles=[], t=np.arange(3.0),"
+        " q=np.zeros((3, 1)), joint_names=['a'], base_xy=None, ee_xyz=np.ones((3, 3))))\n"
         "assert 'matplotlib.pyplot' not in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

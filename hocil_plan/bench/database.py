@@ -22,15 +22,15 @@ own Benchmark) for ``hocil bench --compare``.
 from __future__ import annotations
 
 import math
-import os
 import sqlite3
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hocil.io import atomic_write
 from hocil_plan.bench.ompl_log import STATUS_ENUM, Experiment, check_properties, column
+from hocil_plan.bench.stats import median
 
 _SCHEMA = """
 CREATE TABLE experiments
@@ -74,32 +74,28 @@ def _add_columns(conn: sqlite3.Connection, table: str, props: Sequence[tuple[str
 
 
 def write_database(path: str | Path, experiments: Sequence[Experiment]) -> Path:
-    """Write a new database with ``experiments`` (atomically replacing ``path``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    os.unlink(tmp)
+    """Write a new database with ``experiments`` (atomically replacing ``path``).
+
+    The database is built in memory and written whole, so a reader never
+    sees a partial one.
+    """
+    conn = sqlite3.connect(":memory:")
     try:
-        conn = sqlite3.connect(tmp)
-        try:
-            conn.execute("PRAGMA foreign_keys = ON")
-            conn.executescript(_SCHEMA)
-            conn.executemany(
-                "INSERT INTO enums VALUES (?, ?, ?)",
-                [("status", i, d) for i, d in enumerate(STATUS_ENUM)],
-            )
-            exp_props = sorted({(n, k) for e in experiments for n, k, _ in e.properties})
-            _add_columns(conn, "experiments", exp_props)
-            for exp in experiments:
-                _insert_experiment(conn, exp)
-            conn.commit()
-        finally:
-            conn.close()
-        os.replace(tmp, path)
+        conn.execute("PRAGMA foreign_keys = ON")
+        conn.executescript(_SCHEMA)
+        conn.executemany(
+            "INSERT INTO enums VALUES (?, ?, ?)",
+            [("status", i, d) for i, d in enumerate(STATUS_ENUM)],
+        )
+        exp_props = sorted({(n, k) for e in experiments for n, k, _ in e.properties})
+        _add_columns(conn, "experiments", exp_props)
+        for exp in experiments:
+            _insert_experiment(conn, exp)
+        conn.commit()
+        data = conn.serialize()
     finally:
-        Path(tmp).unlink(missing_ok=True)
-    return path
+        conn.close()
+    return atomic_write(path, data)
 
 
 def _insert_experiment(conn: sqlite3.Connection, exp: Experiment) -> None:
@@ -203,19 +199,6 @@ class PairSummary:
     median_cost: float
 
 
-def _median(values: Sequence[float]) -> float:
-    if not values:
-        return math.nan
-    s = sorted(values)
-    mid = len(s) // 2
-    if len(s) % 2:
-        return s[mid]
-    lo, hi = s[mid - 1], s[mid]
-    if math.isinf(lo) or math.isinf(hi):
-        return hi
-    return 0.5 * (lo + hi)
-
-
 def read_summary(path: str | Path) -> dict[tuple[str, str], PairSummary]:
     """Per (experiment name, planner name) statistics of a Planner Arena database.
 
@@ -252,7 +235,7 @@ def read_summary(path: str | Path) -> dict[tuple[str, str], PairSummary]:
         out[key] = PairSummary(
             runs=len(items),
             success=sum(ok for ok, _, _ in items) / len(items),
-            median_time=_median(solved_times),
-            median_cost=_median(costs),
+            median_time=median(solved_times),
+            median_cost=median(costs),
         )
     return out

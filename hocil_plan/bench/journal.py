@@ -7,7 +7,7 @@ not recorded); :meth:`Journal.open` drops it and truncates the file to the
 last complete line, so ``--resume`` redoes exactly the runs that are missing
 and never records a run twice (:meth:`Journal.append` refuses a key it has).
 
-``OUT/manifest.json`` (written with write-to-temporary and ``os.replace``)
+``OUT/manifest.json`` (written atomically, :func:`hocil.io.write_json`)
 holds the settings that change results; resuming with different ones is an
 error, because the new runs would not be comparable with the old.
 """
@@ -16,32 +16,17 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from hocil.errors import BenchConfigError
+from hocil.io import to_jsonable, write_json
 
 JOURNAL = "runs.jsonl"
 MANIFEST = "manifest.json"
 
 RunKey = tuple[str, str, int]
-
-
-def atomic_write(path: Path, data: str | bytes) -> None:
-    """Write a file through a temporary in the same folder and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode() if isinstance(data, str) else data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def key_of(record: Mapping[str, Any]) -> RunKey:
@@ -84,7 +69,7 @@ class Journal:
             If the folder holds runs and ``resume`` is false, or the settings differ.
         """
         self.folder.mkdir(parents=True, exist_ok=True)
-        settings = json.loads(json.dumps(dict(settings)))
+        settings = to_jsonable(settings)
         if self.path.exists() and self.path.stat().st_size > 0 and not resume:
             raise BenchConfigError(
                 f"{self.folder} already holds benchmark runs ({self.path.name}); "
@@ -104,7 +89,7 @@ class Journal:
             manifest = {**old, "resumed": [*old.get("resumed", []), meta.get("started")]}
         else:
             manifest = {"format": 1, "settings": settings, **meta}
-        atomic_write(self.manifest_path, json.dumps(manifest, indent=1) + "\n")
+        write_json(self.manifest_path, manifest, indent=1)
         self.manifest = manifest
         if resume and self.path.exists():
             self.records = self._load()

@@ -76,6 +76,7 @@ import pinocchio as pin
 
 from hocil.errors import RobotModelError, SceneFileError
 from hocil.fields import FieldReader, read_yaml
+from hocil.io import atomic_write
 from hocil.robot import RobotModel, RobotSpec, example_robot_data_dir
 from hocil.world import Obstacle, PlannerSettings, Query, TimingSettings, World
 
@@ -100,11 +101,7 @@ def write_cached(stem: str, suffix: str, content: str) -> Path:
     digest = hashlib.sha256(content.encode()).hexdigest()[:16]
     path = cache_dir() / f"{stem}-{digest}{suffix}"
     if not path.is_file():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=suffix)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(content)
-        os.replace(tmp, path)
+        atomic_write(path, content, fsync=False)
     return path
 
 

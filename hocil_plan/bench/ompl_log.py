@@ -56,6 +56,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hocil.io import atomic_write
+
 #: OMPL's PlannerStatus enum: index -> description (``ompl/base/PlannerStatus.h``).
 STATUS_ENUM = (
     "Unknown status",
@@ -227,11 +229,7 @@ def render_log(exp: Experiment) -> str:
 
 def write_log(exp: Experiment, path: str | Path) -> Path:
     """Write the log of ``exp`` atomically; returns the path."""
-    from hocil_plan.bench.journal import atomic_write
-
-    path = Path(path)
-    atomic_write(path, render_log(exp))
-    return path
+    return atomic_write(path, render_log(exp))
 
 
 def column(name: str) -> str:

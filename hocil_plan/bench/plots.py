@@ -28,6 +28,8 @@ from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from hocil.io import atomic_open
+
 if TYPE_CHECKING:
     from hocil_plan.bench.problems import LoadedProblem
 
@@ -42,16 +44,24 @@ def _colors(planners: Sequence[str]) -> _Colors:
     return {p: cmap(i % 10) for i, p in enumerate(planners)}
 
 
-def _grid(count: int) -> tuple[int, int]:
-    cols = min(5, max(1, count))
-    return math.ceil(count / cols), cols
+def _panels(members: Sequence[LoadedProblem], title: str) -> tuple[Figure, list[Axes]]:
+    """A figure with one panel per problem, five to a row, titled by problem id."""
+    cols = min(5, max(1, len(members)))
+    rows = math.ceil(len(members) / cols)
+    fig = Figure(figsize=(3.2 * cols, 2.6 * rows + 0.6), layout="constrained")
+    fig.suptitle(title)
+    axes = []
+    for i, p in enumerate(members):
+        ax = fig.add_subplot(rows, cols, i + 1)
+        ax.set_title(p.ref.problem_id, fontsize=8)
+        ax.tick_params(labelsize=7)
+        axes.append(ax)
+    return fig, axes
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=DPI)
-    tmp.replace(path)
+    with atomic_open(path, "wb", fsync=False) as fh:
+        fig.savefig(fh, format="png", dpi=DPI)
     return path
 
 
@@ -139,11 +149,8 @@ def _costs(runs: Sequence[dict[str, Any]], n: int, scale: float = 1.0) -> np.nda
 def _time_figure(
     members: Sequence[LoadedProblem], groups: _Groups, planners: Sequence[str], colors: _Colors
 ) -> Figure:
-    rows, cols = _grid(len(members))
-    fig = Figure(figsize=(3.2 * cols, 2.6 * rows + 0.6), layout="constrained")
-    fig.suptitle("time to the first solution (solved runs)")
-    for i, p in enumerate(members):
-        ax = fig.add_subplot(rows, cols, i + 1)
+    fig, axes = _panels(members, "time to the first solution (solved runs)")
+    for p, ax in zip(members, axes, strict=True):
         data, labels, cs = [], [], []
         for planner in planners:
             runs = groups.get((p.ref.problem_id, planner), [])
@@ -162,9 +169,7 @@ def _time_figure(
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=45, ha="right", fontsize=7)
         if any(np.isfinite(v).any() for v in map(np.asarray, data)):
             ax.set_yscale("log")
-        ax.set_title(p.ref.problem_id, fontsize=8)
         ax.set_ylabel("s", fontsize=7)
-        ax.tick_params(labelsize=7)
     return fig
 
 
@@ -236,15 +241,10 @@ def _problem_cost_figure(
     colors: _Colors,
     t: np.ndarray,
 ) -> Figure:
-    rows, cols = _grid(len(members))
-    fig = Figure(figsize=(3.2 * cols, 2.6 * rows + 0.6), layout="constrained")
-    fig.suptitle("median best cost with interquartile band")
-    for i, p in enumerate(members):
-        ax = fig.add_subplot(rows, cols, i + 1)
+    fig, axes = _panels(members, "median best cost with interquartile band")
+    for i, (p, ax) in enumerate(zip(members, axes, strict=True)):
         data = {pl: _costs(groups.get((p.ref.problem_id, pl), []), len(t)) for pl in planners}
         _cost_axes(ax, data, t, colors, "cost")
-        ax.set_title(p.ref.problem_id, fontsize=8)
-        ax.tick_params(labelsize=7)
         if i == 0:
             ax.legend(fontsize=6)
     return fig

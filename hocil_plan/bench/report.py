@@ -46,10 +46,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from hocil.io import atomic_write
 from hocil_plan.bench import __version__
 from hocil_plan.bench.database import read_summary, write_database
-from hocil_plan.bench.journal import atomic_write
 from hocil_plan.bench.ompl_log import STATUS_INDEX, Experiment, PlannerResults, write_log
+from hocil_plan.bench.stats import median, nearest_rank
 from hocil_plan.planning import PLANNERS
 
 if TYPE_CHECKING:
@@ -232,27 +233,6 @@ def build_experiment(
 
 
 # --------------------------------------------------------------------------- statistics
-
-
-def nearest_rank(values: Sequence[float], q: float) -> float:
-    """The nearest-rank ``q``-quantile (an observed value; NaN for no values)."""
-    if not values:
-        return math.nan
-    s = sorted(values)
-    k = min(len(s) - 1, max(0, math.ceil(q * len(s)) - 1))
-    return s[k]
-
-
-def median(values: Sequence[float]) -> float:
-    """Median; with infinities it stays an observed value on the infinite side."""
-    if not values:
-        return math.nan
-    s = sorted(values)
-    mid = len(s) // 2
-    if len(s) % 2:
-        return s[mid]
-    lo, hi = s[mid - 1], s[mid]
-    return hi if (math.isinf(lo) or math.isinf(hi)) else 0.5 * (lo + hi)
 
 
 @dataclass

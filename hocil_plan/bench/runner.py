@@ -57,6 +57,7 @@ The best cost is sampled at the times of :attr:`BenchSettings.schedule`
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import hashlib
 import itertools
 import logging
@@ -362,23 +363,19 @@ class _MemoryProbe:
 
     @staticmethod
     def _status(field_name: str) -> float:
-        try:
-            with open("/proc/self/status") as fh:
-                for line in fh:
-                    if line.startswith(field_name):
-                        return float(line.split()[1])
-        except OSError:
-            pass
+        """A ``/proc/self/status`` field, kB (else the peak from ``getrusage``)."""
+        with contextlib.suppress(OSError), open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith(field_name):
+                    return float(line.split()[1])
         import resource
 
         return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 
     def start(self) -> None:
-        try:
-            with open("/proc/self/clear_refs", "w") as fh:
-                fh.write("5")
-        except OSError:
-            pass
+        """Reset the peak and note the current size."""
+        with contextlib.suppress(OSError), open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
         self.start_kb = self._status("VmRSS:")
 
     def stop(self) -> tuple[float, float]:
