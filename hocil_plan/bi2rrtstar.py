@@ -65,10 +65,14 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from hocil_plan.nearest import IncrementalKDTree
-from hocil_plan.shortcut import path_length, perturb_path, shortcut_path, tighten_path
+from hocil_plan.shortcut import (
+    MotionValidFn,
+    path_length,
+    perturb_path,
+    shortcut_path,
+    tighten_path,
+)
 
-#: ``motion_valid(a, b) -> bool`` for the open-closed segment ``(a, b]``.
-MotionValidFn = Callable[[np.ndarray, np.ndarray], bool]
 StateValidFn = Callable[[np.ndarray], bool]
 
 
@@ -432,26 +436,16 @@ class BI2RRTstar(ob.Planner):
         return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
 
     def _take_input_states(self, ptc: ob.PlannerTerminationCondition) -> ob.PlannerStatus | None:
+        # Through the planner input states, never pdef.getStartState (NOTES.md:
+        # that hands ownership to Python and crashes the next solve).
         pis = self.getPlannerInputStates()
         pis.use(self.getProblemDefinition())
         if self._start is None:
-            st = pis.nextStart()
-            while st is not None and self._start is None:
-                x = self._to_array(st)
-                if self._state_valid(x):
-                    self._start = x
-                else:
-                    st = pis.nextStart()
+            self._start = self._first_valid(pis.nextStart(), pis.nextStart)
             if self._start is None:
                 return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
         if self._goal is None:
-            g = pis.nextGoal(ptc)
-            while g is not None and self._goal is None:
-                x = self._to_array(g)
-                if self._state_valid(x):
-                    self._goal = x
-                else:
-                    g = pis.nextGoal()
+            self._goal = self._first_valid(pis.nextGoal(ptc), pis.nextGoal)
             if self._goal is None:
                 return ob.PlannerStatus(ob.PlannerStatus.INVALID_GOAL)
         if not self._trees:
@@ -460,6 +454,17 @@ class BI2RRTstar(ob.Planner):
                 t.add(root, -1, 0.0)
                 self._trees.append(t)
             self._c_min = float(np.linalg.norm(self._goal - self._start))
+        return None
+
+    def _first_valid(
+        self, state: ob.State | None, following: Callable[[], ob.State | None]
+    ) -> np.ndarray | None:
+        """The first valid one of ``state`` and the states ``following()`` returns after it."""
+        while state is not None:
+            x = self._to_array(state)
+            if self._state_valid(x):
+                return x
+            state = following()
         return None
 
     def _sample(self, other: _Tree) -> np.ndarray:
@@ -623,8 +628,8 @@ class BI2RRTstar(ob.Planner):
                 self.PERTURB_MOVES,
                 deadline=None if capped else time.perf_counter() + self.PERTURB_SECONDS,
                 max_checks=self._refine_checks,
-                # A caller may solve in slices (progress reports): the slice's
-                # condition is a clock too.
+                # The caller's termination condition is a clock too (the
+                # anytime loop's deadline).
                 stop=None if capped else ptc,
             )
         if path_length(short) < min(self._tree_best, self.shortcut_cost) - 1e-12:

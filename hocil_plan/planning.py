@@ -38,7 +38,7 @@ from hocil.world import PlannerSettings
 from hocil_plan.bi2rrtstar import BI2RRTstar
 from hocil_plan.collision import CollisionChecker
 from hocil_plan.nonholonomic import DriveConfig, DriveMotionValidator, convert_to_drive
-from hocil_plan.shortcut import path_length, shortcut_path
+from hocil_plan.shortcut import MotionValidFn, path_length, shortcut_path
 
 #: Extra clearance (m) that BI²RRT*'s waypoint refinement keeps for a drive.
 DRIVE_REFINE_CLEARANCE = 0.01
@@ -752,7 +752,7 @@ class PlanningProblem:
         vertices) an input edge.
         """
         discrete = self.motion_validator
-        certify: Callable[[np.ndarray, np.ndarray], bool]
+        certify: MotionValidFn
         if isinstance(discrete, DriveMotionValidator):
             certify = discrete.certify
             snap = 1.0

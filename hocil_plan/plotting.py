@@ -14,6 +14,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib import colormaps
@@ -204,31 +205,15 @@ def _draw_top_view(ax: Axes, plot: PlanPlot) -> None:
         )
     way, base, ee = plot.waypoints_base_xy, plot.base_xy, plot.ee_xyz
     if way is not None and len(way):
-        ax.plot(
-            way[:, 0],
-            way[:, 1],
-            ":",
-            marker="o",
-            ms=4,
-            color="tab:purple",
-            mfc="none",
-            lw=1.0,
-            label="planner waypoints (base)",
-            zorder=3,
-        )
+        style: dict[str, Any] = {"marker": "o", "ms": 4, "mfc": "none", "lw": 1.0, "zorder": 3}
+        label = "planner waypoints (base)"
+        ax.plot(way[:, 0], way[:, 1], ":", color="tab:purple", label=label, **style)
     if base is not None:
         ax.plot(base[:, 0], base[:, 1], "-", color="tab:blue", lw=2.0, label="base path", zorder=3)
         ax.plot(*base[0], "s", color="tab:green", ms=9, mec="k", label="start (base)", zorder=4)
         ax.plot(*base[-1], "s", color="tab:red", ms=9, mec="k", label="goal (base)", zorder=4)
-    ax.plot(
-        ee[:, 0],
-        ee[:, 1],
-        "-",
-        color="tab:orange",
-        lw=1.5,
-        label="end-effector path (x-y)",
-        zorder=3,
-    )
+    label = "end-effector path (x-y)"
+    ax.plot(ee[:, 0], ee[:, 1], "-", color="tab:orange", lw=1.5, label=label, zorder=3)
     ax.plot(ee[0, 0], ee[0, 1], "o", color="tab:green", ms=8, mec="k", label="start (EE)", zorder=4)
     ax.plot(ee[-1, 0], ee[-1, 1], "*", color="tab:red", ms=13, mec="k", label="goal (EE)", zorder=4)
     ax.set_aspect("equal", adjustable="datalim")

@@ -14,6 +14,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+#: ``motion_valid(a, b) -> bool`` for the open-closed segment ``(a, b]``.
+MotionValidFn = Callable[[np.ndarray, np.ndarray], bool]
+
 
 def path_length(path: np.ndarray) -> float:
     """Euclidean length of a piecewise-linear path, shape (K, n)."""
@@ -32,7 +35,7 @@ def _point_at(path: np.ndarray, cum: np.ndarray, s: float) -> tuple[int, np.ndar
 
 def shortcut_path(
     path: np.ndarray,
-    motion_valid: Callable[[np.ndarray, np.ndarray], bool],
+    motion_valid: MotionValidFn,
     rng: np.random.Generator,
     attempts: int = 100,
     max_failures: int | None = None,
@@ -105,7 +108,7 @@ def shortcut_path(
 
 def tighten_path(
     path: np.ndarray,
-    motion_valid: Callable[[np.ndarray, np.ndarray], bool],
+    motion_valid: MotionValidFn,
     sweeps: int = 2,
     step: float = 0.5,
 ) -> np.ndarray:
@@ -148,9 +151,10 @@ def tighten_path(
 
 def perturb_path(
     path: np.ndarray,
-    motion_valid: Callable[[np.ndarray, np.ndarray], bool],
+    motion_valid: MotionValidFn,
     rng: np.random.Generator,
     moves: int = 200,
+    *,
     scale: float | None = None,
     deadline: float | None = None,
     max_checks: int | None = None,

@@ -618,7 +618,6 @@ class TimingOptions:
     gridpoints: int = 600
     dense_factor: int = 20
     max_refinements: int = 6
-    # The output and the validity checks of the spline.
     sample_period: float = 0.01
     check_resolution: float = 0.01
 

@@ -192,6 +192,14 @@ def _set(path: tuple[Any, ...], value: Any) -> Mutation:
     return mutate
 
 
+def _at(path: tuple[Any, ...], value: Any) -> tuple[Mutation, str]:
+    """Set the value at ``path``; the error must name that path as its field."""
+    field = ""
+    for key in path:
+        field += f"[{key}]" if isinstance(key, int) else (f".{key}" if field else key)
+    return _set(path, value), field
+
+
 def _delete(key: str) -> Mutation:
     def mutate(d: dict[str, Any]) -> dict[str, Any]:
         del d[key]
@@ -219,30 +227,15 @@ def _missing_mesh(d: dict[str, Any]) -> dict[str, Any]:
     return d
 
 
-# (id, mutation, field, substring of the reason)
+# (id, mutation, field, substring of the reason); _at gives the mutation and its field
 BAD_FILES: list[Any] = [
     ("missing_robot", _delete("robot"), "robot", "missing required key"),
     ("missing_start", _delete("start"), "start", "missing required key"),
     ("missing_goal", _delete("goal"), "goal", "missing required key"),
     ("missing_bounds", _delete("bounds"), "bounds", "missing required key"),
-    (
-        "negative_box_size",
-        _set(("obstacles", 0, "size", 1), -0.6),
-        "obstacles[0].size[1]",
-        "must be positive",
-    ),
-    (
-        "zero_radius",
-        _set(("obstacles", 1, "radius"), 0.0),
-        "obstacles[1].radius",
-        "must be positive",
-    ),
-    (
-        "unknown_planner",
-        _set(("planner", "name"), "dijkstra"),
-        "planner.name",
-        "unknown planner 'dijkstra'",
-    ),
+    ("negative_box_size", *_at(("obstacles", 0, "size", 1), -0.6), "must be positive"),
+    ("zero_radius", *_at(("obstacles", 1, "radius"), 0.0), "must be positive"),
+    ("unknown_planner", *_at(("planner", "name"), "dijkstra"), "unknown planner 'dijkstra'"),
     ("missing_mesh", _missing_mesh, "obstacles[0].file", "file does not exist"),
     (
         "goal_outside_limits",
@@ -268,37 +261,17 @@ BAD_FILES: list[Any] = [
         "goal.joints.iiwa_joint_8",
         "unknown key",
     ),
-    ("unknown_top_level_key", _set(("colour",), "red"), "colour", "unknown key"),
-    (
-        "unknown_obstacle_key",
-        _set(("obstacles", 0, "colour"), "red"),
-        "obstacles[0].colour",
-        "unknown key",
-    ),
+    ("unknown_top_level_key", *_at(("colour",), "red"), "unknown key"),
+    ("unknown_obstacle_key", *_at(("obstacles", 0, "colour"), "red"), "unknown key"),
     (
         "unknown_obstacle_type",
         _set(("obstacles", 0, "type"), "pyramid"),
         "obstacles[0].type",
         "unknown obstacle type 'pyramid'",
     ),
-    (
-        "property_of_other_type",
-        _set(("obstacles", 0, "radius"), 0.3),
-        "obstacles[0].radius",
-        "not a property of a box",
-    ),
-    (
-        "string_for_number",
-        _set(("planner", "time_limit"), "fast"),
-        "planner.time_limit",
-        "expected a number",
-    ),
-    (
-        "bool_for_number",
-        _set(("obstacles", 0, "position", 2), True),
-        "obstacles[0].position[2]",
-        "expected a number",
-    ),
+    ("property_of_other_type", *_at(("obstacles", 0, "radius"), 0.3), "not a property of a box"),
+    ("string_for_number", *_at(("planner", "time_limit"), "fast"), "expected a number"),
+    ("bool_for_number", *_at(("obstacles", 0, "position", 2), True), "expected a number"),
     (
         "short_vector",
         _set(("obstacles", 0, "position"), [1.0, 2.0]),
@@ -318,18 +291,8 @@ BAD_FILES: list[Any] = [
         "obstacles[3].name",
         "duplicate obstacle name 'crate'",
     ),
-    (
-        "bounds_reversed",
-        _set(("bounds", "x"), [3.0, -3.0]),
-        "bounds.x",
-        "lower bound must be below upper",
-    ),
-    (
-        "bounds_empty",
-        _set(("bounds", "y"), [1.0, 1.0]),
-        "bounds.y",
-        "lower bound must be below upper",
-    ),
+    ("bounds_reversed", *_at(("bounds", "x"), [3.0, -3.0]), "lower bound must be below upper"),
+    ("bounds_empty", *_at(("bounds", "y"), [1.0, 1.0]), "lower bound must be below upper"),
     (
         "unknown_named_configuration",
         _set(("start",), "nowhere"),
@@ -358,31 +321,21 @@ BAD_FILES: list[Any] = [
         "robot.urdf",
         "file does not exist",
     ),
-    (
-        "negative_clearance",
-        _set(("planner", "clearance"), -0.01),
-        "planner.clearance",
-        "must be non-negative",
-    ),
+    ("negative_clearance", *_at(("planner", "clearance"), -0.01), "must be non-negative"),
     (
         "velocity_scale_above_one",
         _set(("time_parameterization", "velocity_scale"), 1.5),
         "time_parameterization.velocity_scale",
         "fraction",
     ),
-    ("negative_seed", _set(("planner", "seed"), -1), "planner.seed", "must be >= 0"),
+    ("negative_seed", *_at(("planner", "seed"), -1), "must be >= 0"),
     (
         "two_goal_kinds",
         _set(("goal", "ee_position"), [1.0, 1.0, 1.0]),
         "goal",
         "give exactly one of",
     ),
-    (
-        "configurations_not_a_mapping",
-        _set(("configurations",), [1, 2]),
-        "configurations",
-        "expected a mapping",
-    ),
+    ("configurations_not_a_mapping", *_at(("configurations",), [1, 2]), "expected a mapping"),
 ]
 
 

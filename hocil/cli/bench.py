@@ -161,19 +161,16 @@ def _config(args: argparse.Namespace) -> object:
         fine_resolution=None if args.no_fine_check else args.fine_resolution,
         seed=args.seed,
     )
+    # Options that go to the config unchanged.
+    same = {k: getattr(args, k) for k in ("runs", "jobs", "scheduler", "out", "resume", "robot")}
     return BenchConfig(
         suites=tuple(str(s) for s in args.suites),
         planners=tuple(p.strip().lower() for p in args.planners.split(",") if p.strip()),
-        runs=args.runs,
         run_indices=tuple(args.run_index) if args.run_index else None,
         only=tuple(args.only),
         settings=settings,
-        jobs=args.jobs,
-        scheduler=args.scheduler,
-        out=args.out,
-        resume=args.resume,
-        robot=args.robot,
         plots=not args.no_plots,
+        **same,
     )
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from hocil.cli.exit_codes import EXIT_NO_SOLUTION, EXIT_OK, EXIT_TIMING, EXIT_USAGE
 from hocil.world import load_world
-from hocil_plan.pipeline import plan_world, save_outputs
+from hocil_plan.pipeline import PlanOutcome, plan_world, save_outputs
 from hocil_plan.planning import PLANNERS, PlanStatus
 
 
@@ -82,36 +82,36 @@ def run(args: argparse.Namespace) -> int:
         progress=progress_printer(),
         checkpoints=checkpoints_for(limit),
     )
-    if outcome.status is PlanStatus.NOT_DRIVABLE:
+    failure = _failure(outcome, limit)
+    if failure is not None:
+        message, code = failure
         save_outputs(outcome, args.out, plot=False)
-        print(
-            f"the planned path cannot be driven: {outcome.metrics['nonholonomic_error']}; "
-            f"metrics in {args.out}/metrics.json",
-            file=sys.stderr,
-        )
-        return EXIT_TIMING
-    if not outcome.plan.solved:
-        save_outputs(outcome, args.out, plot=False)
-        print(
-            f"no solution within {limit:g} s ({outcome.status.value}); "
-            f"metrics in {args.out}/metrics.json",
-            file=sys.stderr,
-        )
-        return EXIT_NO_SOLUTION
+        print(f"{message}; metrics in {args.out}/metrics.json", file=sys.stderr)
+        return code
     written = save_outputs(outcome, args.out, plot=not args.no_plot)
-    m = outcome.metrics
+    r = outcome.report
     print(
-        f"solved: cost {m['path_cost']['planner']:.3f} -> {m['path_cost']['shortcut']:.3f} "
-        f"after shortcutting, first solution {m['first_solution_time_s']:.3f} s, "
-        f"duration {m['duration_s']:.2f} s, min clearance {m['min_clearance_m']:.3f} m, "
-        f"velocity/acceleration ratio {m['max_velocity_ratio']:.3f}"
-        f"/{m['max_acceleration_ratio']:.3f}"
+        f"solved: cost {r.path_cost.planner:.3f} -> {r.path_cost.shortcut:.3f} "
+        f"after shortcutting, first solution {r.first_solution_time_s:.3f} s, "
+        f"duration {r.duration_s:.2f} s, min clearance {r.min_clearance_m:.3f} m, "
+        f"velocity/acceleration ratio {r.max_velocity_ratio:.3f}"
+        f"/{r.max_acceleration_ratio:.3f}"
     )
     for path in written.values():
         print(f"  wrote {path}")
-    if not m.get("certified_collision_free", False) or not m.get("path_fine_check_ok", False):
+    if not r.certified_collision_free or not r.path_fine_check_ok:
         print(
             "trajectory could not be certified collision-free (see metrics.json)", file=sys.stderr
         )
         return EXIT_TIMING
     return EXIT_OK
+
+
+def _failure(outcome: PlanOutcome, limit: float) -> tuple[str, int] | None:
+    """What went wrong and the exit code, or None for a certified trajectory to write."""
+    if outcome.status is PlanStatus.NOT_DRIVABLE:
+        reason = outcome.report.nonholonomic_error
+        return f"the planned path cannot be driven: {reason}", EXIT_TIMING
+    if not outcome.plan.solved:
+        return f"no solution within {limit:g} s ({outcome.status.value})", EXIT_NO_SOLUTION
+    return None

@@ -65,7 +65,7 @@ import math
 import os
 import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from copy import copy
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -376,6 +376,15 @@ class _Fields:
             raise self.fail(_join(path, key), "missing required field")
         return m[key]
 
+    def mappings(self, value: Any, path: str) -> Iterator[tuple[str, Mapping[str, Any]]]:
+        """``(item path, item)`` of a list of mappings (``None``: an empty list)."""
+        for i, item in enumerate(self.sequence(value, path)):
+            yield f"{path}[{i}]", self.mapping(item, f"{path}[{i}]")
+
+    def required_string(self, m: Mapping[str, Any], key: str, path: str) -> str:
+        """The string ``m[key]`` (required) of the mapping at ``path``."""
+        return self.string(self.require(m, key, path), _join(path, key))
+
     def sequence(self, value: Any, path: str) -> list[Any]:
         if value is None:
             return []
@@ -486,19 +495,20 @@ def _frames(rd: _Fields, raw: Mapping[str, Any], robot: RobotModel) -> dict[str,
         # Only frames that no joint moves have a pose independent of the state.
         if frame.parentJoint == 0:
             frames[str(frame.name)] = data.oMf[fid].copy()
-    pending: list[tuple[int, str, str, pin.SE3]] = []
-    for i, entry in enumerate(
-        rd.sequence(raw.get("fixed_frame_transforms"), "fixed_frame_transforms")
-    ):
-        path = f"fixed_frame_transforms[{i}]"
-        m = rd.mapping(entry, path)
+    pending: list[tuple[str, str, str, pin.SE3]] = []
+    for path, m in rd.mappings(raw.get("fixed_frame_transforms"), "fixed_frame_transforms"):
         header = rd.mapping(m.get("header") or {}, f"{path}.header")
         parent = rd.string(header.get("frame_id", "world"), f"{path}.header.frame_id")
-        child = rd.string(rd.require(m, "child_frame_id", path), f"{path}.child_frame_id")
+        child = rd.required_string(m, "child_frame_id", path)
         if child == parent or child in frames:
             continue
         pending.append(
-            (i, parent, child, rd.transform(rd.require(m, "transform", path), f"{path}.transform"))
+            (
+                path,
+                parent,
+                child,
+                rd.transform(rd.require(m, "transform", path), f"{path}.transform"),
+            )
         )
     # Resolve chains of transforms in any order.
     while pending:
@@ -507,10 +517,8 @@ def _frames(rd: _Fields, raw: Mapping[str, Any], robot: RobotModel) -> dict[str,
             if parent in frames:
                 frames[child] = frames[parent] * tf
         if len(left) == len(pending):
-            i, parent, _, _ = left[0]
-            raise rd.fail(
-                f"fixed_frame_transforms[{i}].header.frame_id", f"unknown frame '{parent}'"
-            )
+            path, parent, _, _ = left[0]
+            raise rd.fail(f"{path}.header.frame_id", f"unknown frame '{parent}'")
         pending = left
     return frames
 
@@ -683,11 +691,8 @@ def parse_scene(path: Path, robot: RobotModel, package_dirs: Sequence[Path] = ()
     obstacles: list[Obstacle] = []
     names: set[str] = set()
     notes: list[str] = []
-    objects = rd.sequence(world.get("collision_objects"), "world.collision_objects")
-    for i, obj_raw in enumerate(objects):
-        opath = f"world.collision_objects[{i}]"
-        obj = rd.mapping(obj_raw, opath)
-        oid = rd.string(rd.require(obj, "id", opath), f"{opath}.id")
+    for opath, obj in rd.mappings(world.get("collision_objects"), "world.collision_objects"):
+        oid = rd.required_string(obj, "id", opath)
         if oid in names:
             raise rd.fail(f"{opath}.id", f"duplicate object id '{oid}'")
         names.add(oid)
@@ -781,10 +786,8 @@ def parse_request(path: Path) -> MoveItRequest:
     if not constraints:
         raise rd.fail("goal_constraints[0].joint_constraints", "no joint constraints")
     goal: dict[str, float] = {}
-    for i, c in enumerate(constraints):
-        cpath = f"goal_constraints[0].joint_constraints[{i}]"
-        cm = rd.mapping(c, cpath)
-        name = rd.string(rd.require(cm, "joint_name", cpath), f"{cpath}.joint_name")
+    for cpath, cm in rd.mappings(constraints, "goal_constraints[0].joint_constraints"):
+        name = rd.required_string(cm, "joint_name", cpath)
         if name in goal:
             raise rd.fail(f"{cpath}.joint_name", f"joint '{name}' is constrained twice")
         goal[name] = rd.number(rd.require(cm, "position", cpath), f"{cpath}.position")

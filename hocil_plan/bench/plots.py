@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -121,21 +122,32 @@ def plot_suites(
     out: dict[str, Path] = {}
     for suite, members in suites.items():
         tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", suite)
-        out[f"time_{tag}"] = _save(
-            _time_figure(members, groups, planners, colors), folder / f"time_{tag}.png"
-        )
-        out[f"success_{tag}"] = _save(
-            _success_figure(suite, members, groups, planners, colors), folder / f"success_{tag}.png"
-        )
-        out[f"cost_{tag}"] = _save(
-            _pooled_cost_figure(suite, members, groups, planners, colors, t),
-            folder / f"cost_{tag}.png",
-        )
-        out[f"cost_{tag}_problems"] = _save(
-            _problem_cost_figure(members, groups, planners, colors, t),
-            folder / f"cost_{tag}_problems.png",
-        )
+        data = _Suite(suite, members, groups, planners, colors, t)
+        for pattern, draw in _FIGURES:
+            name = pattern.format(tag)
+            out[name] = _save(draw(data), folder / f"{name}.png")
     return out
+
+
+@dataclass(frozen=True)
+class _Suite:
+    """What every plot of one suite draws from.
+
+    The suite's problems that have runs (``members``), the run records by
+    (problem id, planner), the planners and their colours, and the sample
+    times ``t`` (s) of the best cost.
+    """
+
+    name: str
+    members: Sequence[LoadedProblem]
+    groups: _Groups
+    planners: Sequence[str]
+    colors: _Colors
+    t: np.ndarray
+
+    def runs(self, problem: LoadedProblem, planner: str) -> list[dict[str, Any]]:
+        """The records of ``planner`` on ``problem``."""
+        return self.groups.get((problem.ref.problem_id, planner), [])
 
 
 def _costs(runs: Sequence[dict[str, Any]], n: int, scale: float = 1.0) -> np.ndarray:
@@ -146,14 +158,13 @@ def _costs(runs: Sequence[dict[str, Any]], n: int, scale: float = 1.0) -> np.nda
     return np.array(rows, dtype=float).reshape(len(rows), n)
 
 
-def _time_figure(
-    members: Sequence[LoadedProblem], groups: _Groups, planners: Sequence[str], colors: _Colors
-) -> Figure:
-    fig, axes = _panels(members, "time to the first solution (solved runs)")
-    for p, ax in zip(members, axes, strict=True):
+def _time_figure(suite: _Suite) -> Figure:
+    fig, axes = _panels(suite.members, "time to the first solution (solved runs)")
+    planners, colors = suite.planners, suite.colors
+    for p, ax in zip(suite.members, axes, strict=True):
         data, labels, cs = [], [], []
         for planner in planners:
-            runs = groups.get((p.ref.problem_id, planner), [])
+            runs = suite.runs(p, planner)
             times = [
                 float(r["first_solution_time"])
                 for r in runs
@@ -173,18 +184,13 @@ def _time_figure(
     return fig
 
 
-def _success_figure(
-    suite: str,
-    members: Sequence[LoadedProblem],
-    groups: _Groups,
-    planners: Sequence[str],
-    colors: _Colors,
-) -> Figure:
+def _success_figure(suite: _Suite) -> Figure:
+    members, planners, colors = suite.members, suite.planners, suite.colors
     rates = np.full((len(members), len(planners)), np.nan)
     totals = np.zeros((len(planners), 2))
     for i, p in enumerate(members):
         for j, planner in enumerate(planners):
-            runs = groups.get((p.ref.problem_id, planner), [])
+            runs = suite.runs(p, planner)
             if runs:
                 solved = sum(bool(r["solved"]) for r in runs)
                 rates[i, j] = solved / len(runs)
@@ -205,46 +211,43 @@ def _success_figure(
     bar.bar(range(len(planners)), pooled, color=[colors[p] for p in planners])
     bar.set_xticks(range(len(planners)), planners, rotation=45, ha="right", fontsize=8)
     bar.set_ylim(0, 1)
-    bar.set_title(f"{suite}: all problems", fontsize=9)
-    ax.set_title(f"{suite}: success rate", fontsize=9)
+    bar.set_title(f"{suite.name}: all problems", fontsize=9)
+    ax.set_title(f"{suite.name}: success rate", fontsize=9)
     return fig
 
 
-def _pooled_cost_figure(
-    suite: str,
-    members: Sequence[LoadedProblem],
-    groups: _Groups,
-    planners: Sequence[str],
-    colors: _Colors,
-    t: np.ndarray,
-) -> Figure:
+def _pooled_cost_figure(suite: _Suite) -> Figure:
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.add_subplot()
+    n = len(suite.t)
     pooled = {}
-    for planner in planners:
+    for planner in suite.planners:
         blocks = [
-            _costs(groups.get((p.ref.problem_id, planner), []), len(t), max(p.straight_line, 1e-12))
-            for p in members
+            _costs(suite.runs(p, planner), n, max(p.straight_line, 1e-12)) for p in suite.members
         ]
         blocks = [b for b in blocks if b.size]
-        pooled[planner] = np.vstack(blocks) if blocks else np.zeros((0, len(t)))
-    _cost_axes(ax, pooled, t, colors, "cost / straight-line distance")
-    ax.set_title(f"{suite}: median best cost with interquartile band ({len(members)} problems)")
+        pooled[planner] = np.vstack(blocks) if blocks else np.zeros((0, n))
+    _cost_axes(ax, pooled, suite.t, suite.colors, "cost / straight-line distance")
+    count = len(suite.members)
+    ax.set_title(f"{suite.name}: median best cost with interquartile band ({count} problems)")
     ax.legend(fontsize=8)
     return fig
 
 
-def _problem_cost_figure(
-    members: Sequence[LoadedProblem],
-    groups: _Groups,
-    planners: Sequence[str],
-    colors: _Colors,
-    t: np.ndarray,
-) -> Figure:
-    fig, axes = _panels(members, "median best cost with interquartile band")
-    for i, (p, ax) in enumerate(zip(members, axes, strict=True)):
-        data = {pl: _costs(groups.get((p.ref.problem_id, pl), []), len(t)) for pl in planners}
-        _cost_axes(ax, data, t, colors, "cost")
+def _problem_cost_figure(suite: _Suite) -> Figure:
+    fig, axes = _panels(suite.members, "median best cost with interquartile band")
+    for i, (p, ax) in enumerate(zip(suite.members, axes, strict=True)):
+        data = {pl: _costs(suite.runs(p, pl), len(suite.t)) for pl in suite.planners}
+        _cost_axes(ax, data, suite.t, suite.colors, "cost")
         if i == 0:
             ax.legend(fontsize=6)
     return fig
+
+
+#: The plots of a suite: file name pattern (``{}`` is the suite's tag) and drawing function.
+_FIGURES: tuple[tuple[str, Callable[[_Suite], Figure]], ...] = (
+    ("time_{}", _time_figure),
+    ("success_{}", _success_figure),
+    ("cost_{}", _pooled_cost_figure),
+    ("cost_{}_problems", _problem_cost_figure),
+)

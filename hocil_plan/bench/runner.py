@@ -498,14 +498,9 @@ def _run_into(record: RunRecord, loaded: LoadedProblem, task: RunTask) -> None:
     record.setup_time = time.perf_counter() - t_setup
     checks0 = checker.calls
     memory.start()
+    start, goal, budget = loaded.start, loaded.goal, settings.time_limit
     planned = problem.solve(
-        loaded.start,
-        loaded.goal,
-        task.planner,
-        time_limit=settings.time_limit,
-        seed=task.seed,
-        options=options,
-        checkpoints=settings.schedule,
+        start, goal, task.planner, budget, task.seed, options, settings.schedule
     )
     record.memory_mb, record.peak_memory_mb = memory.stop()
     record.collision_checks = checker.calls - checks0
