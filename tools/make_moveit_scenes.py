@@ -19,12 +19,14 @@ margin, so they are valid under ``hocil bench``'s 2 mm default; a problem
 whose straight joint-space line is free is redrawn (it would be trivial). The
 scenes carry the allowed-collision matrix of the Panda's SRDF and the finger
 joints at 0.035 m, as MotionBenchMaker's Panda datasets do. Everything is a
-function of ``--seed``.
+function of ``--seed``: the defaults (12 problems of each kind, seed 2026)
+regenerate the same 24 problems byte for byte, so the set is generated,
+not committed.
 
-Example (the bundled set)::
+Example (the standard set, about a minute)::
 
-    python tools/make_moveit_scenes.py --out benchmarks/panda_scenes --count 12
-    hocil bench benchmarks/panda_scenes --runs 5 --time 1
+    python tools/make_moveit_scenes.py                  # into bench_out/panda_scenes
+    hocil bench bench_out/panda_scenes --runs 8 --time 1 --jobs 2 --out bench_out/panda
 """
 
 from __future__ import annotations
@@ -225,7 +227,7 @@ def _orientation(approach: str) -> np.ndarray:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "panda_scenes")
+    parser.add_argument("--out", type=Path, default=ROOT / "bench_out" / "panda_scenes")
     parser.add_argument("--count", type=int, default=12, help="problems of each kind")
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--kinds", default="tabletop,shelf")

@@ -21,7 +21,7 @@ Python API::
     from hocil_plan.bench.runner import BenchConfig, BenchSettings, run_benchmark
 
     config = BenchConfig(
-        suites=("worlds/tabletop.yaml", "benchmarks/panda_scenes"),
+        suites=("worlds/tabletop.yaml", "bench_out/panda_scenes"),  # tools/make_moveit_scenes.py
         planners=("bi2rrtstar", "rrtconnect"),
         runs=5,
         settings=BenchSettings(time_limit=1.0),
