@@ -34,7 +34,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -317,81 +317,119 @@ def solve_ik(
     """
     settings = IKSettings() if settings is None else settings
     p_des, R_des = _target_arrays(target, role)
-    ref: np.ndarray | None = None
-    if reference is not None:
-        ref = np.asarray(reference, dtype=float).reshape(-1)
-        if ref.shape != (robot.n,) or not np.all(np.isfinite(ref)):
-            raise ValueError(
-                f"reference must be a finite configuration of shape ({robot.n},), "
-                f"got shape {np.shape(reference)}"
-            )
+    ref = _reference(reference, robot.n)
     solver = _Solver(robot, p_des, R_des, settings)
-    wanted = max(1, settings.solutions) if ref is not None else 1
-    attempts = max(1, settings.max_restarts)
-
-    solutions: list[tuple[np.ndarray, float, float]] = []
-    collisions: Counter[tuple[str, str]] = Counter()
-    n_in_collision = 0
-    best_pos = math.inf
-    best_rot = math.inf
-    total_iterations = 0
-    restarts = 0
-    for k in range(attempts):
-        seed = ref if (k == 0 and ref is not None) else _random_seed(robot, solver, rng, settings)
-        q, pos_err, rot_err, its, ok = solver.run(seed)
-        restarts += 1
-        total_iterations += its
-        if pos_err < best_pos:
-            best_pos, best_rot = pos_err, rot_err
-        if not ok:
-            continue
-        if robot.within_limits(q, tol=0.0):
-            continue  # cannot happen after project(); kept as a guard
-        if checker is not None and not checker.is_valid(q):
-            n_in_collision += 1
-            collisions.update(checker.colliding_pairs(q))
-            continue
-        solutions.append((q, pos_err, rot_err))
-        if len(solutions) >= wanted:
-            break
-
-    if not solutions:
-        if n_in_collision:
-            if collisions:
-                (a, b), count = collisions.most_common(1)[0]
-                worst = f"; most frequent colliding pair: {a} <-> {b} ({count} times)"
-            else:
-                worst = ""
-            reason = (
-                f"every converged IK solution ({n_in_collision} of {restarts} attempts) "
-                f"was in collision{worst}"
-            )
-        else:
-            rot = f", orientation error {best_rot:.3g} rad" if R_des is not None else ""
-            reason = (
-                f"end-effector target {np.round(p_des, 4).tolist()} is out of reach: "
-                f"best position error {best_pos:.3g} m{rot} after {restarts} attempts"
-            )
+    found = _Attempts()
+    found.run(robot, checker, solver, rng, settings, ref)
+    if not found.solutions:
+        reason = found.failure(p_des, R_des is not None)
         logger.info("IK failed for %s: %s", role, reason)
         raise UnreachableGoalError(role, reason)
-
     if ref is not None:
-        dists = [float(np.linalg.norm(q - ref)) for q, _, _ in solutions]
-        q, pos_err, rot_err = solutions[int(np.argmin(dists))]
+        dists = [float(np.linalg.norm(q - ref)) for q, _, _ in found.solutions]
+        q, pos_err, rot_err = found.solutions[int(np.argmin(dists))]
     else:
-        q, pos_err, rot_err = solutions[0]
+        q, pos_err, rot_err = found.solutions[0]
     logger.debug(
         "IK for %s: %d valid solution(s) in %d attempts, %d iterations, position error %.2e m",
         role,
-        len(solutions),
-        restarts,
-        total_iterations,
+        len(found.solutions),
+        found.restarts,
+        found.iterations,
         pos_err,
     )
     return IKResult(
         q=q.copy(),
         position_error=pos_err,
         orientation_error=rot_err,
-        restarts=restarts,
-        iterations=total_iterations,
+        restarts=found.restarts,
+        iterations=found.iterations,
     )
+
+
+def _reference(reference: np.ndarray | None, n: int) -> np.ndarray | None:
+    """``reference`` as a flat array, shape (n,); raises ``ValueError`` if it is not one."""
+    if reference is None:
+        return None
+    ref = np.asarray(reference, dtype=float).reshape(-1)
+    if ref.shape != (n,) or not np.all(np.isfinite(ref)):
+        raise ValueError(
+            f"reference must be a finite configuration of shape ({n},), "
+            f"got shape {np.shape(reference)}"
+        )
+    return ref
+
+
+@dataclass
+class _Attempts:
+    """The restarts of :func:`solve_ik`: valid solutions found and why others failed.
+
+    Attributes
+    ----------
+    solutions : list of (ndarray, float, float)
+        ``(q, position error m, orientation error rad)`` of each valid solution.
+    collisions : Counter
+        Colliding pairs of the converged solutions that were in collision.
+    in_collision : int
+        Converged solutions in collision.
+    best_position, best_orientation : float
+        Errors of the attempt closest in position, m and rad.
+    iterations, restarts : int
+    """
+
+    solutions: list[tuple[np.ndarray, float, float]] = field(default_factory=list)
+    collisions: Counter[tuple[str, str]] = field(default_factory=Counter)
+    in_collision: int = 0
+    best_position: float = math.inf
+    best_orientation: float = math.inf
+    iterations: int = 0
+    restarts: int = 0
+
+    def run(
+        self,
+        robot: RobotModel,
+        checker: CollisionChecker | None,
+        solver: _Solver,
+        rng: np.random.Generator,
+        settings: IKSettings,
+        ref: np.ndarray | None,
+    ) -> None:
+        """Restart from ``ref`` and random seeds until enough valid solutions are found."""
+        wanted = max(1, settings.solutions) if ref is not None else 1
+        for k in range(max(1, settings.max_restarts)):
+            seed = (
+                ref if (k == 0 and ref is not None) else _random_seed(robot, solver, rng, settings)
+            )
+            q, pos_err, rot_err, its, ok = solver.run(seed)
+            self.restarts += 1
+            self.iterations += its
+            if pos_err < self.best_position:
+                self.best_position, self.best_orientation = pos_err, rot_err
+            if not ok:
+                continue
+            if robot.within_limits(q, tol=0.0):
+                continue  # cannot happen after project(); kept as a guard
+            if checker is not None and not checker.is_valid(q):
+                self.in_collision += 1
+                self.collisions.update(checker.colliding_pairs(q))
+                continue
+            self.solutions.append((q, pos_err, rot_err))
+            if len(self.solutions) >= wanted:
+                break
+
+    def failure(self, p_des: np.ndarray, oriented: bool) -> str:
+        """Why no solution was found: collisions (the most frequent pair), or out of reach."""
+        if self.in_collision:
+            worst = ""
+            if self.collisions:
+                (a, b), count = self.collisions.most_common(1)[0]
+                worst = f"; most frequent colliding pair: {a} <-> {b} ({count} times)"
+            return (
+                f"every converged IK solution ({self.in_collision} of {self.restarts} attempts) "
+                f"was in collision{worst}"
+            )
+        rot = f", orientation error {self.best_orientation:.3g} rad" if oriented else ""
+        return (
+            f"end-effector target {np.round(p_des, 4).tolist()} is out of reach: "
+            f"best position error {self.best_position:.3g} m{rot} after {self.restarts} attempts"
+        )
