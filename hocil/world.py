@@ -27,7 +27,8 @@ from hocil.robot import (
 )
 
 OBSTACLE_TYPES = ("box", "cylinder", "sphere", "capsule", "mesh")
-#: Planner names accepted in world files and on the command line.
+#: Planner names accepted in world files and on the command line: the names of
+#: ``hocil_plan.planning.PLANNERS``, which the core cannot import (tests/test_world.py).
 PLANNER_NAMES = ("bi2rrtstar", "rrtconnect", "rrtstar", "informedrrtstar", "bitstar", "aorrtc")
 
 

@@ -81,4 +81,4 @@ class PlannerSource:
 
     def report(self) -> dict[str, Any]:
         """The planning metrics (``metrics.json`` of ``hocil plan``)."""
-        return dict(self.plan.metrics) if self.plan is not None else {}
+        return self.plan.metrics if self.plan is not None else {}

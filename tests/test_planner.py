@@ -331,3 +331,61 @@ def test_bi2rrtstar_returns_within_its_time_limit(world_name: str, drive: bool) 
     result = problem.solve(start, goal, "bi2rrtstar", time_limit=3.0, seed=5)
     assert result.status is PlanStatus.EXACT_SOLUTION
     assert result.planning_time < 3.0 + 1.0
+
+
+def test_registry_flags_and_benchmark_defaults() -> None:
+    """Every planner is driven by its entry's flags; the benchmark set leaves RRT* out."""
+    from hocil_plan.planning import PLANNERS, PlannerEntry, benchmark_planners
+
+    assert benchmark_planners() == (
+        "bi2rrtstar",
+        "rrtconnect",
+        "informedrrtstar",
+        "bitstar",
+        "aorrtc",
+    )
+    for name, entry in PLANNERS.items():
+        assert not (entry.single_solve and entry.publishes_on_return), name
+    assert [n for n, e in PLANNERS.items() if e.single_solve] == ["aorrtc"]
+    assert [n for n, e in PLANNERS.items() if not e.anytime] == ["rrtconnect"]
+    with pytest.raises(ValueError, match="single-solve"):
+        PlannerEntry(PLANNERS.get("aorrtc").factory, "X", True, True, True)
+    with pytest.raises(KeyError, match="unknown planner 'dijkstra'"):
+        PLANNERS.get("dijkstra")
+
+
+def test_progress_heartbeat_then_non_increasing_costs(four_cubes) -> None:  # type: ignore[no-untyped-def]
+    """The anytime loop reports inf at a checkpoint before the first solution, then costs."""
+    _world, checker, start, goal = four_cubes
+    calls: list[tuple[float, float]] = []
+    result = PlanningProblem(checker, 0.02).solve(
+        start,
+        goal,
+        "bi2rrtstar",
+        time_limit=5.0,
+        seed=1,
+        options=PlannerOptions(max_iterations=400),
+        checkpoints=(1e-6, 0.5),
+        progress_callback=lambda t, c: calls.append((t, c)),
+    )
+    assert result.solved and result.iterations == 400
+    assert calls[0][1] == math.inf
+    costs = [c for _, c in calls[1:]]
+    assert costs and all(b < a for a, b in itertools.pairwise(costs))
+    assert costs[-1] == pytest.approx(result.path_cost)
+
+
+def test_a_failing_progress_callback_ends_the_run_and_is_raised(four_cubes) -> None:  # type: ignore[no-untyped-def]
+    """An exception inside OMPL's solve() would abort the process: it is raised after it."""
+    _world, checker, start, goal = four_cubes
+
+    def fail(t: float, cost: float) -> None:
+        raise RuntimeError("callback failed")
+
+    problem = PlanningProblem(checker, 0.02)
+    with pytest.raises(RuntimeError, match="callback failed"):
+        problem.solve(
+            start, goal, "rrtconnect", time_limit=5.0, checkpoints=(1e-6,), progress_callback=fail
+        )
+    # The problem is still usable afterwards.
+    assert problem.solve(start, goal, "rrtconnect", time_limit=5.0).solved
