@@ -37,6 +37,7 @@ def shortcut_path(
     path: np.ndarray,
     motion_valid: MotionValidFn,
     rng: np.random.Generator,
+    *,
     attempts: int = 100,
     max_failures: int | None = None,
     snap_probability: float = 0.3,
