@@ -87,6 +87,15 @@ class Obstacle:
     mesh_file: Path | None = None
     scale: np.ndarray = field(default_factory=lambda: np.ones(3))
 
+    @classmethod
+    def sphere(cls, name: str, center: Sequence[float], radius: float) -> Obstacle:
+        """A sphere of ``radius`` (m) at ``center`` (m, shape (3,))."""
+        c = np.asarray(center, dtype=float).reshape(-1)
+        r = float(radius)
+        if c.shape != (3,) or not np.isfinite(c).all() or not (math.isfinite(r) and r > 0):
+            raise ValueError(f"sphere obstacle {name!r}: need a finite 3-D centre and radius > 0")
+        return cls(name, "sphere", c, np.array([1.0, 0.0, 0.0, 0.0]), radius=r)
+
     def rotation(self) -> np.ndarray:
         """Rotation matrix, shape (3, 3)."""
         w, x, y, z = self.quaternion

@@ -75,14 +75,14 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import pinocchio as pin
 
 from hocil.errors import MjcfConversionError
 from hocil.world import Obstacle
-from hocil_control.kinematics import WHEEL_JOINTS, ControlledRobot, ControlState
+from hocil_control.kinematics import WHEEL_JOINTS, ControlledRobot, ControlState, DifferentialDrive
 
 #: Name of the floor geom.
 FLOOR_GEOM = "floor"
@@ -187,6 +187,30 @@ class MjcfOptions:
     chassis_rgba: tuple[float, float, float, float] = (0.35, 0.38, 0.42, 1.0)
     arm_rgba: tuple[float, float, float, float] = (0.95, 0.55, 0.15, 1.0)
     obstacle_rgba: tuple[float, float, float, float] = (0.55, 0.65, 0.8, 1.0)
+    actuation: str = "velocity"
+    gravity_compensation: bool = True
+    joint_dynamics_from_model: bool = False
+    self_collisions: bool = True
+    mujoco_solver_defaults: bool = False
+
+    @classmethod
+    def torque_arm(cls, **overrides: Any) -> MjcfOptions:
+        """The settings of a torque-controlled fixed-base arm (the controller's own dynamics).
+
+        ``<motor>`` actuators limited to the model's efforts, no gravity
+        compensation (the controller compensates gravity), the Pinocchio
+        model's armature and joint damping, geometry that touches obstacles
+        only (no self or floor contacts), and MuJoCo's default solver settings.
+        """
+        settings: dict[str, Any] = {
+            "actuation": "torque",
+            "gravity_compensation": False,
+            "joint_dynamics_from_model": True,
+            "self_collisions": False,
+            "mujoco_solver_defaults": True,
+        }
+        settings.update(overrides)
+        return cls(**settings)
 
     def __post_init__(self) -> None:
         positive = {
@@ -209,6 +233,11 @@ class MjcfOptions:
         if self.cone not in ("elliptic", "pyramidal"):
             raise ValueError(
                 f"MjcfOptions.cone must be 'elliptic' or 'pyramidal', got {self.cone!r}"
+            )
+        if self.actuation not in ACTUATIONS:
+            raise ValueError(
+                f"MjcfOptions.actuation must be one of {', '.join(ACTUATIONS)}, "
+                f"got {self.actuation!r}"
             )
 
 
@@ -243,6 +272,10 @@ class MjcfModel:
         Actuator gains, N m s/rad or N s/m.
     initial_qpos : ndarray, shape (nq,)
         The ``initial`` keyframe (MuJoCo coordinates).
+    ee_body : str
+        Body carrying the end-effector site (where a force at the tool acts).
+    actuators : tuple of str
+        Actuator names, in ``actuated_joints`` order (``tau_<joint>`` for motors).
     """
 
     xml: str
@@ -257,6 +290,87 @@ class MjcfModel:
     gravcomp_bodies: tuple[str, ...]
     kv: np.ndarray
     initial_qpos: np.ndarray
+    ee_body: str = ""
+    actuators: tuple[str, ...] = ()
+
+
+#: Actuator kinds of the generated model.
+ACTUATIONS = ("velocity", "torque")
+
+
+@dataclass(frozen=True)
+class MjcfRobot:
+    """A Pinocchio model as the generator converts it, with how it is driven.
+
+    Attributes
+    ----------
+    model : pinocchio.Model
+        Kinematics and inertias (one coordinate per joint).
+    geometries : tuple of pinocchio.GeometryObject
+        Collision geometry (empty: the model has none in MuJoCo).
+    ee_frame_id : int
+        Frame of the end-effector site.
+    ee_site : str
+        Name of that site.
+    controlled_joints : tuple of str
+        One actuator per name, in this order (wheels, base, arm joints).
+    base_kind : str
+        ``"differential"``, ``"holonomic"`` or ``"fixed"``.
+    drive : DifferentialDrive or None
+        Wheel geometry of a differential drive.
+    allowed_pairs : frozenset of tuple of str
+        Geometry pairs excluded from self contacts.
+    """
+
+    model: pin.Model
+    geometries: tuple[pin.GeometryObject, ...]
+    ee_frame_id: int
+    ee_site: str
+    controlled_joints: tuple[str, ...]
+    base_kind: str = "fixed"
+    drive: DifferentialDrive | None = None
+    allowed_pairs: frozenset[tuple[str, str]] = frozenset()
+
+    @classmethod
+    def of(cls, robot: ControlledRobot) -> MjcfRobot:
+        """The planning model of a controlled robot (what the tracking executor runs)."""
+        return cls(
+            model=robot.robot.model,
+            geometries=tuple(robot.robot.collision_model.geometryObjects),
+            ee_frame_id=robot.frame_id,
+            ee_site=str(robot.robot.ee_frame),
+            controlled_joints=tuple(robot.joint_names),
+            base_kind=robot.base_kind,
+            drive=robot.drive,
+            allowed_pairs=frozenset(robot.robot.allowed_pairs),
+        )
+
+    @classmethod
+    def arm(
+        cls,
+        model: pin.Model,
+        ee_frame_id: int,
+        collision_model: pin.GeometryModel | None = None,
+    ) -> MjcfRobot:
+        """A fixed-base arm, every joint actuated (the torque-controlled iiwa and Panda)."""
+        geometries = () if collision_model is None else tuple(collision_model.geometryObjects)
+        return cls(
+            model=model,
+            geometries=geometries,
+            ee_frame_id=ee_frame_id,
+            ee_site=str(model.frames[ee_frame_id].name),
+            controlled_joints=tuple(str(n) for n in model.names[1:]),
+        )
+
+    @property
+    def n_base(self) -> int:
+        """Number of controlled base velocities (wheels or planar joints) first in the order."""
+        return {"differential": 2, "holonomic": 3}.get(self.base_kind, 0)
+
+    @property
+    def arm_offset(self) -> int:
+        """Index of the first arm coordinate in the planning configuration."""
+        return 0 if self.base_kind == "fixed" else 3
 
 
 # ---------------------------------------------------------------- formatting
@@ -441,18 +555,18 @@ class _Builder:
     def __init__(
         self,
         world: Scene,
-        robot: ControlledRobot,
-        initial: ControlState,
+        robot: MjcfRobot,
+        q0: np.ndarray,
+        wheels0: np.ndarray,
         timestep: float,
         options: MjcfOptions,
     ) -> None:
         self.world = world
         self.robot = robot
-        self.initial = initial
         self.timestep = timestep
         self.opt = options
-        self.model: pin.Model = robot.robot.model
-        self.geoms = list(robot.robot.collision_model.geometryObjects)
+        self.model: pin.Model = robot.model
+        self.geoms = list(robot.geometries)
         self.kind = robot.base_kind
         # MuJoCo joints in qpos order with their initial values.
         self.qpos: list[float] = []
@@ -464,11 +578,13 @@ class _Builder:
         self.children: dict[int, list[int]] = {j: [] for j in range(self.model.njoints)}
         for j in range(1, self.model.njoints):
             self.children[self.model.parents[j]].append(j)
-        self.q0 = np.asarray(initial.q, dtype=float)
-        if self.q0.shape != (robot.robot.n,):
+        self.q0 = np.asarray(q0, dtype=float)
+        self.wheels0 = np.asarray(wheels0, dtype=float)
+        if self.q0.shape != (self.model.nq,):
             raise MjcfConversionError(
-                f"initial configuration has shape {self.q0.shape}, expected ({robot.robot.n},)"
+                f"initial configuration has shape {self.q0.shape}, expected ({self.model.nq},)"
             )
+        self.ee_body = ""
         self.wheel_frames: dict[str, int] = {}
         if self.kind == "differential":
             for name in WHEEL_JOINTS:
@@ -493,9 +609,11 @@ class _Builder:
         attrs = _coal_geom_attrs(g.geometry, g.meshPath, g.meshScale, g.name, self.assets)
         attrs.update(_pose_attrs(placement))
         is_wheel = self.kind == "differential" and g.parentFrame in self.wheel_frames.values()
-        conaffinity = _OBSTACLE_BIT | _ROBOT_BIT
-        if not is_wheel and self.kind == "differential":
-            conaffinity |= _FLOOR_BIT
+        conaffinity = _OBSTACLE_BIT
+        if self.opt.self_collisions:
+            conaffinity |= _ROBOT_BIT
+            if not is_wheel and self.kind == "differential":
+                conaffinity |= _FLOOR_BIT
         _sub(
             body,
             "geom",
@@ -517,7 +635,11 @@ class _Builder:
             lo, hi = self.model.lowerPositionLimit[iq], self.model.upperPositionLimit[iq]
             if math.isfinite(lo) and math.isfinite(hi) and lo < hi:
                 attrs["range"] = _v([lo, hi])
-        if self.opt.armature > 0 and limited:
+        iv = self.model.joints[j].idx_v
+        if self.opt.joint_dynamics_from_model:
+            attrs["armature"] = _f(self.model.armature[iv])
+            attrs["damping"] = _f(self.model.damping[iv])
+        elif self.opt.armature > 0 and limited:
             attrs["armature"] = _f(self.opt.armature)
         _sub(body, "joint", name=name, **attrs)
         self.joint_order.append(name)
@@ -526,10 +648,12 @@ class _Builder:
     def emit_arm_body(self, parent: ET.Element, j: int) -> None:
         """Body of Pinocchio joint ``j`` and its subtree (arm bodies: gravity-compensated)."""
         name = self.body_name(j)
+        attrs = {"gravcomp": "1"} if self.opt.gravity_compensation else {}
+        if self.opt.gravity_compensation:
+            self.gravcomp_bodies.append(name)
         body = _sub(
-            parent, "body", name=name, gravcomp="1", **_pose_attrs(self.model.jointPlacements[j])
+            parent, "body", name=name, **attrs, **_pose_attrs(self.model.jointPlacements[j])
         )
-        self.gravcomp_bodies.append(name)
         self._hinge_or_slide(body, j, limited=True)
         _inertial(body, self.model.inertias[j])
         for gi, g in enumerate(self.geoms):
@@ -540,8 +664,9 @@ class _Builder:
             self.emit_arm_body(body, c)
 
     def ee_site_el(self, body: ET.Element, j: int) -> None:
-        frame = self.model.frames[self.robot.frame_id]
+        frame = self.model.frames[self.robot.ee_frame_id]
         if frame.parentJoint == j:
+            self.ee_body = body.get("name", "world")
             _sub(
                 body,
                 "site",
@@ -618,7 +743,7 @@ class _Builder:
             wbody = _sub(chassis, "body", name=f"{wname}_link", **_pose_attrs(frame.placement))
             _sub(wbody, "joint", name=wname, type="hinge", axis="0 1 0")
             self.joint_order.append(wname)
-            self.qpos.append(float(self.initial.wheels[k]) if self.initial.wheels.size else 0.0)
+            self.qpos.append(float(self.wheels0[k]) if self.wheels0.size else 0.0)
             _inertial(wbody, wheel_inertias[wname])
             for gi, g in enumerate(self.geoms):
                 if g.parentFrame == self.wheel_frames[wname]:
@@ -696,7 +821,8 @@ class _Builder:
         data = model.createData()
         M = np.array(pin.crba(model, data, self.q0))
         M = np.triu(M) + np.triu(M, 1).T
-        arm_v = [model.joints[model.getJointId(n)].idx_v for n in robot.joint_names[robot.n_base :]]
+        names = robot.controlled_joints
+        arm_v = [model.joints[model.getJointId(n)].idx_v for n in names[robot.n_base :]]
         m_eff = list(np.diag(M)[arm_v] + self.opt.armature)
         if self.kind == "differential":
             assert robot.drive is not None
@@ -715,14 +841,13 @@ class _Builder:
             m_eff = list(np.diag(M)[:3]) + m_eff
         kv = np.array(m_eff) / tau
         for jname, value in self.opt.kv.items():
-            if jname not in robot.joint_names:
+            if jname not in names:
                 raise MjcfConversionError(
-                    f"kv given for '{jname}', which is not a controlled joint "
-                    f"({', '.join(robot.joint_names)})"
+                    f"kv given for '{jname}', which is not a controlled joint ({', '.join(names)})"
                 )
             if not value > 0:
                 raise MjcfConversionError(f"kv of '{jname}' must be positive, got {value}")
-            kv[robot.joint_names.index(jname)] = float(value)
+            kv[names.index(jname)] = float(value)
         return kv
 
     # --------------------------------------------------------------- build
@@ -730,7 +855,7 @@ class _Builder:
         opt, robot, world = self.opt, self.robot, self.world
         if not (math.isfinite(self.timestep) and self.timestep > 0):
             raise MjcfConversionError(f"timestep must be positive and finite, got {self.timestep}")
-        self.ee_site = str(robot.robot.ee_frame)
+        self.ee_site = robot.ee_site
         names = [g.name for g in self.geoms] + [o.name for o in world.obstacles]
         reserved = {FLOOR_GEOM, *(f"caster_{k}" for k in range(len(opt.caster_positions)))}
         reserved |= {f"{w}_tyre" for w in WHEEL_JOINTS}
@@ -750,22 +875,28 @@ class _Builder:
             balanceinertia="true",
             inertiafromgeom="false",
         )
+        solver = (
+            {}
+            if opt.mujoco_solver_defaults
+            else {
+                "cone": opt.cone,
+                "impratio": _f(opt.impratio),
+                "solver": "Newton",
+                "iterations": str(int(opt.solver_iterations)),
+                "noslip_iterations": str(int(opt.noslip_iterations)),
+                "tolerance": _f(opt.solver_tolerance),
+            }
+        )
         option = _sub(
-            root,
-            "option",
-            timestep=_f(self.timestep),
-            integrator="implicitfast",
-            cone=opt.cone,
-            impratio=_f(opt.impratio),
-            solver="Newton",
-            iterations=str(int(opt.solver_iterations)),
-            noslip_iterations=str(int(opt.noslip_iterations)),
-            tolerance=_f(opt.solver_tolerance),
+            root, "option", timestep=_f(self.timestep), integrator="implicitfast", **solver
         )
         # No silent reset on divergence: the executor detects and reports it.
         _sub(option, "flag", autoreset="disable")
         default = _sub(root, "default")
-        _sub(default, "geom", solref=_v([tc, 1.0]), solimp=_v(opt.contact_impedance), margin="0")
+        if not opt.mujoco_solver_defaults:
+            _sub(
+                default, "geom", solref=_v([tc, 1.0]), solimp=_v(opt.contact_impedance), margin="0"
+            )
         visual = _sub(root, "visual")
         _sub(visual, "headlight", ambient="0.4 0.4 0.4", diffuse="0.6 0.6 0.6")
         asset = _sub(root, "asset")
@@ -822,7 +953,7 @@ class _Builder:
         # Self-collision exclusions from the planning model's allowed pairs.
         contact = _sub(root, "contact")
         excluded: set[tuple[str, str]] = set()
-        for a, b in sorted(robot.robot.allowed_pairs):
+        for a, b in sorted(robot.allowed_pairs):
             ba, bb = self.body_of_geom.get(a), self.body_of_geom.get(b)
             if ba is None or bb is None or ba == bb:
                 continue
@@ -830,23 +961,37 @@ class _Builder:
             if pair not in excluded:
                 excluded.add(pair)
                 _sub(contact, "exclude", body1=pair[0], body2=pair[1])
-        # Velocity actuators, in ControlledRobot.joint_names order.
-        kv = self.gains()
         actuator = _sub(root, "actuator")
-        for i, jname in enumerate(robot.joint_names):
-            attrs = {"name": jname, "joint": jname, "kv": _f(kv[i])}
-            if self.kind == "differential" and i < 2 and opt.wheel_torque_limit is not None:
-                attrs["forcerange"] = _v([-opt.wheel_torque_limit, opt.wheel_torque_limit])
-            _sub(actuator, "velocity", **attrs)
+        if opt.actuation == "velocity":
+            # Velocity actuators, in ControlledRobot.joint_names order.
+            kv = self.gains()
+            for i, jname in enumerate(robot.controlled_joints):
+                attrs = {"name": jname, "joint": jname, "kv": _f(kv[i])}
+                if self.kind == "differential" and i < 2 and opt.wheel_torque_limit is not None:
+                    attrs["forcerange"] = _v([-opt.wheel_torque_limit, opt.wheel_torque_limit])
+                _sub(actuator, "velocity", **attrs)
+        else:
+            kv = np.zeros(len(robot.controlled_joints))
+            for jname in robot.controlled_joints:
+                effort = float(
+                    self.model.effortLimit[self.model.joints[self.model.getJointId(jname)].idx_v]
+                )
+                _sub(
+                    actuator,
+                    "motor",
+                    name=f"tau_{jname}",
+                    joint=jname,
+                    ctrlrange=_v([-effort, effort]),
+                )
         keyframe = _sub(root, "keyframe")
         _sub(keyframe, "key", name="initial", qpos=_v(self.qpos))
         ET.indent(root)
         xml = ET.tostring(root, encoding="unicode")
-        arm_names = tuple(robot.robot.joint_names[robot.arm_offset :])
+        arm_names = tuple(str(n) for n in self.model.names[1 + robot.arm_offset :])
         return MjcfModel(
             xml=xml,
             base_kind=self.kind,
-            actuated_joints=tuple(robot.joint_names),
+            actuated_joints=tuple(robot.controlled_joints),
             arm_joints=arm_names,
             free_joint=FREE_JOINT if self.kind == "differential" else None,
             ee_site=self.ee_site,
@@ -856,25 +1001,33 @@ class _Builder:
             gravcomp_bodies=tuple(self.gravcomp_bodies),
             kv=kv,
             initial_qpos=np.array(self.qpos),
+            ee_body=self.ee_body,
+            actuators=tuple(el.get("name", "") for el in actuator),
         )
 
 
 def build_mjcf_model(
     world: Scene,
-    robot: ControlledRobot,
-    initial: ControlState,
+    robot: ControlledRobot | MjcfRobot,
+    initial: ControlState | np.ndarray,
     timestep: float = 1e-3,
     options: MjcfOptions | None = None,
 ) -> MjcfModel:
     """Generate the MJCF model of ``world`` with ``robot`` at ``initial``.
 
+    The one generator of every MuJoCo model of the project: the tracking
+    executor's mobile, planar and fixed robots (velocity actuators), and the
+    torque-controlled fixed-base arms of the sliding-mode and impedance
+    experiments (:meth:`MjcfOptions.torque_arm`, :meth:`MjcfRobot.arm`).
+
     Parameters
     ----------
     world : Scene
         The loaded world (its obstacles become static geoms named after them).
-    robot : ControlledRobot
-        The controlled robot; its planning model (``robot.robot``) is converted.
-    initial : ControlState
+    robot : ControlledRobot or MjcfRobot
+        The controlled robot (its planning model ``robot.robot`` is converted),
+        or any Pinocchio model with how it is driven.
+    initial : ControlState or ndarray, shape (nq,)
         Initial state: base pose ``q[0:3]`` for planar robots, arm joints, wheel
         angles. It is the model's ``initial`` keyframe (and, for a differential
         drive, the chassis body's pose).
@@ -893,13 +1046,18 @@ def build_mjcf_model(
     MjcfConversionError
         If a joint, geometry or name cannot be expressed in MJCF.
     """
-    return _Builder(world, robot, initial, timestep, options or MjcfOptions()).build()
+    spec = robot if isinstance(robot, MjcfRobot) else MjcfRobot.of(robot)
+    if isinstance(initial, ControlState):
+        q0, wheels0 = initial.q, initial.wheels
+    else:
+        q0, wheels0 = np.asarray(initial, dtype=float), np.zeros(0)
+    return _Builder(world, spec, q0, wheels0, timestep, options or MjcfOptions()).build()
 
 
 def build_mjcf(
     world: Scene,
-    robot: ControlledRobot,
-    initial: ControlState,
+    robot: ControlledRobot | MjcfRobot,
+    initial: ControlState | np.ndarray,
     timestep: float = 1e-3,
     options: MjcfOptions | None = None,
 ) -> str:

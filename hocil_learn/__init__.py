@@ -17,9 +17,10 @@ Modules (imported on demand; this package imports none of them):
 * :mod:`hocil_learn.pi2`, :mod:`hocil_learn.xnes` — PI² (Algorithm 2) and
   xNES (Algorithm 3, stability-shaped noise);
 * :mod:`hocil_learn.policy`, :mod:`hocil_learn.stiffness`,
-  :mod:`hocil_learn.impedance`, :mod:`hocil_learn.tasks` — policy
-  parameterisation, stiffness learning, variable impedance control in MuJoCo,
-  the tasks of Sec. 4.6;
+  :mod:`hocil_learn.tasks` — policy parameterisation, stiffness learning on
+  a point-mass plant, the tasks of Sec. 4.6 (the MuJoCo impedance controller
+  is :mod:`hocil_control.impedance`; its learning plant
+  :class:`hocil.plants.PandaPlant`);
 * :mod:`hocil_learn.lasa` — the LASA handwriting dataset;
 * :mod:`hocil_learn.source` — a learned model as a ``hocil_control``
   trajectory source (``hocil run --source dmp|ds``);

@@ -28,7 +28,7 @@ n_steps) -> PlantRollout``:
   operational-space mass) under an external force field, discretised like
   the Panda simulation (reference held per sample, 1 ms semi-implicit
   Euler); about 40 ms for 10 roll-outs of 3 s.
-* :class:`hocil_learn.impedance.PandaPlant`: the Panda in MuJoCo under the
+* :class:`hocil.plants.PandaPlant`: the Panda in MuJoCo under the
   same law (Eqs. 4.49-4.51), 10 roll-outs in lock step; about 0.7 s.
 
 :func:`stiffness_cost` is Eq. (4.62), with Eq. (4.60)'s :math:`R = I`.
@@ -177,7 +177,7 @@ class PointMassPlant:
     :math:`m\ddot x = -K_p(x - x^d) - K_D(\dot x - \dot x^d) + U_f + F_{ext}`
     with feedforward :math:`U_f = m\ddot x^d` and :math:`K_D = 2\sqrt{m K_p}`
     (Eq. 4.50 with the mass: critical damping). This is the closed loop of
-    :class:`hocil_learn.impedance.PandaImpedanceSim` (with its
+    :class:`hocil_control.impedance.PandaImpedanceSim` (with its
     :math:`\dot J\dot q` feedforward) for an operational-space inertia
     :math:`\Lambda_x = m I`, and it is discretised the same way: the
     reference :math:`(x^d, \dot x^d, K_p)` is held over each sample

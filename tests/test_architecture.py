@@ -2,7 +2,7 @@
 
 ``hocil_plan``, ``hocil_control`` and ``hocil_learn`` may import :mod:`hocil`'s
 contract modules, never each other and never the composition root
-(``hocil.pipeline``, ``hocil.scenarios``, ``hocil.cli``), not even lazily
+(``hocil.pipeline``, ``hocil.scenarios``, ``hocil.plants``, ``hocil.cli``), not even lazily
 inside a function or under ``TYPE_CHECKING``, and not through
 ``importlib.import_module("...")``. The contract modules of the core import
 no domain package at all. Every import statement of every module is checked
@@ -19,7 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOMAINS = ("hocil_plan", "hocil_control", "hocil_learn")
 #: The composition root: the only modules that may wire the domains together.
-COMPOSITION = ("hocil.pipeline", "hocil.scenarios", "hocil.cli")
+COMPOSITION = ("hocil.pipeline", "hocil.scenarios", "hocil.cli", "hocil.plants")
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:

@@ -12,10 +12,10 @@ import pytest
 
 from hocil.errors import ModelParameterError, SingularJacobianError, WorldFileError
 from hocil.scenarios import fuzzy_smc_reference, load_scenario
+from hocil.world import Obstacle
 from hocil_control.robots.iiwa_arm import (
     IIWA14_TORQUE_LIMITS,
     IiwaArmSpec,
-    MarkerSphere,
     build_iiwa_arm,
     iiwa_arm_mjcf,
 )
@@ -123,7 +123,7 @@ def test_mujoco_model_matches_pinocchio() -> None:
     plant = build_iiwa_arm(
         IiwaArmSpec(tool_length=0.12, tool_mass=0.1, payload_mass=1.0, armature=0.1)
     )
-    mjcf = iiwa_arm_mjcf(plant, obstacles=[MarkerSphere("ob", (0.5, 0.0, 0.5), 0.04)])
+    mjcf = iiwa_arm_mjcf(plant, obstacles=[Obstacle.sphere("ob", (0.5, 0.0, 0.5), 0.04)])
     mm = mujoco.MjModel.from_xml_string(mjcf.xml)
     data = mujoco.MjData(mm)
     assert mm.nu == 7 and np.allclose(mm.actuator_ctrlrange[:, 1], IIWA14_TORQUE_LIMITS)
@@ -140,7 +140,7 @@ def test_mujoco_model_matches_pinocchio() -> None:
         np.testing.assert_allclose(
             data.qfrc_bias, pin.nonLinearEffects(plant.model, pdata, q, v), atol=1e-10
         )
-        np.testing.assert_allclose(data.site(mjcf.tcp_site).xpos, _tip(plant, q), atol=1e-12)
+        np.testing.assert_allclose(data.site(mjcf.ee_site).xpos, _tip(plant, q), atol=1e-12)
 
 
 def _iiwa_stack_urdf() -> str:

@@ -45,14 +45,12 @@ the inertia of joint A7.
 MuJoCo
 ------
 :func:`iiwa_arm_mjcf` writes the MJCF from the Pinocchio model of the same
-:class:`IiwaArmSpec` (one body per joint at ``model.jointPlacements``, the
-merged inertia ``model.inertias``, hinge joints with the position limits,
-``model.armature`` and the spec's viscous joint damping, ``<motor>``
-actuators limited to the torque limits, gravity on), so
-``mj_fullM``/``qfrc_bias`` equal Pinocchio's ``crba``/``nonLinearEffects``
-(``tests/test_sliding_mode.py`` checks it). The collision capsules of
-:func:`hocil.robots.mobile_iiwa.capsule_links` (and the tool cylinder)
-collide with the obstacle spheres only, never with each other or the floor.
+:class:`IiwaArmSpec` with the project's one MJCF generator
+(:mod:`hocil_control.mjcf`), so ``mj_fullM``/``qfrc_bias`` equal Pinocchio's
+``crba``/``nonLinearEffects`` (``tests/test_sliding_mode.py`` checks it).
+The collision capsules of :func:`hocil.robots.mobile_iiwa.capsule_links`
+(and the tool cylinder) collide with the obstacles only, never with each
+other or the floor.
 """
 
 from __future__ import annotations
@@ -67,16 +65,16 @@ import pinocchio as pin
 
 from hocil.errors import RobotModelError
 from hocil.robots import mobile_iiwa
+from hocil.world import Obstacle
+from hocil_control.mjcf import MjcfModel, MjcfOptions, MjcfRobot, OpenFloor, build_mjcf_model
 
 __all__ = [
     "IIWA14_INERTIALS",
     "IIWA14_TORQUE_LIMITS",
     "TCP_FRAME",
-    "ArmMjcf",
     "IiwaArm",
     "IiwaArmSpec",
     "LinkInertial",
-    "MarkerSphere",
     "build_iiwa_arm",
     "iiwa_arm_mjcf",
     "iiwa_arm_urdf",
@@ -344,77 +342,23 @@ def build_iiwa_arm(spec: IiwaArmSpec | None = None) -> IiwaArm:
 
 
 # ------------------------------------------------------------------- MuJoCo
-@dataclass(frozen=True)
-class MarkerSphere:
-    """A static sphere in the MuJoCo scene (an obstacle of the scenario).
-
-    Attributes
-    ----------
-    name : str
-        Geom name.
-    center : tuple of 3 float
-        m.
-    radius : float
-        m (> 0).
-    """
-
-    name: str
-    center: tuple[float, float, float]
-    radius: float
-
-
-@dataclass(frozen=True)
-class ArmMjcf:
-    """The MJCF of an :class:`IiwaArm` and the names a simulation needs.
-
-    Attributes
-    ----------
-    xml : str
-        The MJCF document.
-    joint_names : tuple of str
-        Hinge joints in qpos/qvel order (= Pinocchio's order).
-    actuator_names : tuple of str
-        One ``<motor>`` per joint, same order, ``ctrl`` in N m.
-    tcp_site : str
-        Site at the TCP frame.
-    tcp_body : str
-        Body carrying the TCP (link 7), for ``xfrc_applied``.
-    arm_geoms : tuple of str
-        Collision geoms of the arm.
-    obstacle_geoms : tuple of str
-        The obstacle spheres.
-    """
-
-    xml: str
-    joint_names: tuple[str, ...]
-    actuator_names: tuple[str, ...]
-    tcp_site: str
-    tcp_body: str
-    arm_geoms: tuple[str, ...]
-    obstacle_geoms: tuple[str, ...]
-
-
-#: contype/conaffinity bit shared by arm geoms (contype) and obstacles (conaffinity).
-_ARM_BIT = 2
-
-
-def _pose(placement: pin.SE3) -> dict[str, str]:
-    attrs = {"pos": _fmt(placement.translation)}
-    if not np.allclose(placement.rotation, np.eye(3), rtol=0.0, atol=1e-15):
-        quat = pin.Quaternion(np.asarray(placement.rotation))
-        quat.normalize()
-        attrs["quat"] = _fmt([quat.w, quat.x, quat.y, quat.z])
-    return attrs
-
-
 def iiwa_arm_mjcf(
     arm: IiwaArm,
     *,
     timestep: float = 1e-3,
-    obstacles: Sequence[MarkerSphere] = (),
+    obstacles: Sequence[Obstacle] = (),
     initial_q: np.ndarray | None = None,
-) -> ArmMjcf:
+) -> MjcfModel:
     """MJCF of a torque-controlled fixed-base iiwa 14, from its Pinocchio model.
+
+    Written by the project's one generator (:func:`hocil_control.mjcf.build_mjcf_model`
+    with :meth:`~hocil_control.mjcf.MjcfOptions.torque_arm`): one body per
+    joint at ``model.jointPlacements`` with the merged inertia, hinge joints
+    with the position limits, ``model.armature`` and the spec's viscous
+    damping, ``<motor>`` actuators limited to the torque limits, gravity on,
+    so that ``mj_fullM``/``qfrc_bias`` equal Pinocchio's
+    ``crba``/``nonLinearEffects``. The arm's capsules touch the obstacles
+    only, never each other or the (visual) floor.
 
     Parameters
     ----------
@@ -423,159 +367,22 @@ def iiwa_arm_mjcf(
     timestep : float
         Simulation step, s (> 0). The integrator is ``implicitfast``, which
         integrates the joint damping implicitly.
-    obstacles : sequence of MarkerSphere
-        Static spheres that collide with the arm geoms (not with each other).
+    obstacles : sequence of Obstacle
+        Static obstacles that collide with the arm geoms.
     initial_q : ndarray, shape (7,), optional
         Joint angles of the ``initial`` keyframe, rad (default 0).
 
     Returns
     -------
-    ArmMjcf
+    MjcfModel
+        ``ee_site`` is :data:`TCP_FRAME`, ``ee_body`` the link carrying it.
 
     Raises
     ------
-    RobotModelError
-        On a non-positive timestep, an obstacle with a bad radius or a
-        duplicate name.
+    MjcfConversionError
+        On a non-positive timestep, a bad obstacle or a duplicate name.
     """
-    if not (math.isfinite(timestep) and timestep > 0.0):
-        raise RobotModelError(f"timestep must be positive and finite, got {timestep!r}")
-    model = arm.model
-    root = ET.Element("mujoco", model="iiwa14_arm")
-    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    ET.SubElement(
-        root,
-        "option",
-        timestep=_fmt([timestep]),
-        integrator="implicitfast",
-        gravity=_fmt(model.gravity.linear),
-    )
-    visual = ET.SubElement(root, "visual")
-    ET.SubElement(visual, "headlight", ambient="0.4 0.4 0.4", diffuse="0.6 0.6 0.6")
-    world = ET.SubElement(root, "worldbody")
-    ET.SubElement(world, "light", directional="true", pos="0 0 5", dir="0 0 -1")
-    # Visual floor only: the base stands on it, nothing collides with it.
-    ET.SubElement(
-        world,
-        "geom",
-        name="floor",
-        type="plane",
-        size="2 2 0.05",
-        rgba="0.8 0.8 0.78 1",
-        contype="0",
-        conaffinity="0",
-    )
-    names = {"floor"}
-    obstacle_geoms = []
-    for ob in obstacles:
-        if ob.name in names:
-            raise RobotModelError(f"duplicate MJCF geom name {ob.name!r}")
-        if not (math.isfinite(ob.radius) and ob.radius > 0):
-            raise RobotModelError(f"obstacle {ob.name!r} radius must be positive, got {ob.radius}")
-        names.add(ob.name)
-        obstacle_geoms.append(ob.name)
-        ET.SubElement(
-            world,
-            "geom",
-            name=ob.name,
-            type="sphere",
-            size=_fmt([ob.radius]),
-            pos=_fmt(ob.center),
-            rgba="0.8 0.3 0.2 0.6",
-            contype="0",
-            conaffinity=str(_ARM_BIT),
-        )
-    base = ET.SubElement(world, "body", name="iiwa_base")
-    bodies: dict[int, ET.Element] = {0: base}
-    geoms_of_joint: dict[int, list[pin.GeometryObject]] = {}
-    for g in arm.collision_model.geometryObjects:
-        geoms_of_joint.setdefault(int(g.parentJoint), []).append(g)
-    actuator = ET.SubElement(root, "actuator")
-    arm_geoms: list[str] = []
-    for j in range(1, model.njoints):
-        parent = bodies[int(model.parents[j])]
-        body_name = f"iiwa_link_{j}"
-        body = ET.SubElement(parent, "body", {"name": body_name, **_pose(model.jointPlacements[j])})
-        bodies[j] = body
-        inertia = model.inertias[j]
-        rot = np.asarray(inertia.inertia, dtype=float)
-        ET.SubElement(
-            body,
-            "inertial",
-            pos=_fmt(inertia.lever),
-            mass=_fmt([inertia.mass]),
-            fullinertia=_fmt([rot[0, 0], rot[1, 1], rot[2, 2], rot[0, 1], rot[0, 2], rot[1, 2]]),
-        )
-        idx = model.joints[j].idx_v
-        short = model.joints[j].shortname()
-        axes = {"JointModelRX": "1 0 0", "JointModelRY": "0 1 0", "JointModelRZ": "0 0 1"}
-        if short in axes:
-            axis = axes[short]
-        elif short == "JointModelRevoluteUnaligned":
-            axis = _fmt(model.joints[j].extract().axis)
-        else:
-            raise RobotModelError(f"joint {model.names[j]} is a {short}, expected a revolute joint")
-        ET.SubElement(
-            body,
-            "joint",
-            name=str(model.names[j]),
-            type="hinge",
-            axis=axis,
-            range=_fmt([model.lowerPositionLimit[idx], model.upperPositionLimit[idx]]),
-            armature=_fmt([model.armature[idx]]),
-            damping=_fmt([model.damping[idx]]),
-        )
-        limit = float(model.effortLimit[idx])
-        ET.SubElement(
-            actuator,
-            "motor",
-            name=f"tau_{model.names[j]}",
-            joint=str(model.names[j]),
-            ctrlrange=_fmt([-limit, limit]),
-        )
-        for g in geoms_of_joint.get(j, []):
-            _collision_geom(body, g, names)
-            arm_geoms.append(str(g.name))
-    for g in geoms_of_joint.get(0, []):
-        _collision_geom(base, g, names)
-        arm_geoms.append(str(g.name))
-    tcp = model.frames[arm.tcp_frame_id]
-    ET.SubElement(
-        bodies[int(tcp.parentJoint)],
-        "site",
-        {"name": TCP_FRAME, "size": "0.01", "rgba": "1 0 0 1", **_pose(tcp.placement)},
-    )
-    q0 = np.zeros(model.nq) if initial_q is None else np.asarray(initial_q, dtype=float)
-    keyframe = ET.SubElement(root, "keyframe")
-    ET.SubElement(keyframe, "key", name="initial", qpos=_fmt(q0))
-    ET.indent(root)
-    return ArmMjcf(
-        xml=ET.tostring(root, encoding="unicode"),
-        joint_names=tuple(str(n) for n in model.names[1:]),
-        actuator_names=tuple(f"tau_{n}" for n in model.names[1:]),
-        tcp_site=TCP_FRAME,
-        tcp_body=f"iiwa_link_{int(tcp.parentJoint)}",
-        arm_geoms=tuple(arm_geoms),
-        obstacle_geoms=tuple(obstacle_geoms),
-    )
-
-
-def _collision_geom(body: ET.Element, g: pin.GeometryObject, names: set[str]) -> None:
-    name = str(g.name)
-    if name in names:
-        raise RobotModelError(f"duplicate MJCF geom name {name!r}")
-    names.add(name)
-    kind = type(g.geometry).__name__
-    if kind not in ("Capsule", "Cylinder"):
-        raise RobotModelError(f"arm geometry {name!r} is a {kind}; expected capsule or cylinder")
-    attrs = {
-        "name": name,
-        "type": kind.lower(),
-        "size": _fmt([g.geometry.radius, g.geometry.halfLength]),
-        "rgba": "1 0.45 0.1 0.5",
-        "contype": str(_ARM_BIT),
-        "conaffinity": "0",
-        # Geometry only: its mass is in <inertial>.
-        "mass": "0",
-    }
-    ET.SubElement(body, "geom", {**attrs, **_pose(g.placement)})
+    q0 = np.zeros(arm.model.nq) if initial_q is None else np.asarray(initial_q, dtype=float)
+    robot = MjcfRobot.arm(arm.model, arm.tcp_frame_id, arm.collision_model)
+    scene = OpenFloor("iiwa14_arm", tuple(obstacles))
+    return build_mjcf_model(scene, robot, q0, timestep, MjcfOptions.torque_arm())

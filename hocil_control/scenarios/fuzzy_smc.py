@@ -119,11 +119,11 @@ import numpy as np
 
 from hocil.errors import ModelParameterError, SimulationUnstableError
 from hocil.fields import FieldReader
+from hocil.world import Obstacle
+from hocil_control.mjcf import MjcfModel
 from hocil_control.robots.iiwa_arm import (
-    ArmMjcf,
     IiwaArm,
     IiwaArmSpec,
-    MarkerSphere,
     build_iiwa_arm,
     iiwa_arm_mjcf,
 )
@@ -824,7 +824,7 @@ def simulate_variant(
     reference: Reference,
     nominal: IiwaArm,
     plant: IiwaArm,
-    mjcf: ArmMjcf,
+    mjcf: MjcfModel,
     *,
     progress: Callable[[float], None] | None = None,
 ) -> VariantRun:
@@ -847,8 +847,8 @@ def simulate_variant(
     data = mujoco.MjData(mm)
     data.qpos[:] = config.initial_joints
     mujoco.mj_forward(mm, data)
-    body = mm.body(mjcf.tcp_body).id
-    site = mm.site(mjcf.tcp_site).id
+    body = mm.body(mjcf.ee_body).id
+    site = mm.site(mjcf.ee_site).id
     ctl = make_controller(config, variant, nominal)
     dt = config.timestep
     n = reference.t.shape[0] - 1
@@ -910,7 +910,7 @@ def simulate_variant(
         if fast.any():
             j = int(np.argmax(fast))
             raise SimulationUnstableError(
-                f"{variant}: joint {mjcf.joint_names[j]} at {data.qvel[j]:.3g} rad/s, more than "
+                f"{variant}: joint {mjcf.arm_joints[j]} at {data.qvel[j]:.3g} rad/s, more than "
                 f"{_DIVERGENCE_FACTOR:g} times its rated speed",
                 time=tk,
             )
@@ -1017,7 +1017,7 @@ def run(
     start = nominal.tcp_position(config.initial_joints)
     reference = reference_builder(config, start)
     spheres = [
-        MarkerSphere(f"obstacle_{i}", (float(c[0]), float(c[1]), float(c[2])), float(r))
+        Obstacle.sphere(f"obstacle_{i}", c, float(r))
         for i, (c, r) in enumerate(zip(reference.centres, reference.radii, strict=True))
     ]
     mjcf = iiwa_arm_mjcf(

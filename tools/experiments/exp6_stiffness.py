@@ -16,7 +16,7 @@ evaluated as one batch:
    reference held per sample): about 10 s;
 2. ``--mujoco-iterations`` (default 40) generations on the Panda in MuJoCo
    under the variable impedance controller (Eqs. 4.49-4.51,
-   :class:`hocil_learn.impedance.PandaPlant`: one MjModel, one copy of a
+   :class:`hocil.plants.PandaPlant`: one MjModel, one copy of a
    state prepared at the task's start per roll-out, 10 roll-outs stepped in
    lock step), continuing the same xNES distribution: about 0.7 s per
    generation.
@@ -196,10 +196,10 @@ def main(argv: list[str] | None = None) -> int:
     mass = 1.0
     timestep = None
     if not args.no_mujoco:
-        from hocil_learn.impedance import (
+        from hocil.plants import PandaPlant
+        from hocil_control.impedance import (
             ImpedanceGains,
             PandaImpedanceSim,
-            PandaPlant,
             operational_space_mass,
         )
 

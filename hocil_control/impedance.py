@@ -24,16 +24,16 @@ null space of the Jacobian (the Panda has 7 joints for 6 task coordinates).
 
 :meth:`PandaImpedanceSim.track_batch` simulates a population in lock step
 (one MjModel, one copy of the current MjData per roll-out, the controller
-batched in numpy), and :class:`PandaPlant` wraps it as a learning plant for
-xNES (Experiment 6, ``tools/experiments/exp6_stiffness.py``).
+batched in numpy), and :class:`hocil.plants.PandaPlant` wraps it as a
+learning plant for xNES (Experiment 6, ``tools/experiments/exp6_stiffness.py``).
 
-The model is a small MJCF written here from the Pinocchio model of the
+The model is written by the project's one MJCF generator
+(:mod:`hocil_control.mjcf`, torque actuation) from the Pinocchio model of the
 example-robot-data Panda URDF (fingers locked): one body per joint at
 Pinocchio's joint placement with its inertia, hinge joints with the URDF
 limits, torque (``<motor>``) actuators limited to the URDF efforts, a site at
 ``panda_hand_tcp`` and no collision geometry (the experiment is in free
-space). The repository's :mod:`hocil_control.mjcf` models use velocity
-actuators, which cannot realise an impedance.
+space).
 
 The external force :math:`F_{ext}` (N) is applied at the TCP point,
 ``qfrc_applied`` = :math:`J_p^T F_{ext}` every step (what ``mj_applyFT`` at
@@ -46,7 +46,6 @@ horizontal plane z = const in which the dynamical system runs.
 from __future__ import annotations
 
 import copy
-import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,17 +53,18 @@ from typing import Any
 
 import numpy as np
 
-from hocil.trajectory import minimum_jerk
-from hocil_learn.policy import DSPolicy
-from hocil_learn.stiffness import PlantRollout, StiffnessFilter, desired_reference
+from hocil.errors import ControlConfigError
+from hocil.robot import example_robot_data_dir
+from hocil_control.mjcf import MjcfOptions, MjcfRobot, OpenFloor, build_mjcf_model
 
 __all__ = [
+    "PANDA_HOME",
     "ImpedanceGains",
     "ImpedanceRun",
     "PandaImpedanceSim",
-    "PandaPlant",
     "operational_space_mass",
     "panda_mjcf",
+    "panda_model",
 ]
 
 _TCP_FRAME = "panda_hand_tcp"
@@ -73,8 +73,6 @@ PANDA_HOME = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785398])
 
 
 def _panda_urdf() -> Path:
-    from hocil.robot import example_robot_data_dir
-
     root = example_robot_data_dir()
     if root is None:
         raise ImportError("example-robot-data is not installed (pip install example-robot-data)")
@@ -84,12 +82,8 @@ def _panda_urdf() -> Path:
     return path
 
 
-def _fmt(v: np.ndarray | list[float]) -> str:
-    return " ".join(f"{float(a):.12g}" for a in np.asarray(v).reshape(-1))
-
-
-def panda_mjcf(armature: float = 0.1, timestep: float = 0.001) -> str:
-    """MJCF text of a torque-controlled Panda arm built from Pinocchio.
+def panda_model(armature: float = 0.1) -> Any:
+    """Pinocchio model of the example-robot-data Panda arm, fingers locked.
 
     Parameters
     ----------
@@ -97,6 +91,40 @@ def panda_mjcf(armature: float = 0.1, timestep: float = 0.001) -> str:
         Rotor inertia added to every joint, kg m^2 (the URDF has none; real
         Panda drives reflect roughly 0.1-0.3 kg m^2 and it stabilises the
         light wrist joints at a 1 ms step).
+
+    Returns
+    -------
+    pinocchio.Model
+        Seven revolute joints about their z axes, ``armature`` set, no joint
+        damping (the impedance controller damps).
+    """
+    import pinocchio as pin
+
+    full = pin.buildModelFromUrdf(str(_panda_urdf()))
+    lock = [full.getJointId(n) for n in ("panda_finger_joint1", "panda_finger_joint2")]
+    model = pin.buildReducedModel(full, lock, pin.neutral(full))
+    for j in range(1, model.njoints):
+        if model.joints[j].shortname() != "JointModelRZ":
+            raise ControlConfigError(
+                f"unexpected Panda joint type {model.joints[j].shortname()} at {model.names[j]}"
+            )
+    model.armature[:] = armature
+    model.damping[:] = 0.0
+    return model
+
+
+def panda_mjcf(armature: float = 0.1, timestep: float = 0.001) -> str:
+    """MJCF text of the torque-controlled Panda arm, from :func:`panda_model`.
+
+    Written by the project's one generator (:func:`hocil_control.mjcf.build_mjcf_model`
+    with :meth:`~hocil_control.mjcf.MjcfOptions.torque_arm`): ``<motor>``
+    actuators limited to the URDF efforts, a site at ``panda_hand_tcp``, no
+    collision geometry (the experiment is in free space).
+
+    Parameters
+    ----------
+    armature : float
+        Rotor inertia of every joint, kg m^2 (see :func:`panda_model`).
     timestep : float
         Simulation step, s.
 
@@ -105,69 +133,11 @@ def panda_mjcf(armature: float = 0.1, timestep: float = 0.001) -> str:
     str
         The MJCF document.
     """
-    import pinocchio as pin
-
-    full = pin.buildModelFromUrdf(str(_panda_urdf()))
-    lock = [full.getJointId(n) for n in ("panda_finger_joint1", "panda_finger_joint2")]
-    model = pin.buildReducedModel(full, lock, pin.neutral(full))
-    root = ET.Element("mujoco", model="panda_impedance")
-    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    ET.SubElement(
-        root, "option", timestep=f"{timestep:.12g}", integrator="implicitfast", gravity="0 0 -9.81"
-    )
-    world = ET.SubElement(root, "worldbody")
-    bodies: dict[int, ET.Element] = {0: world}
-    acts = ET.SubElement(root, "actuator")
-    for j in range(1, model.njoints):
-        jm = model.joints[j]
-        if jm.shortname() != "JointModelRZ":
-            raise ValueError(f"unexpected Panda joint type {jm.shortname()} at {model.names[j]}")
-        M = model.jointPlacements[j]
-        quat = pin.Quaternion(M.rotation)
-        body = ET.SubElement(
-            bodies[model.parents[j]],
-            "body",
-            name=f"link{j}",
-            pos=_fmt(M.translation),
-            quat=_fmt([quat.w, quat.x, quat.y, quat.z]),
-        )
-        inertia = model.inertias[j]
-        I3 = np.asarray(inertia.inertia)
-        ET.SubElement(
-            body,
-            "inertial",
-            pos=_fmt(inertia.lever),
-            mass=f"{max(float(inertia.mass), 1e-3):.12g}",
-            fullinertia=_fmt([I3[0, 0], I3[1, 1], I3[2, 2], I3[0, 1], I3[0, 2], I3[1, 2]]),
-        )
-        iq = model.joints[j].idx_q
-        ET.SubElement(
-            body,
-            "joint",
-            name=model.names[j],
-            type="hinge",
-            axis="0 0 1",
-            range=_fmt([model.lowerPositionLimit[iq], model.upperPositionLimit[iq]]),
-            armature=f"{armature:.12g}",
-        )
-        effort = float(model.effortLimit[model.joints[j].idx_v])
-        ET.SubElement(
-            acts, "motor", name=f"tau{j}", joint=model.names[j], ctrlrange=_fmt([-effort, effort])
-        )
-        bodies[j] = body
-    fid = model.getFrameId(_TCP_FRAME)
-    frame = model.frames[fid]
-    P = frame.placement
-    q = pin.Quaternion(P.rotation)
-    ET.SubElement(
-        bodies[frame.parentJoint],
-        "site",
-        name="tcp",
-        pos=_fmt(P.translation),
-        quat=_fmt([q.w, q.x, q.y, q.z]),
-        size="0.01",
-    )
-    return ET.tostring(root, encoding="unicode")
+    model = panda_model(armature)
+    robot = MjcfRobot.arm(model, model.getFrameId(_TCP_FRAME))
+    q0 = np.asarray(PANDA_HOME, dtype=float)
+    scene = OpenFloor("panda_impedance")
+    return build_mjcf_model(scene, robot, q0, timestep, MjcfOptions.torque_arm()).xml
 
 
 @dataclass(frozen=True)
@@ -262,7 +232,7 @@ class PandaImpedanceSim:
         self._mj = mujoco
         self.model = mujoco.MjModel.from_xml_string(panda_mjcf(timestep=self.timestep))
         self.data = mujoco.MjData(self.model)
-        self.site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+        self.site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, _TCP_FRAME)
         self.tcp_body = int(self.model.site_bodyid[self.site])
         self.reset()
 
@@ -537,133 +507,3 @@ def operational_space_mass(sim: PandaImpedanceSim, axes: tuple[int, ...] = (0, 1
     mj.mj_solveM(m, d, JMinv, J)
     Lam = np.linalg.inv(JMinv @ J.T)
     return float(np.mean(np.diag(Lam)[list(axes)]))
-
-
-@dataclass
-class PandaPlant:
-    r"""The Panda in MuJoCo as a learning plant (the interface of ``PointMassPlant``).
-
-    :meth:`rollout` computes the desired motion and stiffness of a
-    population (:func:`hocil_learn.stiffness.desired_reference`) and
-    executes all of them on the Panda under the variable impedance
-    controller (Eqs. 4.49-4.51) with :meth:`PandaImpedanceSim.track_batch`,
-    every roll-out from the same prepared state: the arm moved from its
-    home posture to the task's start (a minimum-jerk approach of
-    ``approach_time`` at ``approach_stiffness``) and held there for
-    ``settle_time``. The state is prepared once per start and reused; one
-    MjModel serves all roll-outs.
-
-    Attributes
-    ----------
-    sim : PandaImpedanceSim
-    force : ndarray, shape (2,) or callable
-        :math:`F_{ext}` in the plane, N (a callable is a field of the TCP
-        position, row by row).
-    stiffness_filter : StiffnessFilter
-    plane_axes : (int, int)
-        World axes of the planar task.
-    approach_time, settle_time : float
-        s.
-    approach_stiffness : float
-        N/m.
-    runs_ : list of ImpedanceRun
-        The last population's runs (``stable`` flags, orientation errors,
-        torques).
-    """
-
-    sim: PandaImpedanceSim
-    force: np.ndarray | Callable[[np.ndarray], np.ndarray] = field(
-        default_factory=lambda: np.array([0.0, 8.0])
-    )
-    stiffness_filter: StiffnessFilter = field(default_factory=StiffnessFilter)
-    plane_axes: tuple[int, int] = (0, 1)
-    approach_time: float = 1.5
-    settle_time: float = 0.5
-    approach_stiffness: float = 1500.0
-
-    def __post_init__(self) -> None:
-        self._start: np.ndarray | None = None
-        self.runs_: list[ImpedanceRun] = []
-
-    def prepare(self, start: np.ndarray, dt: float) -> None:
-        """Reset the arm, move the TCP to ``start`` (plane coordinates, m) and let it settle."""
-        sim = self.sim
-        sim.reset()
-        axes = list(self.plane_axes)
-        x0 = sim.tcp_position()[axes]
-        goal = np.asarray(start, dtype=float)
-        n = max(2, round(self.approach_time / dt) + 1)
-        tau = np.linspace(0.0, 1.0, n)
-        s, _, _ = minimum_jerk(tau)
-        ramp = x0[None] + s[:, None] * (goal - x0)[None]
-        k = np.full_like(ramp, self.approach_stiffness)
-        sim.track(ramp, np.gradient(ramp, dt, axis=0), k, dt, self.force, self.plane_axes)
-        m = max(1, round(self.settle_time / dt))
-        hold = np.repeat(goal[None], m, axis=0)
-        sim.track(hold, np.zeros_like(hold), k[:m], dt, self.force, self.plane_axes)
-        self._start = goal.copy()
-
-    def rollout(
-        self,
-        policy: DSPolicy,
-        thetas: np.ndarray,
-        start: np.ndarray,
-        dt: float,
-        n_steps: int,
-    ) -> PlantRollout:
-        """Execute a population on the Panda.
-
-        Parameters
-        ----------
-        policy : DSPolicy
-            Planar (d = 2) with 1 or 2 stiffness rows.
-        thetas : ndarray, shape (P, n_params)
-        start : ndarray, shape (2,)
-        dt : float
-            Sample period of the reference, s.
-        n_steps : int
-
-        Returns
-        -------
-        PlantRollout
-            ``x``/``xd`` are the TCP's positions and velocities in the plane;
-            a roll-out whose simulation failed keeps its last valid state.
-        """
-        th = np.atleast_2d(thetas)
-        d = policy.d
-        if d != len(self.plane_axes):
-            raise ValueError(f"PandaPlant needs a planar policy (d = 2), got d = {d}")
-        if self._start is None or not np.allclose(self._start, start, atol=1e-12, rtol=0.0):
-            self.prepare(start, dt)
-        desired, K = desired_reference(policy, th, start, dt, n_steps, self.stiffness_filter)
-        T, P = desired.t.size, th.shape[0]
-        K_axes = np.broadcast_to(K, (T, P, d)) if K.shape[2] == 1 else K
-        runs = self.sim.track_batch(
-            np.swapaxes(desired.x, 0, 1),
-            np.swapaxes(desired.xd, 0, 1),
-            np.swapaxes(K_axes, 0, 1),
-            dt,
-            self.force,
-            self.plane_axes,
-        )
-        axes = list(self.plane_axes)
-        x = np.empty((T, P, d))
-        v = np.zeros((T, P, d))
-        for p, run in enumerate(runs):
-            n_ok = run.x.shape[0]
-            if n_ok == 0:
-                x[:, p] = desired.x[0, p]
-                continue
-            x[:n_ok, p] = run.x[:, axes]
-            v[:n_ok, p] = run.xd[:, axes]
-            x[n_ok:, p] = run.x[-1, axes]
-        self.runs_ = runs
-        return PlantRollout(
-            t=desired.t,
-            x_d=desired.x,
-            xd_d=desired.xd,
-            x=x,
-            xd=v,
-            K_p=K,
-            rho=np.concatenate([desired.xd, desired.extra], axis=2),
-        )
