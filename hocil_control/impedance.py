@@ -45,17 +45,19 @@ horizontal plane z = const in which the dynamical system runs.
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 
-from hocil.errors import ControlConfigError
+from hocil.errors import ControlConfigError, SimulationUnstableError
 from hocil.robot import example_robot_data_dir
+from hocil_control.kinematics import ControlState
 from hocil_control.mjcf import MjcfOptions, MjcfRobot, OpenFloor, build_mjcf_model
+from hocil_control.mujoco_executor import MujocoExecutor
 
 __all__ = [
     "PANDA_HOME",
@@ -227,22 +229,46 @@ class PandaImpedanceSim:
     timestep: float = 0.001
 
     def __post_init__(self) -> None:
-        import mujoco
-
-        self._mj = mujoco
-        self.model = mujoco.MjModel.from_xml_string(panda_mjcf(timestep=self.timestep))
-        self.data = mujoco.MjData(self.model)
-        self.site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, _TCP_FRAME)
+        model = panda_model()
+        robot = MjcfRobot.arm(model, model.getFrameId(_TCP_FRAME))
+        mjcf = build_mjcf_model(
+            OpenFloor("panda_impedance"),
+            robot,
+            np.asarray(self.q0, dtype=float),
+            self.timestep,
+            MjcfOptions.torque_arm(),
+        )
+        self._robot, self._mjcf = robot, mjcf
+        self._speed_limit = np.asarray(model.velocityLimit, dtype=float)
+        self.executor = MujocoExecutor.for_model(
+            mjcf, robot, self._speed_limit, ControlState(np.asarray(self.q0, dtype=float))
+        )
+        self.model = self.executor.model
+        self.data = self.executor.data
+        self.site = self.model.site(mjcf.ee_site).id
         self.tcp_body = int(self.model.site_bodyid[self.site])
+        self._batch: list[MujocoExecutor] = []
         self.reset()
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Put the arm at rest at ``q`` (default :attr:`q0`)."""
-        d = self.data
-        d.qpos[:] = self.q0 if q is None else q
-        d.qvel[:] = 0.0
-        d.qfrc_applied[:] = 0.0
-        self._mj.mj_forward(self.model, d)
+        self.executor.reset(ControlState(np.asarray(self.q0 if q is None else q, dtype=float)))
+
+    def _batch_executors(self, count: int) -> list[MujocoExecutor]:
+        """``count`` executors sharing :attr:`model`, each started from :attr:`data`."""
+        while len(self._batch) < count:
+            self._batch.append(
+                MujocoExecutor.for_model(
+                    self._mjcf,
+                    self._robot,
+                    self._speed_limit,
+                    ControlState(np.asarray(self.q0, dtype=float)),
+                    model=self.model,
+                )
+            )
+        for ex in self._batch[:count]:
+            ex.adopt(self.data)
+        return self._batch[:count]
 
     def tcp_position(self) -> np.ndarray:
         """Current TCP position, shape (3,), m."""
@@ -290,7 +316,7 @@ class PandaImpedanceSim:
         ImpedanceRun
         """
         (run,) = self._simulate(
-            [self.data], x_d[None], xd_d[None], K_p[None], dt, force, plane_axes
+            [self.executor], x_d[None], xd_d[None], K_p[None], dt, force, plane_axes
         )
         return run
 
@@ -329,12 +355,13 @@ class PandaImpedanceSim:
         x_d = np.asarray(x_d, dtype=float)
         if x_d.ndim != 3:
             raise ValueError(f"x_d must have shape (P, T, n), got {x_d.shape}")
-        datas = [copy.copy(self.data) for _ in range(x_d.shape[0])]
-        return self._simulate(datas, x_d, xd_d, K_p, dt, force, plane_axes)
+        return self._simulate(
+            self._batch_executors(x_d.shape[0]), x_d, xd_d, K_p, dt, force, plane_axes
+        )
 
     def _simulate(
         self,
-        datas: list[Any],
+        executors: list[MujocoExecutor],
         x_d: np.ndarray,
         xd_d: np.ndarray,
         K_p: np.ndarray,
@@ -342,8 +369,9 @@ class PandaImpedanceSim:
         force: np.ndarray | Callable[[np.ndarray], np.ndarray] | None,
         plane_axes: tuple[int, int],
     ) -> list[ImpedanceRun]:
-        """Lock-step simulation of ``datas`` (P) tracking references (P, T, n)."""
-        mj, m = self._mj, self.model
+        """Lock-step simulation of ``executors`` (P) tracking references (P, T, n)."""
+        m = self.model
+        datas = [ex.data for ex in executors]
         x_d = np.asarray(x_d, dtype=float)
         xd_d = np.asarray(xd_d, dtype=float)
         K_p = np.asarray(K_p, dtype=float)
@@ -405,10 +433,10 @@ class PandaImpedanceSim:
                 for p, d in enumerate(datas):
                     if not ok[p]:
                         continue
-                    mj.mj_jacSite(m, d, J[p, :3], J[p, 3:], site)
+                    mujoco.mj_jacSite(m, d, J[p, :3], J[p, 3:], site)
                     if use_jdot:
-                        mj.mj_jacDot(m, d, Jdot[p, :3], Jdot[p, 3:], d.site_xpos[site], body)
-                    mj.mj_solveM(m, d, JMinv[p], J[p])
+                        mujoco.mj_jacDot(m, d, Jdot[p, :3], Jdot[p, 3:], d.site_xpos[site], body)
+                    mujoco.mj_solveM(m, d, JMinv[p], J[p])
                     x[p] = d.site_xpos[site]
                     Rm[p] = d.site_xmat[site].reshape(3, 3)
                     qpos[p] = d.qpos
@@ -448,13 +476,13 @@ class PandaImpedanceSim:
                     F_ext = np.broadcast_to(F_const, (P, 3))
                 # The force acts at the TCP point: qfrc_applied = J_p^T F_ext.
                 q_app = np.einsum("pji,pj->pi", J[:, :3], F_ext)
-                for p, d in enumerate(datas):
+                for p, ex in enumerate(executors):
                     if not ok[p]:
                         continue
-                    d.ctrl[:] = tau[p]
-                    d.qfrc_applied[:] = q_app[p]
-                    mj.mj_step(m, d)
-                    if not np.all(np.isfinite(d.qpos)):
+                    ex.data.qfrc_applied[:] = q_app[p]
+                    try:
+                        ex.step(tau[p])
+                    except SimulationUnstableError:
                         ok[p] = False
                         done[p] = i
             for p, d in enumerate(datas):
@@ -500,10 +528,10 @@ def operational_space_mass(sim: PandaImpedanceSim, axes: tuple[int, ...] = (0, 1
     its diagonal is the mass of the point-mass learning plant
     (:class:`hocil_learn.stiffness.PointMassPlant`).
     """
-    mj, m, d = sim._mj, sim.model, sim.data
+    m, d = sim.model, sim.data
     J = np.zeros((3, m.nv))
-    mj.mj_jacSite(m, d, J, None, sim.site)
+    mujoco.mj_jacSite(m, d, J, None, sim.site)
     JMinv = np.zeros((3, m.nv))
-    mj.mj_solveM(m, d, JMinv, J)
+    mujoco.mj_solveM(m, d, JMinv, J)
     Lam = np.linalg.inv(JMinv @ J.T)
     return float(np.mean(np.diag(Lam)[list(axes)]))

@@ -1,4 +1,4 @@
-"""Physics executor: the tracking controller's velocity commands applied in MuJoCo.
+"""Physics executor: velocity or torque commands applied in MuJoCo, one stepping loop.
 
 The tracker computes the controlled joint velocities ``u`` (shape (n,), in
 ``ControlledRobot.joint_names`` order: ``wheel_left, wheel_right,
@@ -9,6 +9,15 @@ integrates ``u`` exactly (``ControlledRobot.integrate``); this one sets the
 targets of the velocity actuators of the MJCF model of
 :mod:`hocil_control.mjcf` to ``u`` and steps the physics, so wheel slip,
 actuator lag, chassis rocking and contacts show up in the returned state.
+
+The same executor steps the torque-controlled arms (``<motor>`` actuators,
+:meth:`~hocil_control.mjcf.MjcfOptions.torque_arm`) of the sliding-mode
+scenario and of the impedance simulation (:meth:`MujocoExecutor.for_model`):
+``u`` is then the joint torques, N m, an optional ``perturbation(data)``
+applies external forces between ``mj_step1`` and ``mj_step2`` (when the
+kinematics of the current state are up to date), and :attr:`velocity` reads
+the joint velocities a torque controller needs. So there is one stepping
+loop, with its divergence and contact checks, for every MuJoCo run.
 
 State read-back
 ---------------
@@ -44,7 +53,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
@@ -53,7 +62,18 @@ import numpy as np
 
 from hocil.errors import NonFiniteInputError, SimulationUnstableError
 from hocil_control.kinematics import ControlledRobot, ControlState
-from hocil_control.mjcf import FLOOR_GEOM, MjcfModel, MjcfOptions, Scene, build_mjcf_model
+from hocil_control.mjcf import (
+    FLOOR_GEOM,
+    MjcfModel,
+    MjcfOptions,
+    MjcfRobot,
+    Scene,
+    build_mjcf_model,
+)
+
+#: ``perturbation(data)``: external forces of this step, set on ``data.xfrc_applied``
+#: or ``data.qfrc_applied`` after ``mj_step1`` (kinematics current), before ``mj_step2``.
+Perturbation = Callable[[Any], None]
 
 # Pair categories of the contact lookup table.
 _IGNORE, _OBSTACLE, _SELF, _FLOOR = 0, 1, 2, 3
@@ -219,53 +239,110 @@ class MujocoExecutor:
         options: MjcfOptions | None = None,
         divergence_factor: float = 10.0,
     ) -> None:
+        spec = MjcfRobot.of(robot)
+        mjcf = build_mjcf_model(world, spec, initial, timestep, options)
+        self._setup(mjcf, spec, robot.velocity_limit, initial, divergence_factor, None, None)
+
+    @classmethod
+    def for_model(
+        cls,
+        mjcf: MjcfModel,
+        robot: MjcfRobot,
+        velocity_limit: np.ndarray,
+        initial: ControlState,
+        *,
+        divergence_factor: float = 10.0,
+        perturbation: Perturbation | None = None,
+        model: Any = None,
+    ) -> MujocoExecutor:
+        """An executor of a generated model (a torque-controlled arm, say).
+
+        Parameters
+        ----------
+        mjcf : MjcfModel
+            The generated model (:func:`~hocil_control.mjcf.build_mjcf_model`).
+        robot : MjcfRobot
+            What it was generated from.
+        velocity_limit : ndarray, shape (n,)
+            Speed bound of each controlled joint, rad/s (the divergence check).
+        initial : ControlState
+            Initial configuration.
+        divergence_factor : float
+            As in the constructor.
+        perturbation : callable, optional
+            External forces of each step (see :data:`Perturbation`).
+        model : mujoco.MjModel, optional
+            An already compiled ``mjcf`` to share between executors (the
+            lock-step batches of the impedance simulation).
+        """
+        self = cls.__new__(cls)
+        self._setup(mjcf, robot, velocity_limit, initial, divergence_factor, perturbation, model)
+        return self
+
+    def _setup(
+        self,
+        mjcf: MjcfModel,
+        robot: MjcfRobot,
+        velocity_limit: np.ndarray,
+        initial: ControlState,
+        divergence_factor: float,
+        perturbation: Perturbation | None,
+        model: Any,
+    ) -> None:
         if not divergence_factor > 1.0:
             raise ValueError(f"divergence_factor must exceed 1, got {divergence_factor}")
         self.robot = robot
-        self.mjcf: MjcfModel = build_mjcf_model(world, robot, initial, timestep, options)
-        self.mjcf_xml = self.mjcf.xml
-        self.model = mujoco.MjModel.from_xml_string(self.mjcf_xml)
+        self.mjcf = mjcf
+        self.mjcf_xml = mjcf.xml
+        self.model = mujoco.MjModel.from_xml_string(mjcf.xml) if model is None else model
         self.data = mujoco.MjData(self.model)
         self.timestep = float(self.model.opt.timestep)
+        self.perturbation = perturbation
         m = self.model
         self._differential = robot.base_kind == "differential"
-        self._n = robot.n
-        self._nq_plan = robot.robot.n
+        self._n = len(robot.controlled_joints)
+        self._nq_plan = robot.model.nq
         self._arm_offset = robot.arm_offset
-        self._arm_q = _index([int(m.jnt_qposadr[m.joint(j).id]) for j in self.mjcf.arm_joints])
+        self._arm_q = _index([int(m.jnt_qposadr[m.joint(j).id]) for j in mjcf.arm_joints])
+        self._arm_v = _index([int(m.jnt_dofadr[m.joint(j).id]) for j in mjcf.arm_joints])
         self._free_q = self._free_v = 0
         self._wheel_q: slice | np.ndarray = slice(0, 0)
         self._planar_q: slice | np.ndarray | None = None
         if self._differential:
-            assert self.mjcf.free_joint is not None
-            free = m.joint(self.mjcf.free_joint).id
+            if mjcf.free_joint is None:
+                raise ValueError("a differential-drive model needs its chassis free joint")
+            free = m.joint(mjcf.free_joint).id
             self._free_q = int(m.jnt_qposadr[free])
             self._free_v = int(m.jnt_dofadr[free])
             self._wheel_q = _index(
-                [int(m.jnt_qposadr[m.joint(j).id]) for j in robot.joint_names[:2]]
+                [int(m.jnt_qposadr[m.joint(j).id]) for j in robot.controlled_joints[:2]]
             )
         elif robot.base_kind == "holonomic":
-            names = robot.robot.joint_names[:3]
+            names = [str(n) for n in robot.model.names[1:4]]
             self._planar_q = _index([int(m.jnt_qposadr[m.joint(j).id]) for j in names])
-        self._ee_site = int(m.site(self.mjcf.ee_site).id)
-        self._inv_vmax2 = self._divergence_weights(divergence_factor)
+        self._ee_site = int(m.site(mjcf.ee_site).id)
+        limit = np.asarray(velocity_limit, dtype=float)
+        if limit.shape != (self._n,):
+            raise ValueError(f"velocity_limit has shape {limit.shape}, expected ({self._n},)")
+        self._inv_vmax2 = self._divergence_weights(divergence_factor, limit)
         self._build_contact_table()
         self._warnings = self.data.warning.number  # a live view on mjData
         self._psi = 0.0
         self.reset(initial)
 
     # ---------------------------------------------------------------- setup
-    def _divergence_weights(self, factor: float) -> np.ndarray:
+    def _divergence_weights(self, factor: float, limit: np.ndarray) -> np.ndarray:
         """``1 / (factor v_i)^2`` per degree of freedom, shape (nv,), s^2/rad^2 or s^2/m^2."""
         m, robot = self.model, self.robot
         vmax = np.full(m.nv, np.nan)
-        for i, name in enumerate(robot.joint_names):
-            vmax[m.jnt_dofadr[m.joint(name).id]] = factor * robot.velocity_limit[i]
+        for i, name in enumerate(robot.controlled_joints):
+            vmax[m.jnt_dofadr[m.joint(name).id]] = factor * limit[i]
         self._unwrap_every = 1 << 30
         if self._differential:
-            assert robot.drive is not None
+            if robot.drive is None:
+                raise ValueError("a differential-drive model needs its drive geometry")
             r, b = robot.drive.wheel_radius, robot.drive.half_track
-            wheel = float(np.max(robot.velocity_limit[:2]))
+            wheel = float(np.max(limit[:2]))
             angular = factor * r * wheel / b
             vmax[self._free_v : self._free_v + 3] = factor * r * wheel
             vmax[self._free_v + 3 : self._free_v + 6] = angular
@@ -300,6 +377,27 @@ class MujocoExecutor:
         self._watch = frozenset(int(i) for i in np.flatnonzero(robot))
 
     # ---------------------------------------------------------------- state
+    def adopt(self, source: Any) -> None:
+        """Continue from the simulation state of ``source``, an MjData of the same model.
+
+        The contact records and the timing of :meth:`report` start afresh, as
+        after :meth:`reset` (the lock-step batches of
+        :class:`hocil_control.impedance.PandaImpedanceSim` start every roll-out
+        from one prepared state).
+        """
+        mujoco.mj_copyData(self.data, self.model, source)
+        if self._differential:
+            a = self._free_q
+            w, z = float(self.data.qpos[a + 3]), float(self.data.qpos[a + 6])
+            self._psi = 2.0 * math.atan2(z, w)
+        self._clear_logs()
+
+    def _clear_logs(self) -> None:
+        self._steps = 0
+        self._wall = 0.0
+        self._logs = {_OBSTACLE: _ContactLog(), _SELF: _ContactLog(), _FLOOR: _ContactLog()}
+        self._any_active = False
+
     def reset(self, state: ControlState | None = None) -> None:
         """Put the robot at rest at ``state`` (default: the initial keyframe), time 0.
 
@@ -342,10 +440,7 @@ class MujocoExecutor:
             # Cancel the lift of the arm's gravity compensation on the chassis (see mjcf).
             v = self._free_v
             np.negative(d.qfrc_gravcomp[v : v + 6], out=d.qfrc_applied[v : v + 6])
-        self._steps = 0
-        self._wall = 0.0
-        self._logs = {_OBSTACLE: _ContactLog(), _SELF: _ContactLog(), _FLOOR: _ContactLog()}
-        self._any_active = False
+        self._clear_logs()
 
     def _read_psi(self) -> float:
         """Heading of the chassis x axis, continued from the last read-back, rad."""
@@ -385,6 +480,11 @@ class MujocoExecutor:
         return ControlState(q, np.zeros(0))
 
     @property
+    def velocity(self) -> np.ndarray:
+        """Velocities of the arm joints (all joints of a fixed-base arm), rad/s, a copy."""
+        return np.array(self.data.qvel[self._arm_v])
+
+    @property
     def ee_position(self) -> np.ndarray:
         """World position of the end-effector site, shape (3,), m."""
         return np.array(self.data.site_xpos[self._ee_site])
@@ -397,7 +497,8 @@ class MujocoExecutor:
         ----------
         u : ndarray, shape (n,)
             Controlled joint velocities in ``robot.joint_names`` order, rad/s
-            (m/s for a holonomic base's translations).
+            (m/s for a holonomic base's translations); for a torque-actuated
+            model the joint torques, N m (clamped to the actuator ranges).
         duration : float
             Time to simulate, s; a positive integer multiple of the time step.
 
@@ -427,12 +528,26 @@ class MujocoExecutor:
                 f"duration {duration!r} s is not a positive multiple of the time step "
                 f"{self.timestep!r} s"
             )
+        self.step(u, n)
+        return self.state
+
+    def step(self, u: np.ndarray, n: int = 1) -> None:
+        """Hold ``u`` (shape (n,), checked by :meth:`apply`) for ``n`` time steps.
+
+        The one stepping loop of every MuJoCo run: the perturbation, the
+        divergence and contact checks of the module docstring after each step.
+
+        Raises
+        ------
+        SimulationUnstableError
+            If the simulation diverged.
+        """
         m, d = self.model, self.data
         # MuJoCo 4.1 can crash (segfault) stepping from a non-finite state,
         # where 4.0 warned and reset; the state only changes between calls
         # through the integrator (checked below) or from outside, so one
-        # check per call suffices.
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        # check per call suffices (a sum is non-finite if any entry is).
+        if not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):
             self._raise_warning()
         step = mujoco.mj_step
         qvel, inv_vmax2 = d.qvel, self._inv_vmax2
@@ -442,6 +557,7 @@ class MujocoExecutor:
         gravcomp = d.qfrc_gravcomp[v0 : v0 + 6]
         applied = d.qfrc_applied[v0 : v0 + 6]
         unwrap_every = self._unwrap_every
+        perturb = self.perturbation
         d.ctrl[:] = u
         done = 0
         start = time.perf_counter()
@@ -449,7 +565,13 @@ class MujocoExecutor:
             while done < n:
                 if lift:
                     np.negative(gravcomp, out=applied)
-                step(m, d)
+                if perturb is None:
+                    step(m, d)
+                else:
+                    # Split so that the forces see this state's kinematics.
+                    mujoco.mj_step1(m, d)
+                    perturb(d)
+                    mujoco.mj_step2(m, d)
                 done += 1
                 if not (qvel @ (inv_vmax2 * qvel) < 1.0):
                     self._raise_speed()
@@ -462,7 +584,6 @@ class MujocoExecutor:
             self._wall += time.perf_counter() - start
         if any(self._warnings.tolist()):
             self._raise_warning()
-        return self.state
 
     def _contacts(self) -> None:
         """Classify this step's contacts and update the episodes."""

@@ -120,7 +120,9 @@ import numpy as np
 from hocil.errors import ModelParameterError, SimulationUnstableError
 from hocil.fields import FieldReader
 from hocil.world import Obstacle
-from hocil_control.mjcf import MjcfModel
+from hocil_control.kinematics import ControlState
+from hocil_control.mjcf import MjcfModel, MjcfRobot
+from hocil_control.mujoco_executor import MujocoExecutor
 from hocil_control.robots.iiwa_arm import (
     IiwaArm,
     IiwaArmSpec,
@@ -830,30 +832,41 @@ def simulate_variant(
 ) -> VariantRun:
     """Run one variant in MuJoCo (step 3-4 of the run).
 
-    Each period: ``mj_step1`` (kinematics at the current state), the
-    controller on the measured ``(q, q_dot)``, the torques into ``ctrl``
-    (MuJoCo clamps them to the torque limits), the disturbance into
-    ``xfrc_applied``, ``mj_step2``.
+    Each period the controller runs on the measured ``(q, q_dot)``, and the
+    torques are applied for one step by the project's MuJoCo executor
+    (:class:`~hocil_control.mujoco_executor.MujocoExecutor`, which clamps them
+    to the torque limits), with the disturbance set on ``xfrc_applied``
+    between ``mj_step1`` and ``mj_step2``, when the tool tip's position is
+    that of the measured state.
 
     Raises
     ------
     SimulationUnstableError
-        When a joint speed or position becomes non-finite or a joint moves
-        faster than 10 times its rated speed.
+        When the state becomes non-finite or the joint speeds exceed
+        :data:`_DIVERGENCE_FACTOR` times the rated speeds (the executor's check).
     """
-    import mujoco
+    robot = MjcfRobot.arm(plant.model, plant.tcp_frame_id, plant.collision_model)
+    clock = [0.0]
 
-    mm = mujoco.MjModel.from_xml_string(mjcf.xml)
-    data = mujoco.MjData(mm)
-    data.qpos[:] = config.initial_joints
-    mujoco.mj_forward(mm, data)
-    body = mm.body(mjcf.ee_body).id
-    site = mm.site(mjcf.ee_site).id
+    def disturbance(data: Any) -> None:
+        force = config.disturbance.force(clock[0])
+        data.xfrc_applied[body, :3] = force
+        data.xfrc_applied[body, 3:] = _cross(data.site_xpos[site] - data.xipos[body], force)
+
+    executor = MujocoExecutor.for_model(
+        mjcf,
+        robot,
+        np.abs(plant.model.velocityLimit),
+        ControlState(np.asarray(config.initial_joints, dtype=float)),
+        divergence_factor=_DIVERGENCE_FACTOR,
+        perturbation=disturbance,
+    )
+    body = executor.model.body(mjcf.ee_body).id
+    site = executor.model.site(mjcf.ee_site).id
     ctl = make_controller(config, variant, nominal)
     dt = config.timestep
     n = reference.t.shape[0] - 1
     limits = plant.torque_limits
-    speed_bound = _DIVERGENCE_FACTOR * np.abs(plant.model.velocityLimit)
     out_x = np.empty((n, 3))
     out_e = np.empty((n, 3))
     out_s = np.empty((n, 3))
@@ -863,59 +876,44 @@ def simulate_variant(
     out_theta = np.zeros(n)
     ctrl_time = np.empty(n)
     mj_time = np.empty(n)
-    contacts: list[tuple[float, str, str]] = []
-    in_contact: set[tuple[int, int]] = set()
     alpha_b = 0.0
     report_every = max(1, n // 50)
-    for k in range(n):
-        tk = k * dt
-        c0 = time.perf_counter()
-        mujoco.mj_step1(mm, data)
-        c1 = time.perf_counter()
-        q = data.qpos.copy()
-        v = data.qvel.copy()
-        out = ctl.step(q, v, reference.x[k], reference.xd[k], reference.xdd[k], dt)
-        c2 = time.perf_counter()
-        tau = np.minimum(np.maximum(out.tau, -limits), limits)
-        data.ctrl[:] = tau
-        force = config.disturbance.force(tk)
-        data.xfrc_applied[body, :3] = force
-        data.xfrc_applied[body, 3:] = _cross(data.site_xpos[site] - data.xipos[body], force)
-        out_x[k] = data.site_xpos[site]
-        out_e[k] = out.error
-        out_s[k] = out.sliding
-        out_h[k] = out.h_hat
-        out_tau[k] = tau
-        out_sat[k] = bool((np.abs(out.tau) >= limits).any())
-        out_theta[k] = out.theta_norm
-        c3 = time.perf_counter()
-        mujoco.mj_step2(mm, data)
-        c4 = time.perf_counter()
-        ctrl_time[k] = c2 - c1
-        mj_time[k] = (c1 - c0) + (c4 - c3)
-        if k % 20 == 0:
-            # ||B_x^-1|| = 1 / lambda_min(B_x): the alpha_B of Assumption 1, sampled.
-            alpha_b = max(alpha_b, 1.0 / float(np.linalg.eigvalsh(out.task_inertia)[0]))
-        if data.ncon or in_contact:
-            now: set[tuple[int, int]] = set()
-            for c in data.contact[: data.ncon]:
-                pair = (int(c.geom1), int(c.geom2))
-                now.add(pair)
-                if pair not in in_contact:
-                    contacts.append((tk, mm.geom(pair[0]).name, mm.geom(pair[1]).name))
-            in_contact = now
-        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
-            raise SimulationUnstableError(f"{variant}: non-finite joint state", time=tk)
-        fast = np.abs(data.qvel) > speed_bound
-        if fast.any():
-            j = int(np.argmax(fast))
-            raise SimulationUnstableError(
-                f"{variant}: joint {mjcf.arm_joints[j]} at {data.qvel[j]:.3g} rad/s, more than "
-                f"{_DIVERGENCE_FACTOR:g} times its rated speed",
-                time=tk,
+    try:
+        for k in range(n):
+            clock[0] = k * dt
+            c1 = time.perf_counter()
+            out = ctl.step(
+                executor.state.q,
+                executor.velocity,
+                reference.x[k],
+                reference.xd[k],
+                reference.xdd[k],
+                dt,
             )
-        if progress is not None and k % report_every == 0:
-            progress(k / n)
+            c2 = time.perf_counter()
+            tau = np.minimum(np.maximum(out.tau, -limits), limits)
+            executor.step(tau)
+            c3 = time.perf_counter()
+            # After the step the site still holds the measured state's kinematics.
+            out_x[k] = executor.ee_position
+            out_e[k] = out.error
+            out_s[k] = out.sliding
+            out_h[k] = out.h_hat
+            out_tau[k] = tau
+            out_sat[k] = bool((np.abs(out.tau) >= limits).any())
+            out_theta[k] = out.theta_norm
+            ctrl_time[k] = c2 - c1
+            mj_time[k] = c3 - c2
+            if k % 20 == 0:
+                # ||B_x^-1|| = 1 / lambda_min(B_x): the alpha_B of Assumption 1, sampled.
+                alpha_b = max(alpha_b, 1.0 / float(np.linalg.eigvalsh(out.task_inertia)[0]))
+            if progress is not None and k % report_every == 0:
+                progress(k / n)
+    except SimulationUnstableError as exc:
+        raise SimulationUnstableError(f"{variant}: {exc.reason}", time=exc.time) from exc
+    contacts = [
+        (rec.first_time, rec.robot_geom, rec.obstacle) for rec in executor.report().contact_records
+    ]
     return VariantRun(
         variant=variant,
         t=reference.t[:n].copy(),
