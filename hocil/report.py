@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from dataclasses import dataclass
 from typing import Any
 
 from hocil.io import to_jsonable
@@ -101,3 +102,56 @@ def check_keys(data: Any) -> None:
 
 # --------------------------------------------------------------------------- scenarios
 # (the scenario reports: written by hocil.scenarios.save_result)
+
+
+@dataclass
+class FuzzySmcVariantReport(Report):
+    """One controller variant of the ``fuzzy_smc`` scenario (Sec. 3.2.3, Fig. 3.15).
+
+    Errors are norms of ``X - X_d`` of the tool tip over the run, m; the
+    steady state is the last ``steady_window`` s.
+    """
+
+    rms_error_m: float
+    max_error_m: float
+    steady_state_error_m: float
+    steady_state_max_axis_error_m: list[float]
+    #: Total variation of the applied torques per second (chattering), N m/s.
+    torque_variation_nm_s: float
+    torque_saturation_fraction: float
+    #: Largest ``||Theta||_F`` of the fuzzy system (never above ``M_Theta``), m/s^2.
+    theta_norm_max_m_s2: float
+    obstacle_contacts: int
+    control_step_us: float
+    mujoco_step_us: float
+    #: Largest ``||B_x^{-1}||`` of the nominal model seen along the run, 1/kg.
+    alpha_b_per_kg: float
+    first_contact: list[Any] | None = optional()
+    #: Smallest distance of the tool tip to an obstacle surface, m.
+    min_clearance_m: float | None = optional()
+    #: First time ``|S_i| <= phi_i`` on every axis (SMC variants), s.
+    layer_entry_s: float | None = optional()
+    layer_fraction_after_entry: float | None = optional()
+    max_sliding_after_entry_m_s: float | None = optional()
+
+
+@dataclass
+class FuzzySmcReport(Report):
+    """The ``fuzzy_smc`` scenario's ``metrics.json`` (after the common header)."""
+
+    variants: dict[str, FuzzySmcVariantReport]
+    failed_variants: dict[str, str]
+    alpha_b_per_kg: float
+    #: ``||xi||``, the disturbance bound, N.
+    disturbance_bound_n: float
+    #: The corrected Eq. (3.64) needs ``k_i > alpha_B ||xi||``, m/s^2.
+    switching_gain_required_m_s2: float
+    switching_gain_m_s2: list[float]
+    switching_gain_condition_met: bool
+    #: ``phi / alpha`` per axis, the guaranteed steady-state error, m.
+    guaranteed_steady_state_bound_m: list[float]
+    fuzzy_rules: int
+    problems: list[str]
+    reference_min_clearance_m: float | None = optional()
+    #: RMS error of ``smc`` over that of ``smc_fuzzy``.
+    fuzzy_rms_reduction_ratio: float | None = optional()

@@ -645,21 +645,29 @@ class _Builder:
         self.joint_order.append(name)
         self.qpos.append(float(self.q0[iq]))
 
-    def emit_arm_body(self, parent: ET.Element, j: int) -> None:
-        """Body of Pinocchio joint ``j`` and its subtree (arm bodies: gravity-compensated)."""
+    def _joint_body(
+        self, parent: ET.Element, j: int, *, limited: bool, gravcomp: bool, rgba: Sequence[float]
+    ) -> ET.Element:
+        """The body of Pinocchio joint ``j``: its joint, inertia, geometry and the EE site."""
         name = self.body_name(j)
-        attrs = {"gravcomp": "1"} if self.opt.gravity_compensation else {}
-        if self.opt.gravity_compensation:
+        attrs = {"gravcomp": "1"} if gravcomp else {}
+        if gravcomp:
             self.gravcomp_bodies.append(name)
         body = _sub(
             parent, "body", name=name, **attrs, **_pose_attrs(self.model.jointPlacements[j])
         )
-        self._hinge_or_slide(body, j, limited=True)
+        self._hinge_or_slide(body, j, limited=limited)
         _inertial(body, self.model.inertias[j])
         for gi, g in enumerate(self.geoms):
             if g.parentJoint == j:
-                self._geom_el(body, name, gi, g.placement, self.opt.arm_rgba)
+                self._geom_el(body, name, gi, g.placement, rgba)
         self.ee_site_el(body, j)
+        return body
+
+    def emit_arm_body(self, parent: ET.Element, j: int) -> None:
+        """Body of Pinocchio joint ``j`` and its subtree (arm bodies: gravity-compensated)."""
+        gravcomp = self.opt.gravity_compensation
+        body = self._joint_body(parent, j, limited=True, gravcomp=gravcomp, rgba=self.opt.arm_rgba)
         for c in self.children[j]:
             self.emit_arm_body(body, c)
 
@@ -799,14 +807,9 @@ class _Builder:
 
     def emit_base_chain(self, parent: ET.Element, j: int) -> None:
         """A holonomic base's ``base_x``/``base_y``/``base_yaw`` bodies (no limits)."""
-        name = self.body_name(j)
-        body = _sub(parent, "body", name=name, **_pose_attrs(self.model.jointPlacements[j]))
-        self._hinge_or_slide(body, j, limited=False)
-        _inertial(body, self.model.inertias[j])
-        for gi, g in enumerate(self.geoms):
-            if g.parentJoint == j:
-                self._geom_el(body, name, gi, g.placement, self.opt.chassis_rgba)
-        self.ee_site_el(body, j)
+        body = self._joint_body(
+            parent, j, limited=False, gravcomp=False, rgba=self.opt.chassis_rgba
+        )
         for c in self.children[j]:
             if self.model.names[j] == "base_yaw":
                 self.emit_arm_body(body, c)

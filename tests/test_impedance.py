@@ -9,19 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hocil_learn.ds import GMMDynamicalSystem
 from hocil_learn.policy import DSPolicy
 from hocil_learn.stiffness import PointMassPlant, StiffnessFilter
 from hocil_learn.tasks import ViaPointTask
-
-
-@pytest.fixture(scope="module")
-def policy() -> tuple[DSPolicy, ViaPointTask]:
-    rng = np.random.default_rng(0)
-    task = ViaPointTask()
-    ds = GMMDynamicalSystem(3, stable=True, rng=rng).fit(task.demos(rng))
-    ds.configure(start=task.start)
-    return DSPolicy(ds, n_extra=2, extra_init=300.0), task
 
 
 def test_mujoco_panda_impedance_is_stable() -> None:
@@ -65,13 +55,15 @@ def test_track_batch_equals_track_from_the_same_state() -> None:
         assert runs[p].stable and single.stable
 
 
-def test_panda_follows_the_point_mass_plant(policy: tuple[DSPolicy, ViaPointTask]) -> None:
+def test_panda_follows_the_point_mass_plant(
+    via_point_policy: tuple[DSPolicy, ViaPointTask],
+) -> None:
     """With the velocity-product feedforward the Panda is close to the learning plant."""
     pytest.importorskip("mujoco")
     from hocil.plants import PandaPlant
     from hocil_control.impedance import ImpedanceGains, PandaImpedanceSim, operational_space_mass
 
-    pol, task = policy
+    pol, task = via_point_policy
     mass = operational_space_mass(PandaImpedanceSim())
     assert 2.0 < mass < 5.0  # measured 3.48 kg at the home posture
     filt = StiffnessFilter(k_min=100.0)

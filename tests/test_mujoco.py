@@ -58,6 +58,20 @@ def run_commands(ex: MujocoExecutor, commands: np.ndarray) -> list[ControlState]
 
 
 # ------------------------------------------------------------------- model
+
+
+AtStart = tuple[World, ControlledRobot, ControlState, MujocoExecutor]
+
+
+@pytest.fixture
+def at_start(room: tuple[World, ControlledRobot], room_executor: MujocoExecutor) -> AtStart:
+    """The room's world, robot, start state and executor, reset to the start."""
+    world, robot = room
+    start = start_state(world, robot)
+    room_executor.reset(start)
+    return world, robot, start, room_executor
+
+
 @pytest.mark.parametrize("name", ["default", "four_cubes", "doorway", "empty_room", "tabletop"])
 def test_mjcf_compiles_for_bundled_worlds(name: str) -> None:
     world = world_named(name)
@@ -234,13 +248,8 @@ def test_collision_geometry_matches_the_planner() -> None:
 
 
 # ---------------------------------------------------------------- tracking
-def test_arm_tracks_constant_velocity(
-    room: tuple[World, ControlledRobot], room_executor: MujocoExecutor
-) -> None:
-    world, robot = room
-    start = start_state(world, robot)
-    ex = room_executor
-    ex.reset(start)
+def test_arm_tracks_constant_velocity(at_start: AtStart) -> None:
+    _world, robot, start, ex = at_start
     u = np.zeros(robot.n)
     u[2:] = 0.5 * robot.velocity_limit[2:] * np.array([1, -1, 1, 1, -1, 1, -1])
     state = run_commands(ex, np.tile(u, (500, 1)))[-1]
@@ -286,12 +295,8 @@ def test_holonomic_base_tracks_world_velocities(tmp_path: Path) -> None:
     assert np.all(np.abs(state.q[:4] - expected.q[:4]) <= LAG_S * np.abs(u[:4]) + 1e-4)
 
 
-def test_equal_wheel_speeds_drive_straight(
-    room: tuple[World, ControlledRobot], room_executor: MujocoExecutor
-) -> None:
-    world, robot = room
-    start = start_state(world, robot)
-    ex = room_executor
+def test_equal_wheel_speeds_drive_straight(at_start: AtStart) -> None:
+    _world, robot, start, ex = at_start
     assert robot.drive is not None
     r, psi = robot.drive.wheel_radius, float(start.q[2])
     heading = np.array([math.cos(psi), math.sin(psi)])
@@ -347,13 +352,8 @@ def test_unequal_wheel_speeds_turn_the_right_way(
     assert np.linalg.norm(state.q[:2] - expected.q[:2]) < 0.02
 
 
-def test_heading_is_unwrapped(
-    room: tuple[World, ControlledRobot], room_executor: MujocoExecutor
-) -> None:
-    world, robot = room
-    start = start_state(world, robot)
-    ex = room_executor
-    ex.reset(start)
+def test_heading_is_unwrapped(at_start: AtStart) -> None:
+    _world, robot, start, ex = at_start
     u = np.zeros(robot.n)
     # 2 rad/s in place. Faster spins need more than the tyres' grip: the centre of
     # mass is off the axle, so the centripetal force m w^2 e reaches ~500 N at 4 rad/s.
@@ -409,11 +409,8 @@ def test_driving_into_an_obstacle_is_a_contact(tmp_path: Path) -> None:
     assert ex.report().robot_obstacle_contacts > episodes
 
 
-def test_free_space_and_floor_contacts_are_not_counted(
-    room: tuple[World, ControlledRobot], room_executor: MujocoExecutor
-) -> None:
-    world, robot = room
-    ex = room_executor
+def test_free_space_and_floor_contacts_are_not_counted(at_start: AtStart) -> None:
+    world, robot, _, ex = at_start
     ex.reset(start_state(world, robot))
     u = np.zeros(robot.n)
     u[:2] = (4.0, 6.0)
@@ -451,11 +448,8 @@ def test_self_contacts_are_reported_separately(
 
 
 # ------------------------------------------------------------- divergence
-def test_absurd_arm_command_raises(
-    room: tuple[World, ControlledRobot], room_executor: MujocoExecutor
-) -> None:
-    world, robot = room
-    ex = room_executor
+def test_absurd_arm_command_raises(at_start: AtStart) -> None:
+    world, robot, _, ex = at_start
     ex.reset(start_state(world, robot))
     u = np.zeros(robot.n)
     u[4] = 1e4  # iiwa_joint_3, rad/s
@@ -464,11 +458,8 @@ def test_absurd_arm_command_raises(
     assert info.value.time is not None and 0.0 < info.value.time <= 0.1
 
 
-def test_absurd_wheel_command_raises(
-    room: tuple[World, ControlledRobot], room_executor: MujocoExecutor
-) -> None:
-    world, robot = room
-    ex = room_executor
+def test_absurd_wheel_command_raises(at_start: AtStart) -> None:
+    world, robot, _, ex = at_start
     ex.reset(start_state(world, robot))
     u = np.zeros(robot.n)
     u[:2] = (1e4, -1e4)
@@ -478,11 +469,8 @@ def test_absurd_wheel_command_raises(
     assert info.value.time is not None and info.value.time < 1.0
 
 
-def test_corrupted_state_raises(
-    room: tuple[World, ControlledRobot], room_executor: MujocoExecutor
-) -> None:
-    world, robot = room
-    ex = room_executor
+def test_corrupted_state_raises(at_start: AtStart) -> None:
+    world, robot, _, ex = at_start
     for field in ("qvel", "qpos"):
         ex.reset(start_state(world, robot))
         ex.apply(np.zeros(robot.n), DT)
@@ -493,11 +481,8 @@ def test_corrupted_state_raises(
         assert info.value.time == pytest.approx(DT)
 
 
-def test_invalid_commands_are_rejected(
-    room: tuple[World, ControlledRobot], room_executor: MujocoExecutor
-) -> None:
-    world, robot = room
-    ex = room_executor
+def test_invalid_commands_are_rejected(at_start: AtStart) -> None:
+    world, robot, _, ex = at_start
     ex.reset(start_state(world, robot))
     u = np.zeros(robot.n)
     with pytest.raises(ValueError, match="multiple"):
@@ -512,11 +497,8 @@ def test_invalid_commands_are_rejected(
     assert ex.report().steps == 0
 
 
-def test_report_speed_and_mapping(
-    room: tuple[World, ControlledRobot], room_executor: MujocoExecutor
-) -> None:
-    world, robot = room
-    ex = room_executor
+def test_report_speed_and_mapping(at_start: AtStart) -> None:
+    world, robot, _, ex = at_start
     ex.reset(start_state(world, robot))
     run_commands(ex, np.zeros((300, robot.n)))
     report = ex.report()

@@ -11,6 +11,7 @@ import pinocchio as pin
 import pytest
 
 from hocil.errors import ModelParameterError, SingularJacobianError, WorldFileError
+from hocil.report import check_keys
 from hocil.scenarios import fuzzy_smc_reference, load_scenario
 from hocil.world import Obstacle
 from hocil_control.robots.iiwa_arm import (
@@ -351,19 +352,20 @@ def test_closed_loop_is_stable_and_fuzzy_compensation_helps(tmp_path: Path) -> N
     result = run(config, tmp_path, reference_builder=fuzzy_smc_reference)
     assert result.ok, result.summary
     mv = result.metrics["variants"]
-    bound = np.asarray(config.smc.phi) / np.asarray(config.smc.alpha) * 1e3
-    e0 = float(np.linalg.norm(offset)) * 1e3
+    bound = np.asarray(config.smc.phi) / np.asarray(config.smc.alpha)
+    e0 = float(np.linalg.norm(offset))
     for v in ("smc_fuzzy", "smc"):
         m = mv[v]
         assert m["layer_entry_s"] is not None and m["layer_entry_s"] < 0.05
         assert m["layer_fraction_after_entry"] == 1.0
-        assert m["max_error_mm"] <= e0 + 0.5  # bounded by the initial error
-        assert (np.asarray(m["steady_state_max_axis_mm"]) <= bound).all()
-        assert m["obstacle_contacts"] == 0 and m["min_clearance_mm"] > 0
-    assert mv["smc_fuzzy"]["theta_norm_max"] <= config.fuzzy.theta_bound * (1 + 1e-12)
+        assert m["max_error_m"] <= e0 + 0.5e-3  # bounded by the initial error
+        assert (np.asarray(m["steady_state_max_axis_error_m"]) <= bound).all()
+        assert m["obstacle_contacts"] == 0 and m["min_clearance_m"] > 0
+    assert mv["smc_fuzzy"]["theta_norm_max_m_s2"] <= config.fuzzy.theta_bound * (1 + 1e-12)
     # The compensation removes most of the steady error the boundary layer leaves.
-    assert mv["smc_fuzzy"]["steady_state_error_mm"] < 0.2 * mv["smc"]["steady_state_error_mm"]
-    assert result.metrics["fuzzy_rms_reduction"] > 1.0
+    assert mv["smc_fuzzy"]["steady_state_error_m"] < 0.2 * mv["smc"]["steady_state_error_m"]
+    assert result.metrics["fuzzy_rms_reduction_ratio"] > 1.0
+    check_keys(result.metrics)
     # The boundary layer is what avoids chattering: sgn(S) varies the torques far more.
     assert mv["smc_sign"]["torque_variation_nm_s"] > 3.0 * mv["smc"]["torque_variation_nm_s"]
     names = {p.name for p in result.files}

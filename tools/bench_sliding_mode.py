@@ -86,27 +86,31 @@ def main(argv: list[str] | None = None) -> int:
         result = run(config, None, reference_builder=fuzzy_smc_reference)
         all_ok &= result.ok
         metrics = result.metrics
-        bound = max(metrics["guaranteed_steady_state_bound_mm"])
+        bound = max(metrics["guaranteed_steady_state_bound_m"]) * 1e3
         print()
         print(
             f"disturbance x{scale:g}: |xi| = {metrics['disturbance_bound_n']:.1f} N, "
-            f"alpha_B = {metrics['alpha_b']:.3f} 1/kg, corrected Eq. 3.64 needs "
-            f"k > {metrics['switching_gain_required']:.1f} m/s^2"
+            f"alpha_B = {metrics['alpha_b_per_kg']:.3f} 1/kg, corrected Eq. 3.64 needs "
+            f"k > {metrics['switching_gain_required_m_s2']:.1f} m/s^2"
             + ("" if metrics["switching_gain_condition_met"] else "  (NOT met)")
         )
         print(header)
         for v, m in metrics["variants"].items():
             ratio = m["control_step_us"] / m["mujoco_step_us"]
-            smax = m.get("max_sliding_after_entry")
+            smax = m.get("max_sliding_after_entry_m_s")
+            mm = {k: 1e3 * m[k] for k in ("rms_error_m", "max_error_m", "steady_state_error_m")}
             print(
-                f"{scale:5g} {v:<10} {m['rms_error_mm']:8.4f} {m['max_error_mm']:8.4f} "
-                f"{m['steady_state_error_mm']:9.4f} {max(m['steady_state_max_axis_mm']):10.4f} "
+                f"{scale:5g} {v:<10} {mm['rms_error_m']:8.4f} {mm['max_error_m']:8.4f} "
+                f"{mm['steady_state_error_m']:9.4f} "
+                f"{1e3 * max(m['steady_state_max_axis_error_m']):10.4f} "
                 f"{bound:8.2f} {m['torque_variation_nm_s']:10.1f} "
                 f"{'-' if smax is None else f'{smax:.4f}':>10} "
                 f"{m['control_step_us']:8.1f} {m['mujoco_step_us']:6.1f} {ratio:6.1f}"
             )
-        if "fuzzy_rms_reduction" in metrics:
-            print(f"fuzzy compensation: RMS error {metrics['fuzzy_rms_reduction']:.1f}x lower")
+        if "fuzzy_rms_reduction_ratio" in metrics:
+            print(
+                f"fuzzy compensation: RMS error {metrics['fuzzy_rms_reduction_ratio']:.1f}x lower"
+            )
         for p in metrics["problems"]:
             print(f"FAIL: {p}")
     return 0 if all_ok else 1

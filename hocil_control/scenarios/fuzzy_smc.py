@@ -35,23 +35,25 @@ The run
    layer, no fuzzy term: the chattering reference) and
    ``pd`` (Cartesian PD plus gravity compensation).
 
-Metrics (per variant, in mm unless stated)
-------------------------------------------
-``rms_error_mm``, ``max_error_mm`` (norm of ``X - X_d`` over the run),
-``steady_state_error_mm`` and ``steady_state_max_axis_mm`` (RMS norm and
+Metrics (per variant, SI units; :class:`hocil.report.FuzzySmcVariantReport`)
+------------------------------------------------------------------------------
+``rms_error_m``, ``max_error_m`` (norm of ``X - X_d`` over the run),
+``steady_state_error_m`` and ``steady_state_max_axis_error_m`` (RMS norm and
 largest per-axis error over the last ``steady_window`` s, after the DMP has
 reached its goal), ``torque_variation_nm_s`` (chattering: total variation
 ``sum_k sum_j |tau_j(k+1) - tau_j(k)|`` of the applied torques per second,
 N m/s), ``layer_entry_s`` (first time ``|S_i| <= phi_i`` on every axis) and
-``layer_fraction_after_entry``, ``max_sliding_after_entry`` (m/s),
-``theta_norm_max`` (m/s^2, never above ``M_Theta``), ``min_clearance_mm`` of
+``layer_fraction_after_entry``, ``max_sliding_after_entry_m_s``,
+``theta_norm_max_m_s2`` (never above ``M_Theta``), ``min_clearance_m`` of
 the tip to the obstacle surfaces, ``obstacle_contacts``,
 ``torque_saturation_fraction``, ``control_step_us`` and ``mujoco_step_us``
-(medians). Globally: ``alpha_b`` (largest ``||B_x^{-1}||`` of the nominal
-model along the ``smc_fuzzy`` run, 1/kg), ``disturbance_bound_n``
-(``||xi||``), the corrected switching-gain condition of Eq. (3.64)
-``k_i > alpha_B ||xi||`` and the guaranteed steady-state bound
-``phi / alpha`` per axis.
+(medians; the MuJoCo step includes the disturbance and the executor's
+divergence and contact checks). Globally (:class:`hocil.report.FuzzySmcReport`):
+``alpha_b_per_kg`` (largest ``||B_x^{-1}||`` of the nominal model along the
+runs), ``disturbance_bound_n`` (``||xi||``), the corrected switching-gain
+condition of Eq. (3.64) ``k_i > alpha_B ||xi||`` and the guaranteed
+steady-state bound ``phi / alpha`` per axis (``guaranteed_steady_state_bound_m``).
+The terminal summary shows errors in mm.
 
 Acceptance (``ok``)
 -------------------
@@ -119,6 +121,7 @@ import numpy as np
 
 from hocil.errors import ModelParameterError, SimulationUnstableError
 from hocil.fields import FieldReader
+from hocil.report import FuzzySmcReport, FuzzySmcVariantReport
 from hocil.world import Obstacle
 from hocil_control.kinematics import ControlState
 from hocil_control.mjcf import MjcfModel, MjcfRobot
@@ -610,24 +613,17 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
             else:
                 fkw[key] = rd.number(d[key], f"{p}.{key}", positive=True)
         kw["fuzzy"] = FuzzyConfig(**fkw)
-    if "posture" in m:
-        p = f"{path}.posture"
-        d = rd.mapping(m["posture"], p, ("stiffness", "damping"))
-        for key in ("stiffness", "damping"):
-            if key in d:
-                kw[f"posture_{key}"] = rd.number(d[key], f"{p}.{key}", nonneg=True)
-    if "pd" in m:
-        p = f"{path}.pd"
-        d = rd.mapping(m["pd"], p, ("kp", "kd"))
-        for key in ("kp", "kd"):
-            if key in d:
-                kw[f"pd_{key}"] = rd.number(d[key], f"{p}.{key}", positive=True)
-    if "acceptance" in m:
-        p = f"{path}.acceptance"
-        d = rd.mapping(m["acceptance"], p, ("max_error_mm", "steady_window"))
-        for key in ("max_error_mm", "steady_window"):
-            if key in d:
-                kw[key] = rd.number(d[key], f"{p}.{key}", positive=True)
+    for section, keys, prefix, sign in (
+        ("posture", ("stiffness", "damping"), "posture_", {"nonneg": True}),
+        ("pd", ("kp", "kd"), "pd_", {"positive": True}),
+        ("acceptance", ("max_error_mm", "steady_window"), "", {"positive": True}),
+    ):
+        if section in m:
+            p = f"{path}.{section}"
+            d = rd.mapping(m[section], p, keys)
+            for key in keys:
+                if key in d:
+                    kw[prefix + key] = rd.number(d[key], f"{p}.{key}", **sign)
     if "steady_window" in kw and kw["steady_window"] >= kw.get("duration", 5.0):
         raise rd.fail(f"{path}.acceptance.steady_window", "must be shorter than the duration")
     if round(kw.get("duration", 5.0) / kw.get("timestep", 1e-3)) < 2:
@@ -941,40 +937,38 @@ def _cross(a: np.ndarray, b: np.ndarray) -> list[float]:
 # ------------------------------------------------------------------ metrics
 def variant_metrics(
     config: FuzzySmcConfig, run: VariantRun, reference: Reference
-) -> dict[str, Any]:
-    """The per-variant metrics of the module docstring."""
+) -> FuzzySmcVariantReport:
+    """The per-variant metrics of the module docstring (SI units)."""
     norm = np.linalg.norm(run.error, axis=1)
     dt = config.timestep
     window = run.t >= run.t[-1] + dt - config.steady_window
     duration = run.t.shape[0] * dt
-    metrics: dict[str, Any] = {
-        "rms_error_mm": float(np.sqrt(np.mean(norm**2)) * 1e3),
-        "max_error_mm": float(norm.max() * 1e3),
-        "steady_state_error_mm": float(np.sqrt(np.mean(norm[window] ** 2)) * 1e3),
-        "steady_state_max_axis_mm": (np.abs(run.error[window]).max(axis=0) * 1e3).tolist(),
-        "torque_variation_nm_s": float(np.abs(np.diff(run.tau, axis=0)).sum() / duration),
-        "torque_saturation_fraction": float(run.saturated.mean()),
-        "theta_norm_max": float(run.theta_norm.max()),
-        "obstacle_contacts": len(run.contacts),
-        "first_contact": list(run.contacts[0]) if run.contacts else None,
-        "control_step_us": float(np.median(run.control_time) * 1e6),
-        "mujoco_step_us": float(np.median(run.mujoco_time) * 1e6),
-        "alpha_b": run.alpha_b,
-    }
+    report = FuzzySmcVariantReport(
+        rms_error_m=float(np.sqrt(np.mean(norm**2))),
+        max_error_m=float(norm.max()),
+        steady_state_error_m=float(np.sqrt(np.mean(norm[window] ** 2))),
+        steady_state_max_axis_error_m=np.abs(run.error[window]).max(axis=0).tolist(),
+        torque_variation_nm_s=float(np.abs(np.diff(run.tau, axis=0)).sum() / duration),
+        torque_saturation_fraction=float(run.saturated.mean()),
+        theta_norm_max_m_s2=float(run.theta_norm.max()),
+        obstacle_contacts=len(run.contacts),
+        first_contact=list(run.contacts[0]) if run.contacts else None,
+        control_step_us=float(np.median(run.control_time) * 1e6),
+        mujoco_step_us=float(np.median(run.mujoco_time) * 1e6),
+        alpha_b_per_kg=run.alpha_b,
+    )
     if reference.centres.shape[0]:
         dist = np.linalg.norm(run.x[:, None, :] - reference.centres[None], axis=2)
-        metrics["min_clearance_mm"] = float((dist - reference.radii).min() * 1e3)
+        report.min_clearance_m = float((dist - reference.radii).min())
     if run.variant != "pd":
         phi = np.asarray(config.smc.phi) if run.variant != "smc_sign" else np.zeros(3)
         inside = (np.abs(run.sliding) <= phi + 1e-12).all(axis=1)
         entry = int(np.argmax(inside)) if inside.any() else None
-        metrics["layer_entry_s"] = None if entry is None else float(run.t[entry])
-        metrics["layer_fraction_after_entry"] = (
-            None if entry is None else float(inside[entry:].mean())
-        )
+        report.layer_entry_s = None if entry is None else float(run.t[entry])
+        report.layer_fraction_after_entry = None if entry is None else float(inside[entry:].mean())
         start = entry if entry is not None else 0
-        metrics["max_sliding_after_entry"] = float(np.abs(run.sliding[start:]).max())
-    return metrics
+        report.max_sliding_after_entry_m_s = float(np.abs(run.sliding[start:]).max())
+    return report
 
 
 # --------------------------------------------------------------------- run
@@ -1041,57 +1035,50 @@ def run(
         progress(1.0)
     per_variant = {v: variant_metrics(config, r, reference) for v, r in runs.items()}
     phi, alpha, k = (np.asarray(a) for a in (config.smc.phi, config.smc.alpha, config.smc.k))
-    xi = config.disturbance.bound()
+    xi = float(np.linalg.norm(config.disturbance.bound()))
     alpha_b = max((r.alpha_b for r in runs.values()), default=float("nan"))
-    bound_mm = (phi / alpha * 1e3).tolist()
-    metrics: dict[str, Any] = {
-        "variants": per_variant,
-        "failed_variants": failures,
-        "alpha_b": alpha_b,
-        "disturbance_bound_n": float(np.linalg.norm(xi)),
-        "switching_gain_required": float(alpha_b * np.linalg.norm(xi)),
-        "switching_gain": np.asarray(k).tolist(),
-        "switching_gain_condition_met": bool((k > alpha_b * np.linalg.norm(xi)).all()),
-        "guaranteed_steady_state_bound_mm": bound_mm,
-        "fuzzy_rules": config.fuzzy.build().basis.n_rules,
-        "reference_min_clearance_mm": (
-            float(
-                (
-                    np.linalg.norm(reference.x[:, None] - reference.centres[None], axis=2)
-                    - reference.radii
-                ).min()
-                * 1e3
-            )
-            if reference.centres.shape[0]
-            else None
-        ),
-    }
-    problems = [f"{v} diverged: {msg}" for v, msg in failures.items()]
+    bound = phi / alpha
+    reference_clearance = None
+    if reference.centres.shape[0]:
+        gaps = np.linalg.norm(reference.x[:, None] - reference.centres[None], axis=2)
+        reference_clearance = float((gaps - reference.radii).min())
+    report = FuzzySmcReport(
+        variants=per_variant,
+        failed_variants=failures,
+        alpha_b_per_kg=alpha_b,
+        disturbance_bound_n=xi,
+        switching_gain_required_m_s2=float(alpha_b * xi),
+        switching_gain_m_s2=np.asarray(k, dtype=float).tolist(),
+        switching_gain_condition_met=bool((k > alpha_b * xi).all()),
+        guaranteed_steady_state_bound_m=bound.tolist(),
+        fuzzy_rules=config.fuzzy.build().basis.n_rules,
+        problems=[f"{v} diverged: {msg}" for v, msg in failures.items()],
+        reference_min_clearance_m=reference_clearance,
+    )
+    problems = report.problems
     for v, mv in per_variant.items():
-        if mv["obstacle_contacts"]:
-            problems.append(f"{v}: arm touched an obstacle ({mv['first_contact']})")
-        if mv.get("min_clearance_mm", 1.0) <= 0:
+        if mv.obstacle_contacts:
+            problems.append(f"{v}: arm touched an obstacle ({mv.first_contact})")
+        if mv.min_clearance_m is not None and mv.min_clearance_m <= 0:
             problems.append(f"{v}: tool tip inside an obstacle")
         if v in ("smc_fuzzy", "smc"):
-            ss = np.asarray(mv["steady_state_max_axis_mm"])
-            if (ss > np.asarray(bound_mm)).any():
+            ss = np.asarray(mv.steady_state_max_axis_error_m)
+            if (ss > bound).any():
                 problems.append(
-                    f"{v}: steady-state error {ss.round(3).tolist()} mm exceeds phi/alpha "
-                    f"{np.round(bound_mm, 3).tolist()} mm"
+                    f"{v}: steady-state error {(ss * 1e3).round(3).tolist()} mm exceeds "
+                    f"phi/alpha {np.round(bound * 1e3, 3).tolist()} mm"
                 )
-            if mv["max_error_mm"] > config.max_error_mm:
+            if mv.max_error_m * 1e3 > config.max_error_mm:
                 problems.append(
-                    f"{v}: max error {mv['max_error_mm']:.2f} mm > {config.max_error_mm:g} mm"
+                    f"{v}: max error {mv.max_error_m * 1e3:.2f} mm > {config.max_error_mm:g} mm"
                 )
     if "smc_fuzzy" in per_variant and "smc" in per_variant:
-        gain = per_variant["smc"]["rms_error_mm"] / max(
-            per_variant["smc_fuzzy"]["rms_error_mm"], 1e-12
-        )
-        metrics["fuzzy_rms_reduction"] = gain
+        gain = per_variant["smc"].rms_error_m / max(per_variant["smc_fuzzy"].rms_error_m, 1e-15)
+        report.fuzzy_rms_reduction_ratio = gain
         if gain <= 1.0:
             problems.append("the fuzzy compensation did not lower the RMS error")
-    metrics["problems"] = problems
-    summary = _summary(config, per_variant, metrics)
+    metrics = report.to_dict()
+    summary = _summary(config, report)
     summary.extend(f"FAIL: {p}" for p in problems)
     files: list[Path] = []
     if out_dir is not None:
@@ -1103,31 +1090,29 @@ def run(
     )
 
 
-def _summary(
-    config: FuzzySmcConfig, per_variant: Mapping[str, Mapping[str, Any]], metrics: Mapping[str, Any]
-) -> list[str]:
+def _summary(config: FuzzySmcConfig, report: FuzzySmcReport) -> list[str]:
     lines = [
         f"fuzzy sliding-mode control, {config.duration:g} s at {config.timestep * 1e3:g} ms, "
-        f"{metrics['fuzzy_rules']} fuzzy rules, payload {config.plant.payload_mass:g} kg unknown, "
-        f"|xi| = {metrics['disturbance_bound_n']:.1f} N",
+        f"{report.fuzzy_rules} fuzzy rules, payload {config.plant.payload_mass:g} kg unknown, "
+        f"|xi| = {report.disturbance_bound_n:.1f} N",
         f"{'variant':<10} {'RMS mm':>9} {'max mm':>9} {'steady mm':>10} {'TV Nm/s':>9} "
         f"{'ctrl us':>8} {'mj us':>7}",
     ]
-    for v, mv in per_variant.items():
+    for v, mv in report.variants.items():
         lines.append(
-            f"{v:<10} {mv['rms_error_mm']:9.4f} {mv['max_error_mm']:9.4f} "
-            f"{mv['steady_state_error_mm']:10.4f} {mv['torque_variation_nm_s']:9.1f} "
-            f"{mv['control_step_us']:8.1f} {mv['mujoco_step_us']:7.1f}"
+            f"{v:<10} {mv.rms_error_m * 1e3:9.4f} {mv.max_error_m * 1e3:9.4f} "
+            f"{mv.steady_state_error_m * 1e3:10.4f} {mv.torque_variation_nm_s:9.1f} "
+            f"{mv.control_step_us:8.1f} {mv.mujoco_step_us:7.1f}"
         )
     k = np.asarray(config.smc.k)
     lines.append(
         f"Eq. 3.64 (corrected): k = {k.min():g} m/s^2 vs alpha_B |xi| = "
-        f"{metrics['switching_gain_required']:.2f} m/s^2; guaranteed steady-state bound "
-        f"phi/alpha = {max(metrics['guaranteed_steady_state_bound_mm']):.2f} mm"
+        f"{report.switching_gain_required_m_s2:.2f} m/s^2; guaranteed steady-state bound "
+        f"phi/alpha = {max(report.guaranteed_steady_state_bound_m) * 1e3:.2f} mm"
     )
-    if "fuzzy_rms_reduction" in metrics:
+    if report.fuzzy_rms_reduction_ratio is not None:
         lines.append(
-            f"fuzzy compensation lowers the RMS error {metrics['fuzzy_rms_reduction']:.1f}x"
+            f"fuzzy compensation lowers the RMS error {report.fuzzy_rms_reduction_ratio:.1f}x"
         )
     return lines
 
@@ -1136,7 +1121,7 @@ def _write_csv(
     out_dir: Path,
     reference: Reference,
     runs: Mapping[str, VariantRun],
-    per_variant: Mapping[str, Mapping[str, Any]],
+    per_variant: Mapping[str, FuzzySmcVariantReport],
 ) -> list[Path]:
     if not runs:
         return []
@@ -1153,12 +1138,12 @@ def _write_csv(
     )
     table = out_dir / "fuzzy_smc_errors.csv"
     keys = (
-        "rms_error_mm",
-        "max_error_mm",
-        "steady_state_error_mm",
+        "rms_error_m",
+        "max_error_m",
+        "steady_state_error_m",
         "torque_variation_nm_s",
         "torque_saturation_fraction",
-        "min_clearance_mm",
+        "min_clearance_m",
         "obstacle_contacts",
         "control_step_us",
         "mujoco_step_us",
@@ -1167,7 +1152,8 @@ def _write_csv(
         writer = csv.writer(fh)
         writer.writerow(["variant", *keys])
         for v, mv in per_variant.items():
-            writer.writerow([v, *(mv.get(key, "") for key in keys)])
+            row = mv.to_dict()
+            writer.writerow([v, *(row.get(key, "") for key in keys)])
     return [series, table]
 
 
