@@ -613,14 +613,14 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
             else:
                 fkw[key] = rd.number(d[key], f"{p}.{key}", positive=True)
         kw["fuzzy"] = FuzzyConfig(**fkw)
-    for section, keys, prefix, sign in (
+    for part, keys, prefix, sign in (
         ("posture", ("stiffness", "damping"), "posture_", {"nonneg": True}),
         ("pd", ("kp", "kd"), "pd_", {"positive": True}),
         ("acceptance", ("max_error_mm", "steady_window"), "", {"positive": True}),
     ):
-        if section in m:
-            p = f"{path}.{section}"
-            d = rd.mapping(m[section], p, keys)
+        if part in m:
+            p = f"{path}.{part}"
+            d = rd.mapping(m[part], p, keys)
             for key in keys:
                 if key in d:
                     kw[prefix + key] = rd.number(d[key], f"{p}.{key}", **sign)
