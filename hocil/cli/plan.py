@@ -82,22 +82,21 @@ def run(args: argparse.Namespace) -> int:
         progress=progress_printer(),
         checkpoints=checkpoints_for(limit),
     )
-    if outcome.status is PlanStatus.NOT_DRIVABLE:
+    if outcome.status is PlanStatus.NOT_DRIVABLE or not outcome.plan.solved:
+        # Nothing the user asked to save is lost: the metrics of a failed plan too.
         save_outputs(outcome, args.out, plot=False)
-        print(
-            f"the planned path cannot be driven: {outcome.metrics['nonholonomic_error']}; "
-            f"metrics in {args.out}/metrics.json",
-            file=sys.stderr,
-        )
-        return EXIT_TIMING
-    if not outcome.plan.solved:
-        save_outputs(outcome, args.out, plot=False)
-        print(
-            f"no solution within {limit:g} s ({outcome.status.value}); "
-            f"metrics in {args.out}/metrics.json",
-            file=sys.stderr,
-        )
-        return EXIT_NO_SOLUTION
+        if outcome.status is PlanStatus.NOT_DRIVABLE:
+            what, code = (
+                f"the planned path cannot be driven: {outcome.metrics['nonholonomic_error']}",
+                EXIT_TIMING,
+            )
+        else:
+            what, code = (
+                f"no solution within {limit:g} s ({outcome.status.value})",
+                EXIT_NO_SOLUTION,
+            )
+        print(f"{what}; metrics in {args.out}/metrics.json", file=sys.stderr)
+        return code
     written = save_outputs(outcome, args.out, plot=not args.no_plot)
     m = outcome.metrics
     print(

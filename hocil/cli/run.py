@@ -14,16 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from hocil.cli.exit_codes import (
-    EXIT_CONTACT,
-    EXIT_CRITERION,
-    EXIT_INVALID_WORLD,
-    EXIT_NO_SOLUTION,
-    EXIT_OK,
-    EXIT_TIMING,
-    EXIT_TRACKING_FAULT,
-    EXIT_USAGE,
-)
+from hocil.cli import exit_codes as codes
 from hocil.cli.plan import progress_printer
 from hocil.errors import HocilError, NoPlanError, RobotModelError, WorldFileError
 from hocil.pipeline import SOURCES, RunConfig, learned_sources, run_world, save_run
@@ -196,19 +187,19 @@ def run_command(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and not value > 0:
             print(f"hocil run: --{name} must be positive", file=sys.stderr)
-            return EXIT_USAGE
+            return codes.EXIT_USAGE
     if args.world is None and SOURCES.get(args.source).needs_world:
         print(f"hocil run: a WORLD file is needed with --source {args.source}", file=sys.stderr)
-        return EXIT_USAGE
+        return codes.EXIT_USAGE
     usage = _learned_usage(args)
     if usage is not None:
         print(f"hocil run: {usage}", file=sys.stderr)
-        return EXIT_USAGE
+        return codes.EXIT_USAGE
     try:
         config = _config(args)
     except ValueError as exc:
         print(f"hocil run: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return codes.EXIT_USAGE
     world = load_world(args.world) if args.world is not None else None
     label = world.name if world is not None else "open floor"
     print(
@@ -226,18 +217,18 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"no solution: {exc}; metrics in {args.out}/metrics.json", file=sys.stderr)
         # A path the differential drive cannot follow is a certification failure.
         drivable = exc.plan.status is not PlanStatus.NOT_DRIVABLE
-        return EXIT_NO_SOLUTION if drivable else EXIT_TIMING
+        return codes.EXIT_NO_SOLUTION if drivable else codes.EXIT_TIMING
     except (ValueError, RobotModelError) as exc:
         if isinstance(exc, HocilError) and not isinstance(exc, RobotModelError):
             raise  # demonstrations, model files, ...: the exit-code table of hocil.cli
         print(f"hocil run: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return codes.EXIT_USAGE
     written = save_run(outcome, args.out, plot=not args.no_plot)
     for path in written.values():
         print(f"  wrote {path}")
     if outcome.error is not None:
         print(f"tracking stopped: {outcome.error}", file=sys.stderr)
-        return EXIT_TRACKING_FAULT
+        return codes.EXIT_TRACKING_FAULT
     return _summary(outcome.metrics)
 
 
@@ -271,7 +262,7 @@ def _summary(m: dict[str, Any]) -> int:
     contacts = m.get("robot_obstacle_contacts")
     if contacts:
         print(f"FAILURE: {contacts} robot-obstacle contact(s) in MuJoCo", file=sys.stderr)
-        return EXIT_CONTACT
+        return codes.EXIT_CONTACT
     if m.get("executed_collision_free") is False:
         # The executed configurations are checked for every source: a learned
         # reference ignores obstacles, and tracking errors can cut corners.
@@ -282,8 +273,8 @@ def _summary(m: dict[str, Any]) -> int:
             f"t = {m['executed_min_clearance_t_s']:.2f} s)",
             file=sys.stderr,
         )
-        return EXIT_CONTACT
-    return EXIT_OK
+        return codes.EXIT_CONTACT
+    return codes.EXIT_OK
 
 
 def _run_scenario_file(args: argparse.Namespace) -> int:
@@ -300,12 +291,12 @@ def _run_scenario_file(args: argparse.Namespace) -> int:
             "its settings are in the file",
             file=sys.stderr,
         )
-        return EXIT_USAGE
+        return codes.EXIT_USAGE
     try:
         scenario = load_scenario(args.world)
     except WorldFileError as exc:
         print(f"invalid scenario file: {exc}", file=sys.stderr)
-        return EXIT_INVALID_WORLD
+        return codes.EXIT_INVALID_WORLD
     print(f"{scenario.name}: scenario {scenario.type}", file=sys.stderr)
     last = [-1.0]
 
@@ -318,12 +309,12 @@ def _run_scenario_file(args: argparse.Namespace) -> int:
         result = run_scenario(scenario, args.out, progress=show)
     except (ValueError, FloatingPointError) as exc:
         print(f"scenario stopped: {exc}", file=sys.stderr)
-        return EXIT_TRACKING_FAULT
+        return codes.EXIT_TRACKING_FAULT
     for line in result.summary:
         print(line)
     for path in result.files:
         print(f"  wrote {path}")
     if not result.ok:
         print("FAILURE: a criterion of the scenario failed (see above)", file=sys.stderr)
-        return EXIT_CRITERION
-    return EXIT_OK
+        return codes.EXIT_CRITERION
+    return codes.EXIT_OK
