@@ -370,8 +370,87 @@ class PandaImpedanceSim:
         plane_axes: tuple[int, int],
     ) -> list[ImpedanceRun]:
         """Lock-step simulation of ``executors`` (P) tracking references (P, T, n)."""
-        m = self.model
         datas = [ex.data for ex in executors]
+        ref = self._targets(datas, x_d, xd_d, K_p, dt, force, plane_axes)
+        P, T = ref.X_d.shape[:2]
+        nv = self.model.nv
+        kin = _Kinematics.empty(P, nv)
+        lim = self.model.actuator_ctrlrange[:, 1]
+        xs = np.zeros((P, T, 3))
+        vs = np.zeros((P, T, 3))
+        taus = np.zeros((P, T, nv))
+        qs = np.zeros((P, T, nv))
+        saturated = np.zeros(P, dtype=int)
+        max_rot = np.zeros(P)
+        ok = np.ones(P, dtype=bool)
+        done = np.full(P, T)
+        for i in range(T):
+            for _ in range(ref.substeps):
+                for p, d in enumerate(datas):
+                    if ok[p]:
+                        kin.read(p, self.model, d, self.site, self.tcp_body, self.gains)
+                tau, vel, rot_error = self._torques(kin, ref, i)
+                np.maximum(max_rot, rot_error, out=max_rot)
+                saturated += np.any(np.abs(tau) > lim, axis=1)
+                tau = np.clip(tau, -lim, lim)
+                q_app = ref.applied_forces(kin)
+                for p, ex in enumerate(executors):
+                    if not ok[p]:
+                        continue
+                    ex.data.qfrc_applied[:] = q_app[p]
+                    try:
+                        ex.step(tau[p])
+                    except SimulationUnstableError:
+                        ok[p] = False
+                        done[p] = i
+            for p, d in enumerate(datas):
+                if ok[p]:
+                    xs[p, i] = d.site_xpos[self.site]
+                    vs[p, i] = vel[p, :3]
+                    taus[p, i] = d.ctrl
+                    qs[p, i] = d.qpos
+            if not ok.any():
+                break
+        runs = []
+        for p in range(P):
+            n_done = int(done[p])
+            final_err = (
+                float(np.linalg.norm(xs[p, n_done - 1] - ref.X_d[p, n_done - 1]))
+                if n_done
+                else float("inf")
+            )
+            stable = (
+                bool(ok[p])
+                and n_done == T
+                and saturated[p] < 0.05 * T * ref.substeps
+                and final_err < 0.1
+            )
+            runs.append(
+                ImpedanceRun(
+                    t=np.arange(n_done) * dt,
+                    x=xs[p, :n_done].copy(),
+                    x_d=ref.X_d[p, :n_done].copy(),
+                    K_p=ref.K[p, :n_done].copy(),
+                    tau=taus[p, :n_done].copy(),
+                    q=qs[p, :n_done].copy(),
+                    stable=bool(stable),
+                    max_orientation_error=float(max_rot[p]),
+                    xd=vs[p, :n_done].copy(),
+                )
+            )
+        return runs
+
+    def _targets(
+        self,
+        datas: list[Any],
+        x_d: np.ndarray,
+        xd_d: np.ndarray,
+        K_p: np.ndarray,
+        dt: float,
+        force: np.ndarray | Callable[[np.ndarray], np.ndarray] | None,
+        plane_axes: tuple[int, int],
+    ) -> _Targets:
+        """Validate the references and complete them to 3-D targets (see :meth:`track`)."""
         x_d = np.asarray(x_d, dtype=float)
         xd_d = np.asarray(xd_d, dtype=float)
         K_p = np.asarray(K_p, dtype=float)
@@ -384,140 +463,143 @@ class PandaImpedanceSim:
         if sub < 1 or abs(sub * self.timestep - dt) > 1e-9:
             raise ValueError(f"dt={dt} must be a multiple of the timestep {self.timestep}")
         axes = list(plane_axes) if n == 2 else [0, 1, 2]
-        field_fn = force if callable(force) else None
         F_plane = np.array([0.0, 8.0]) if force is None and n == 2 else force
-        F_plane = (
-            np.zeros(n)
-            if F_plane is None or callable(F_plane)
-            else np.asarray(F_plane, dtype=float)
-        )
+        F_const = np.zeros(3)
+        if F_plane is not None and not callable(F_plane):
+            F_const[axes] = np.asarray(F_plane, dtype=float)
         g = self.gains
-        site, body = self.site, self.tcp_body
-        nv = m.nv
-        x0 = np.array([d.site_xpos[site] for d in datas])  # (P, 3)
-        R_d = np.array([d.site_xmat[site].reshape(3, 3) for d in datas])
-        q_rest = np.array([d.qpos for d in datas])
-        X_d = np.repeat(x0[:, None], T, axis=1)  # (P, T, 3)
+        site = self.site
+        X_d = np.repeat(np.array([d.site_xpos[site] for d in datas])[:, None], T, axis=1)
         V_d = np.zeros((P, T, 3))
-        Kfull = np.full((P, T, 3), g.k_fixed)
+        K = np.full((P, T, 3), g.k_fixed)
         X_d[:, :, axes] = x_d
         V_d[:, :, axes] = xd_d
-        Kfull[:, :, axes] = K_p
-        A_d: np.ndarray = np.asarray(np.gradient(V_d, dt, axis=1))
-        Dfull = 2.0 * np.sqrt(g.damping_mass * Kfull)  # Eq. (4.50)
-        F_const = np.zeros(3)
-        F_const[axes] = F_plane
-        J = np.zeros((P, 6, nv))
-        Jdot = np.zeros((P, 6, nv))
-        JMinv = np.zeros((P, 6, nv))  # J M^{-1} (mj_solveM on the rows of J)
-        x = np.zeros((P, 3))
-        Rm = np.zeros((P, 3, 3))
-        qpos = np.zeros((P, nv))
-        qvel = np.zeros((P, nv))
-        bias = np.zeros((P, nv))
-        lim = m.actuator_ctrlrange[:, 1]
-        eye6 = 1e-6 * np.eye(6)
-        eye_nv = np.eye(nv)
-        use_jdot = g.velocity_product_feedforward
-        xs = np.zeros((P, T, 3))
-        vs = np.zeros((P, T, 3))
-        taus = np.zeros((P, T, nv))
-        qs = np.zeros((P, T, nv))
-        saturated = np.zeros(P, dtype=int)
-        max_rot = np.zeros(P)
-        ok = np.ones(P, dtype=bool)
-        done = np.full(P, T)
-        k_rot, d_rot = g.k_rot, 2.0 * np.sqrt(g.k_rot)
-        for i in range(T):
-            for _ in range(sub):
-                for p, d in enumerate(datas):
-                    if not ok[p]:
-                        continue
-                    mujoco.mj_jacSite(m, d, J[p, :3], J[p, 3:], site)
-                    if use_jdot:
-                        mujoco.mj_jacDot(m, d, Jdot[p, :3], Jdot[p, 3:], d.site_xpos[site], body)
-                    mujoco.mj_solveM(m, d, JMinv[p], J[p])
-                    x[p] = d.site_xpos[site]
-                    Rm[p] = d.site_xmat[site].reshape(3, 3)
-                    qpos[p] = d.qpos
-                    qvel[p] = d.qvel
-                    bias[p] = d.qfrc_bias
-                vel = np.einsum("pij,pj->pi", J, qvel)  # [v; w]
-                # Orientation error as a rotation vector (small-angle form of log(R_d R^T)).
-                Re = R_d @ np.swapaxes(Rm, 1, 2)
-                e_rot = 0.5 * np.stack(
-                    (
-                        Re[:, 2, 1] - Re[:, 1, 2],
-                        Re[:, 0, 2] - Re[:, 2, 0],
-                        Re[:, 1, 0] - Re[:, 0, 1],
-                    ),
-                    axis=1,
-                )
-                np.maximum(max_rot, np.linalg.norm(e_rot, axis=1), out=max_rot)
-                Lam = np.linalg.inv(JMinv @ np.swapaxes(J, 1, 2) + eye6)  # (J M^-1 J^T)^-1
-                # Eq. (4.49): U = -K_p (x - x_d) - K_D (v - v_d).
-                U = -Kfull[:, i] * (x - X_d[:, i]) - Dfull[:, i] * (vel[:, :3] - V_d[:, i])
-                U_rot = k_rot * e_rot - d_rot * vel[:, 3:]
-                acc = np.zeros((P, 6))
-                acc[:, :3] = A_d[:, i]
-                if use_jdot:
-                    acc -= np.einsum("pij,pj->pi", Jdot, qvel)
-                wrench = np.concatenate([U, U_rot], axis=1) + np.einsum("pij,pj->pi", Lam, acc)
-                tau = np.einsum("pji,pj->pi", J, wrench) + bias
-                # Dynamically consistent null-space projector N = I - J^T Lam J M^-1.
-                N = eye_nv - np.swapaxes(J, 1, 2) @ (Lam @ JMinv)
-                tau += np.einsum("pij,pj->pi", N, g.k_null * (q_rest - qpos) - g.d_null * qvel)
-                saturated += np.any(np.abs(tau) > lim, axis=1)
-                tau = np.clip(tau, -lim, lim)
-                if field_fn is not None:
-                    F_ext = np.zeros((P, 3))
-                    F_ext[:, axes] = np.asarray(field_fn(x[:, axes]), dtype=float).reshape(P, -1)
-                else:
-                    F_ext = np.broadcast_to(F_const, (P, 3))
-                # The force acts at the TCP point: qfrc_applied = J_p^T F_ext.
-                q_app = np.einsum("pji,pj->pi", J[:, :3], F_ext)
-                for p, ex in enumerate(executors):
-                    if not ok[p]:
-                        continue
-                    ex.data.qfrc_applied[:] = q_app[p]
-                    try:
-                        ex.step(tau[p])
-                    except SimulationUnstableError:
-                        ok[p] = False
-                        done[p] = i
-            for p, d in enumerate(datas):
-                if ok[p]:
-                    xs[p, i] = d.site_xpos[site]
-                    vs[p, i] = vel[p, :3]
-                    taus[p, i] = d.ctrl
-                    qs[p, i] = d.qpos
-            if not ok.any():
-                break
-        runs = []
-        for p in range(P):
-            n_done = int(done[p])
-            final_err = (
-                float(np.linalg.norm(xs[p, n_done - 1] - X_d[p, n_done - 1]))
-                if n_done
-                else float("inf")
-            )
-            stable = (
-                bool(ok[p]) and n_done == T and saturated[p] < 0.05 * T * sub and final_err < 0.1
-            )
-            runs.append(
-                ImpedanceRun(
-                    t=np.arange(n_done) * dt,
-                    x=xs[p, :n_done].copy(),
-                    x_d=X_d[p, :n_done].copy(),
-                    K_p=Kfull[p, :n_done].copy(),
-                    tau=taus[p, :n_done].copy(),
-                    q=qs[p, :n_done].copy(),
-                    stable=bool(stable),
-                    max_orientation_error=float(max_rot[p]),
-                    xd=vs[p, :n_done].copy(),
-                )
-            )
-        return runs
+        K[:, :, axes] = K_p
+        return _Targets(
+            X_d=X_d,
+            V_d=V_d,
+            A_d=np.asarray(np.gradient(V_d, dt, axis=1)),
+            K=K,
+            D=2.0 * np.sqrt(g.damping_mass * K),  # Eq. (4.50)
+            R_d=np.array([d.site_xmat[site].reshape(3, 3) for d in datas]),
+            q_rest=np.array([d.qpos for d in datas]),
+            axes=axes,
+            force_const=F_const,
+            force_field=force if callable(force) else None,
+            substeps=sub,
+        )
+
+    def _torques(
+        self, kin: _Kinematics, ref: _Targets, i: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Eqs. (4.49)-(4.51) for the whole batch at sample ``i``.
+
+        Returns
+        -------
+        tau : ndarray, shape (P, nv)
+            Joint torques before the limits, N m.
+        vel : ndarray, shape (P, 6)
+            TCP twist ``[v; w]``.
+        rot_error : ndarray, shape (P,)
+            Orientation error, rad.
+        """
+        g = self.gains
+        J, qvel = kin.J, kin.qvel
+        P, nv = qvel.shape
+        vel = np.einsum("pij,pj->pi", J, qvel)  # [v; w]
+        # Orientation error as a rotation vector (small-angle form of log(R_d R^T)).
+        Re = ref.R_d @ np.swapaxes(kin.R, 1, 2)
+        e_rot = 0.5 * np.stack(
+            (
+                Re[:, 2, 1] - Re[:, 1, 2],
+                Re[:, 0, 2] - Re[:, 2, 0],
+                Re[:, 1, 0] - Re[:, 0, 1],
+            ),
+            axis=1,
+        )
+        Lam = np.linalg.inv(kin.JMinv @ np.swapaxes(J, 1, 2) + 1e-6 * np.eye(6))  # (J M^-1 J^T)^-1
+        # Eq. (4.49): U = -K_p (x - x_d) - K_D (v - v_d).
+        U = -ref.K[:, i] * (kin.x - ref.X_d[:, i]) - ref.D[:, i] * (vel[:, :3] - ref.V_d[:, i])
+        U_rot = g.k_rot * e_rot - 2.0 * np.sqrt(g.k_rot) * vel[:, 3:]
+        acc = np.zeros((P, 6))
+        acc[:, :3] = ref.A_d[:, i]
+        if g.velocity_product_feedforward:
+            acc -= np.einsum("pij,pj->pi", kin.Jdot, qvel)
+        wrench = np.concatenate([U, U_rot], axis=1) + np.einsum("pij,pj->pi", Lam, acc)
+        tau = np.einsum("pji,pj->pi", J, wrench) + kin.bias
+        # Dynamically consistent null-space projector N = I - J^T Lam J M^-1.
+        N = np.eye(nv) - np.swapaxes(J, 1, 2) @ (Lam @ kin.JMinv)
+        tau += np.einsum("pij,pj->pi", N, g.k_null * (ref.q_rest - kin.qpos) - g.d_null * qvel)
+        return tau, vel, np.linalg.norm(e_rot, axis=1)
+
+
+@dataclass
+class _Targets:
+    """The desired TCP motion of a batch, completed to 3-D, shapes (P, T, 3)."""
+
+    X_d: np.ndarray
+    V_d: np.ndarray
+    A_d: np.ndarray
+    K: np.ndarray
+    D: np.ndarray
+    R_d: np.ndarray
+    q_rest: np.ndarray
+    axes: list[int]
+    force_const: np.ndarray
+    force_field: Callable[[np.ndarray], np.ndarray] | None
+    substeps: int
+
+    def applied_forces(self, kin: _Kinematics) -> np.ndarray:
+        """``qfrc_applied = J_p^T F_ext``: the external force acts at the TCP point, (P, nv)."""
+        P = kin.x.shape[0]
+        if self.force_field is not None:
+            F_ext = np.zeros((P, 3))
+            F_ext[:, self.axes] = np.asarray(
+                self.force_field(kin.x[:, self.axes]), dtype=float
+            ).reshape(P, -1)
+        else:
+            F_ext = np.broadcast_to(self.force_const, (P, 3))
+        return np.einsum("pji,pj->pi", kin.J[:, :3], F_ext)
+
+
+@dataclass
+class _Kinematics:
+    """What the controller reads from each roll-out's MuJoCo state, batched."""
+
+    J: np.ndarray
+    Jdot: np.ndarray
+    JMinv: np.ndarray  # J M^{-1} (mj_solveM on the rows of J)
+    x: np.ndarray
+    R: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    bias: np.ndarray
+
+    @classmethod
+    def empty(cls, P: int, nv: int) -> _Kinematics:
+        """Zeros for ``P`` roll-outs of an ``nv``-joint arm."""
+        return cls(
+            np.zeros((P, 6, nv)),
+            np.zeros((P, 6, nv)),
+            np.zeros((P, 6, nv)),
+            np.zeros((P, 3)),
+            np.zeros((P, 3, 3)),
+            np.zeros((P, nv)),
+            np.zeros((P, nv)),
+            np.zeros((P, nv)),
+        )
+
+    def read(self, p: int, m: Any, d: Any, site: int, body: int, gains: ImpedanceGains) -> None:
+        """Fill row ``p`` from the MjData ``d``."""
+        mujoco.mj_jacSite(m, d, self.J[p, :3], self.J[p, 3:], site)
+        if gains.velocity_product_feedforward:
+            mujoco.mj_jacDot(m, d, self.Jdot[p, :3], self.Jdot[p, 3:], d.site_xpos[site], body)
+        mujoco.mj_solveM(m, d, self.JMinv[p], self.J[p])
+        self.x[p] = d.site_xpos[site]
+        self.R[p] = d.site_xmat[site].reshape(3, 3)
+        self.qpos[p] = d.qpos
+        self.qvel[p] = d.qvel
+        self.bias[p] = d.qfrc_bias
 
 
 def operational_space_mass(sim: PandaImpedanceSim, axes: tuple[int, ...] = (0, 1)) -> float:

@@ -854,13 +854,10 @@ class _Builder:
         return kv
 
     # --------------------------------------------------------------- build
-    def build(self) -> MjcfModel:
-        opt, robot, world = self.opt, self.robot, self.world
-        if not (math.isfinite(self.timestep) and self.timestep > 0):
-            raise MjcfConversionError(f"timestep must be positive and finite, got {self.timestep}")
-        self.ee_site = robot.ee_site
-        names = [g.name for g in self.geoms] + [o.name for o in world.obstacles]
-        reserved = {FLOOR_GEOM, *(f"caster_{k}" for k in range(len(opt.caster_positions)))}
+    def check_names(self) -> None:
+        """Geometry names must be unique across robot, obstacles, floor, tyres and casters."""
+        names = [g.name for g in self.geoms] + [o.name for o in self.world.obstacles]
+        reserved = {FLOOR_GEOM, *(f"caster_{k}" for k in range(len(self.opt.caster_positions)))}
         reserved |= {f"{w}_tyre" for w in WHEEL_JOINTS}
         clash = sorted({n for n in names if names.count(n) > 1 or n in reserved})
         if clash:
@@ -868,8 +865,10 @@ class _Builder:
                 f"geometry names must be unique across robot, obstacles and the floor/tyres/"
                 f"casters of the MuJoCo model; clashing: {', '.join(clash)}"
             )
-        tc = max(opt.contact_time_constant, 2.0 * self.timestep)
-        root = ET.Element("mujoco", model=f"hocil_{world.name}")
+
+    def emit_header(self, root: ET.Element) -> None:
+        """Compiler, options (integrator, constraint solver), contact defaults, assets."""
+        opt = self.opt
         _sub(
             root,
             "compiler",
@@ -897,6 +896,7 @@ class _Builder:
         _sub(option, "flag", autoreset="disable")
         default = _sub(root, "default")
         if not opt.mujoco_solver_defaults:
+            tc = max(opt.contact_time_constant, 2.0 * self.timestep)
             _sub(
                 default, "geom", solref=_v([tc, 1.0]), solimp=_v(opt.contact_impedance), margin="0"
             )
@@ -916,7 +916,10 @@ class _Builder:
         )
         _sub(asset, "material", name="grid", texture="grid", texrepeat="1 1", texuniform="true")
         self.assets = _Assets(asset)
-        wb = _sub(root, "worldbody")
+
+    def emit_scene(self, wb: ET.Element) -> None:
+        """Light, floor (colliding for a differential drive, visual otherwise) and obstacles."""
+        world = self.world
         _sub(wb, "light", directional="true", pos="0 0 10", dir="0 0 -1")
         floor_z = 0.0
         if self.kind != "differential" and world.obstacles:
@@ -945,18 +948,16 @@ class _Builder:
                 quat=_v(ob.quaternion),
                 contype=str(_OBSTACLE_BIT),
                 conaffinity="0",
-                rgba=_rgba(opt.obstacle_rgba),
+                rgba=_rgba(self.opt.obstacle_rgba),
                 group="1",
                 **attrs,
             )
-        if self.kind == "differential":
-            self.emit_differential(wb)
-        else:
-            self.emit_holonomic_or_fixed(wb)
-        # Self-collision exclusions from the planning model's allowed pairs.
+
+    def emit_exclusions(self, root: ET.Element) -> None:
+        """Self-collision exclusions from the planning model's allowed pairs (per body)."""
         contact = _sub(root, "contact")
         excluded: set[tuple[str, str]] = set()
-        for a, b in sorted(robot.allowed_pairs):
+        for a, b in sorted(self.robot.allowed_pairs):
             ba, bb = self.body_of_geom.get(a), self.body_of_geom.get(b)
             if ba is None or bb is None or ba == bb:
                 continue
@@ -964,38 +965,51 @@ class _Builder:
             if pair not in excluded:
                 excluded.add(pair)
                 _sub(contact, "exclude", body1=pair[0], body2=pair[1])
+
+    def emit_actuators(self, root: ET.Element) -> tuple[ET.Element, np.ndarray]:
+        """One actuator per controlled joint, in order; returns them and the velocity gains."""
+        opt, robot = self.opt, self.robot
         actuator = _sub(root, "actuator")
         if opt.actuation == "velocity":
-            # Velocity actuators, in ControlledRobot.joint_names order.
             kv = self.gains()
             for i, jname in enumerate(robot.controlled_joints):
                 attrs = {"name": jname, "joint": jname, "kv": _f(kv[i])}
                 if self.kind == "differential" and i < 2 and opt.wheel_torque_limit is not None:
                     attrs["forcerange"] = _v([-opt.wheel_torque_limit, opt.wheel_torque_limit])
                 _sub(actuator, "velocity", **attrs)
+            return actuator, kv
+        for jname in robot.controlled_joints:
+            iv = self.model.joints[self.model.getJointId(jname)].idx_v
+            effort = float(self.model.effortLimit[iv])
+            _sub(
+                actuator, "motor", name=f"tau_{jname}", joint=jname, ctrlrange=_v([-effort, effort])
+            )
+        return actuator, np.zeros(len(robot.controlled_joints))
+
+    def build(self) -> MjcfModel:
+        robot, world = self.robot, self.world
+        if not (math.isfinite(self.timestep) and self.timestep > 0):
+            raise MjcfConversionError(f"timestep must be positive and finite, got {self.timestep}")
+        self.ee_site = robot.ee_site
+        self.check_names()
+        root = ET.Element("mujoco", model=f"hocil_{world.name}")
+        self.emit_header(root)
+        wb = _sub(root, "worldbody")
+        self.emit_scene(wb)
+        if self.kind == "differential":
+            self.emit_differential(wb)
         else:
-            kv = np.zeros(len(robot.controlled_joints))
-            for jname in robot.controlled_joints:
-                effort = float(
-                    self.model.effortLimit[self.model.joints[self.model.getJointId(jname)].idx_v]
-                )
-                _sub(
-                    actuator,
-                    "motor",
-                    name=f"tau_{jname}",
-                    joint=jname,
-                    ctrlrange=_v([-effort, effort]),
-                )
+            self.emit_holonomic_or_fixed(wb)
+        self.emit_exclusions(root)
+        actuator, kv = self.emit_actuators(root)
         keyframe = _sub(root, "keyframe")
         _sub(keyframe, "key", name="initial", qpos=_v(self.qpos))
         ET.indent(root)
-        xml = ET.tostring(root, encoding="unicode")
-        arm_names = tuple(str(n) for n in self.model.names[1 + robot.arm_offset :])
         return MjcfModel(
-            xml=xml,
+            xml=ET.tostring(root, encoding="unicode"),
             base_kind=self.kind,
             actuated_joints=tuple(robot.controlled_joints),
-            arm_joints=arm_names,
+            arm_joints=tuple(str(n) for n in self.model.names[1 + robot.arm_offset :]),
             free_joint=FREE_JOINT if self.kind == "differential" else None,
             ee_site=self.ee_site,
             robot_geoms=tuple(self.robot_geoms),

@@ -500,6 +500,93 @@ def _gain(rd: FieldReader, value: Any, path: str, *, nonneg: bool = False) -> fl
     return rd.number(value, path, positive=not nonneg, nonneg=nonneg)
 
 
+def _parse_variants(rd: FieldReader, value: Any, p: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value:
+        raise rd.fail(p, f"expected a non-empty list of {', '.join(VARIANTS)}")
+    names = [rd.string(v, f"{p}[{i}]") for i, v in enumerate(value)]
+    for i, v in enumerate(names):
+        if v not in VARIANTS:
+            raise rd.fail(f"{p}[{i}]", f"unknown variant {v!r}; known: {', '.join(VARIANTS)}")
+        if v in names[:i]:
+            raise rd.fail(f"{p}[{i}]", f"variant {v!r} is listed twice")
+    return tuple(names)
+
+
+def _parse_disturbance(rd: FieldReader, value: Any, p: str) -> DisturbanceConfig:
+    d = rd.mapping(value, p, ("constant", "amplitude", "frequency", "phase"))
+    kw: dict[str, Any] = {}
+    for key in ("constant", "amplitude"):
+        if key in d:
+            kw[key] = rd.vector(d[key], f"{p}.{key}", 3)
+    if "frequency" in d:
+        kw["frequency"] = rd.number(d["frequency"], f"{p}.frequency", nonneg=True)
+    if "phase" in d:
+        kw["phase"] = rd.number(d["phase"], f"{p}.phase")
+    return DisturbanceConfig(**kw)
+
+
+def _parse_plant(rd: FieldReader, value: Any, p: str) -> PlantConfig:
+    keys = ("payload_mass", "payload_offset", "tool_length", "tool_mass", "armature")
+    d = rd.mapping(value, p, (*keys, "joint_damping"))
+    kw: dict[str, Any] = {}
+    for key in (*keys, "joint_damping"):
+        if key not in d:
+            continue
+        if key == "payload_offset":
+            kw[key] = rd.vector(d[key], f"{p}.{key}", 3)
+        else:
+            kw[key] = rd.number(d[key], f"{p}.{key}", nonneg=True)
+    return PlantConfig(**kw)
+
+
+def _parse_smc(rd: FieldReader, value: Any, p: str) -> SlidingModeGains:
+    d = rd.mapping(value, p, ("alpha", "switching_gain", "boundary_layer"))
+    default = SlidingModeGains(10.0, 20.0, 0.05)
+    return SlidingModeGains(
+        alpha=_gain(rd, d["alpha"], f"{p}.alpha") if "alpha" in d else default.alpha,
+        k=_gain(rd, d["switching_gain"], f"{p}.switching_gain")
+        if "switching_gain" in d
+        else default.k,
+        phi=_gain(rd, d["boundary_layer"], f"{p}.boundary_layer", nonneg=True)
+        if "boundary_layer" in d
+        else default.phi,
+    )
+
+
+def _parse_fuzzy(rd: FieldReader, value: Any, p: str) -> FuzzyConfig:
+    keys = (
+        "error_centres",
+        "rate_centres",
+        "error_width",
+        "rate_width",
+        "adaptation_rate",
+        "theta_bound",
+    )
+    d = rd.mapping(value, p, keys)
+    kw: dict[str, Any] = {}
+    for key in keys:
+        if key not in d:
+            continue
+        if key.endswith("centres"):
+            items = d[key]
+            if not isinstance(items, list) or not items:
+                raise rd.fail(f"{p}.{key}", f"expected a non-empty list of numbers, got {items!r}")
+            kw[key] = tuple(rd.number(v, f"{p}.{key}[{i}]") for i, v in enumerate(items))
+        else:
+            kw[key] = rd.number(d[key], f"{p}.{key}", positive=True)
+    return FuzzyConfig(**kw)
+
+
+#: Sections of the scenario that parse into one config field of the same name.
+_SECTIONS: dict[str, Callable[[FieldReader, Any, str], Any]] = {
+    "variants": _parse_variants,
+    "disturbance": _parse_disturbance,
+    "plant": _parse_plant,
+    "smc": _parse_smc,
+    "fuzzy": _parse_fuzzy,
+}
+
+
 def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) -> FuzzySmcConfig:
     """Validate the ``scenario:`` mapping (without ``type``) into a :class:`FuzzySmcConfig`.
 
@@ -531,88 +618,11 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
             kw[key] = rd.number(m[key], f"{path}.{key}", positive=True)
     if "initial_joints" in m:
         kw["initial_joints"] = rd.vector(m["initial_joints"], f"{path}.initial_joints", 7)
-    if "variants" in m:
-        p = f"{path}.variants"
-        if not isinstance(m["variants"], list) or not m["variants"]:
-            raise rd.fail(p, f"expected a non-empty list of {', '.join(VARIANTS)}")
-        names = [rd.string(v, f"{p}[{i}]") for i, v in enumerate(m["variants"])]
-        for i, v in enumerate(names):
-            if v not in VARIANTS:
-                raise rd.fail(f"{p}[{i}]", f"unknown variant {v!r}; known: {', '.join(VARIANTS)}")
-            if v in names[:i]:
-                raise rd.fail(f"{p}[{i}]", f"variant {v!r} is listed twice")
-        kw["variants"] = tuple(names)
     if "trajectory" in m:
         kw["trajectory"] = _parse_trajectory(rd, m["trajectory"], f"{path}.trajectory", folder)
-    if "disturbance" in m:
-        p = f"{path}.disturbance"
-        d = rd.mapping(m["disturbance"], p, ("constant", "amplitude", "frequency", "phase"))
-        dkw: dict[str, Any] = {}
-        for key in ("constant", "amplitude"):
-            if key in d:
-                dkw[key] = rd.vector(d[key], f"{p}.{key}", 3)
-        if "frequency" in d:
-            dkw["frequency"] = rd.number(d["frequency"], f"{p}.frequency", nonneg=True)
-        if "phase" in d:
-            dkw["phase"] = rd.number(d["phase"], f"{p}.phase")
-        kw["disturbance"] = DisturbanceConfig(**dkw)
-    if "plant" in m:
-        p = f"{path}.plant"
-        keys: tuple[str, ...] = (
-            "payload_mass",
-            "payload_offset",
-            "tool_length",
-            "tool_mass",
-            "armature",
-        )
-        d = rd.mapping(m["plant"], p, (*keys, "joint_damping"))
-        pkw: dict[str, Any] = {}
-        for key in (*keys, "joint_damping"):
-            if key not in d:
-                continue
-            if key == "payload_offset":
-                pkw[key] = rd.vector(d[key], f"{p}.{key}", 3)
-            else:
-                pkw[key] = rd.number(d[key], f"{p}.{key}", nonneg=True)
-        kw["plant"] = PlantConfig(**pkw)
-    if "smc" in m:
-        p = f"{path}.smc"
-        d = rd.mapping(m["smc"], p, ("alpha", "switching_gain", "boundary_layer"))
-        default = SlidingModeGains(10.0, 20.0, 0.05)
-        kw["smc"] = SlidingModeGains(
-            alpha=_gain(rd, d["alpha"], f"{p}.alpha") if "alpha" in d else default.alpha,
-            k=_gain(rd, d["switching_gain"], f"{p}.switching_gain")
-            if "switching_gain" in d
-            else default.k,
-            phi=_gain(rd, d["boundary_layer"], f"{p}.boundary_layer", nonneg=True)
-            if "boundary_layer" in d
-            else default.phi,
-        )
-    if "fuzzy" in m:
-        p = f"{path}.fuzzy"
-        keys = (
-            "error_centres",
-            "rate_centres",
-            "error_width",
-            "rate_width",
-            "adaptation_rate",
-            "theta_bound",
-        )
-        d = rd.mapping(m["fuzzy"], p, keys)
-        fkw: dict[str, Any] = {}
-        for key in keys:
-            if key not in d:
-                continue
-            if key.endswith("centres"):
-                value = d[key]
-                if not isinstance(value, list) or not value:
-                    raise rd.fail(
-                        f"{p}.{key}", f"expected a non-empty list of numbers, got {value!r}"
-                    )
-                fkw[key] = tuple(rd.number(v, f"{p}.{key}[{i}]") for i, v in enumerate(value))
-            else:
-                fkw[key] = rd.number(d[key], f"{p}.{key}", positive=True)
-        kw["fuzzy"] = FuzzyConfig(**fkw)
+    for key, parse_section in _SECTIONS.items():
+        if key in m:
+            kw[key] = parse_section(rd, m[key], f"{path}.{key}")
     for part, keys, prefix, sign in (
         ("posture", ("stiffness", "damping"), "posture_", {"nonneg": True}),
         ("pd", ("kp", "kd"), "pd_", {"positive": True}),
