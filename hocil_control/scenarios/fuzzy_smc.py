@@ -35,23 +35,25 @@ The run
    layer, no fuzzy term: the chattering reference) and
    ``pd`` (Cartesian PD plus gravity compensation).
 
-Metrics (per variant, in mm unless stated)
-------------------------------------------
-``rms_error_mm``, ``max_error_mm`` (norm of ``X - X_d`` over the run),
-``steady_state_error_mm`` and ``steady_state_max_axis_mm`` (RMS norm and
+Metrics (per variant, SI units; :class:`hocil.report.FuzzySmcVariantReport`)
+------------------------------------------------------------------------------
+``rms_error_m``, ``max_error_m`` (norm of ``X - X_d`` over the run),
+``steady_state_error_m`` and ``steady_state_max_axis_error_m`` (RMS norm and
 largest per-axis error over the last ``steady_window`` s, after the DMP has
 reached its goal), ``torque_variation_nm_s`` (chattering: total variation
 ``sum_k sum_j |tau_j(k+1) - tau_j(k)|`` of the applied torques per second,
 N m/s), ``layer_entry_s`` (first time ``|S_i| <= phi_i`` on every axis) and
-``layer_fraction_after_entry``, ``max_sliding_after_entry`` (m/s),
-``theta_norm_max`` (m/s^2, never above ``M_Theta``), ``min_clearance_mm`` of
+``layer_fraction_after_entry``, ``max_sliding_after_entry_m_s``,
+``theta_norm_max_m_s2`` (never above ``M_Theta``), ``min_clearance_m`` of
 the tip to the obstacle surfaces, ``obstacle_contacts``,
 ``torque_saturation_fraction``, ``control_step_us`` and ``mujoco_step_us``
-(medians). Globally: ``alpha_b`` (largest ``||B_x^{-1}||`` of the nominal
-model along the ``smc_fuzzy`` run, 1/kg), ``disturbance_bound_n``
-(``||xi||``), the corrected switching-gain condition of Eq. (3.64)
-``k_i > alpha_B ||xi||`` and the guaranteed steady-state bound
-``phi / alpha`` per axis.
+(medians; the MuJoCo step includes the disturbance and the executor's
+divergence and contact checks). Globally (:class:`hocil.report.FuzzySmcReport`):
+``alpha_b_per_kg`` (largest ``||B_x^{-1}||`` of the nominal model along the
+runs), ``disturbance_bound_n`` (``||xi||``), the corrected switching-gain
+condition of Eq. (3.64) ``k_i > alpha_B ||xi||`` and the guaranteed
+steady-state bound ``phi / alpha`` per axis (``guaranteed_steady_state_bound_m``).
+The terminal summary shows errors in mm.
 
 Acceptance (``ok``)
 -------------------
@@ -119,11 +121,14 @@ import numpy as np
 
 from hocil.errors import ModelParameterError, SimulationUnstableError
 from hocil.fields import FieldReader
+from hocil.report import FuzzySmcReport, FuzzySmcVariantReport
+from hocil.world import Obstacle
+from hocil_control.kinematics import ControlState
+from hocil_control.mjcf import MjcfModel, MjcfRobot
+from hocil_control.mujoco_executor import MujocoExecutor
 from hocil_control.robots.iiwa_arm import (
-    ArmMjcf,
     IiwaArm,
     IiwaArmSpec,
-    MarkerSphere,
     build_iiwa_arm,
     iiwa_arm_mjcf,
 )
@@ -495,6 +500,93 @@ def _gain(rd: FieldReader, value: Any, path: str, *, nonneg: bool = False) -> fl
     return rd.number(value, path, positive=not nonneg, nonneg=nonneg)
 
 
+def _parse_variants(rd: FieldReader, value: Any, p: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value:
+        raise rd.fail(p, f"expected a non-empty list of {', '.join(VARIANTS)}")
+    names = [rd.string(v, f"{p}[{i}]") for i, v in enumerate(value)]
+    for i, v in enumerate(names):
+        if v not in VARIANTS:
+            raise rd.fail(f"{p}[{i}]", f"unknown variant {v!r}; known: {', '.join(VARIANTS)}")
+        if v in names[:i]:
+            raise rd.fail(f"{p}[{i}]", f"variant {v!r} is listed twice")
+    return tuple(names)
+
+
+def _parse_disturbance(rd: FieldReader, value: Any, p: str) -> DisturbanceConfig:
+    d = rd.mapping(value, p, ("constant", "amplitude", "frequency", "phase"))
+    kw: dict[str, Any] = {}
+    for key in ("constant", "amplitude"):
+        if key in d:
+            kw[key] = rd.vector(d[key], f"{p}.{key}", 3)
+    if "frequency" in d:
+        kw["frequency"] = rd.number(d["frequency"], f"{p}.frequency", nonneg=True)
+    if "phase" in d:
+        kw["phase"] = rd.number(d["phase"], f"{p}.phase")
+    return DisturbanceConfig(**kw)
+
+
+def _parse_plant(rd: FieldReader, value: Any, p: str) -> PlantConfig:
+    keys = ("payload_mass", "payload_offset", "tool_length", "tool_mass", "armature")
+    d = rd.mapping(value, p, (*keys, "joint_damping"))
+    kw: dict[str, Any] = {}
+    for key in (*keys, "joint_damping"):
+        if key not in d:
+            continue
+        if key == "payload_offset":
+            kw[key] = rd.vector(d[key], f"{p}.{key}", 3)
+        else:
+            kw[key] = rd.number(d[key], f"{p}.{key}", nonneg=True)
+    return PlantConfig(**kw)
+
+
+def _parse_smc(rd: FieldReader, value: Any, p: str) -> SlidingModeGains:
+    d = rd.mapping(value, p, ("alpha", "switching_gain", "boundary_layer"))
+    default = SlidingModeGains(10.0, 20.0, 0.05)
+    return SlidingModeGains(
+        alpha=_gain(rd, d["alpha"], f"{p}.alpha") if "alpha" in d else default.alpha,
+        k=_gain(rd, d["switching_gain"], f"{p}.switching_gain")
+        if "switching_gain" in d
+        else default.k,
+        phi=_gain(rd, d["boundary_layer"], f"{p}.boundary_layer", nonneg=True)
+        if "boundary_layer" in d
+        else default.phi,
+    )
+
+
+def _parse_fuzzy(rd: FieldReader, value: Any, p: str) -> FuzzyConfig:
+    keys = (
+        "error_centres",
+        "rate_centres",
+        "error_width",
+        "rate_width",
+        "adaptation_rate",
+        "theta_bound",
+    )
+    d = rd.mapping(value, p, keys)
+    kw: dict[str, Any] = {}
+    for key in keys:
+        if key not in d:
+            continue
+        if key.endswith("centres"):
+            items = d[key]
+            if not isinstance(items, list) or not items:
+                raise rd.fail(f"{p}.{key}", f"expected a non-empty list of numbers, got {items!r}")
+            kw[key] = tuple(rd.number(v, f"{p}.{key}[{i}]") for i, v in enumerate(items))
+        else:
+            kw[key] = rd.number(d[key], f"{p}.{key}", positive=True)
+    return FuzzyConfig(**kw)
+
+
+#: Sections of the scenario that parse into one config field of the same name.
+_SECTIONS: dict[str, Callable[[FieldReader, Any, str], Any]] = {
+    "variants": _parse_variants,
+    "disturbance": _parse_disturbance,
+    "plant": _parse_plant,
+    "smc": _parse_smc,
+    "fuzzy": _parse_fuzzy,
+}
+
+
 def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) -> FuzzySmcConfig:
     """Validate the ``scenario:`` mapping (without ``type``) into a :class:`FuzzySmcConfig`.
 
@@ -526,106 +618,22 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
             kw[key] = rd.number(m[key], f"{path}.{key}", positive=True)
     if "initial_joints" in m:
         kw["initial_joints"] = rd.vector(m["initial_joints"], f"{path}.initial_joints", 7)
-    if "variants" in m:
-        p = f"{path}.variants"
-        if not isinstance(m["variants"], list) or not m["variants"]:
-            raise rd.fail(p, f"expected a non-empty list of {', '.join(VARIANTS)}")
-        names = [rd.string(v, f"{p}[{i}]") for i, v in enumerate(m["variants"])]
-        for i, v in enumerate(names):
-            if v not in VARIANTS:
-                raise rd.fail(f"{p}[{i}]", f"unknown variant {v!r}; known: {', '.join(VARIANTS)}")
-            if v in names[:i]:
-                raise rd.fail(f"{p}[{i}]", f"variant {v!r} is listed twice")
-        kw["variants"] = tuple(names)
     if "trajectory" in m:
         kw["trajectory"] = _parse_trajectory(rd, m["trajectory"], f"{path}.trajectory", folder)
-    if "disturbance" in m:
-        p = f"{path}.disturbance"
-        d = rd.mapping(m["disturbance"], p, ("constant", "amplitude", "frequency", "phase"))
-        dkw: dict[str, Any] = {}
-        for key in ("constant", "amplitude"):
-            if key in d:
-                dkw[key] = rd.vector(d[key], f"{p}.{key}", 3)
-        if "frequency" in d:
-            dkw["frequency"] = rd.number(d["frequency"], f"{p}.frequency", nonneg=True)
-        if "phase" in d:
-            dkw["phase"] = rd.number(d["phase"], f"{p}.phase")
-        kw["disturbance"] = DisturbanceConfig(**dkw)
-    if "plant" in m:
-        p = f"{path}.plant"
-        keys: tuple[str, ...] = (
-            "payload_mass",
-            "payload_offset",
-            "tool_length",
-            "tool_mass",
-            "armature",
-        )
-        d = rd.mapping(m["plant"], p, (*keys, "joint_damping"))
-        pkw: dict[str, Any] = {}
-        for key in (*keys, "joint_damping"):
-            if key not in d:
-                continue
-            if key == "payload_offset":
-                pkw[key] = rd.vector(d[key], f"{p}.{key}", 3)
-            else:
-                pkw[key] = rd.number(d[key], f"{p}.{key}", nonneg=True)
-        kw["plant"] = PlantConfig(**pkw)
-    if "smc" in m:
-        p = f"{path}.smc"
-        d = rd.mapping(m["smc"], p, ("alpha", "switching_gain", "boundary_layer"))
-        default = SlidingModeGains(10.0, 20.0, 0.05)
-        kw["smc"] = SlidingModeGains(
-            alpha=_gain(rd, d["alpha"], f"{p}.alpha") if "alpha" in d else default.alpha,
-            k=_gain(rd, d["switching_gain"], f"{p}.switching_gain")
-            if "switching_gain" in d
-            else default.k,
-            phi=_gain(rd, d["boundary_layer"], f"{p}.boundary_layer", nonneg=True)
-            if "boundary_layer" in d
-            else default.phi,
-        )
-    if "fuzzy" in m:
-        p = f"{path}.fuzzy"
-        keys = (
-            "error_centres",
-            "rate_centres",
-            "error_width",
-            "rate_width",
-            "adaptation_rate",
-            "theta_bound",
-        )
-        d = rd.mapping(m["fuzzy"], p, keys)
-        fkw: dict[str, Any] = {}
-        for key in keys:
-            if key not in d:
-                continue
-            if key.endswith("centres"):
-                value = d[key]
-                if not isinstance(value, list) or not value:
-                    raise rd.fail(
-                        f"{p}.{key}", f"expected a non-empty list of numbers, got {value!r}"
-                    )
-                fkw[key] = tuple(rd.number(v, f"{p}.{key}[{i}]") for i, v in enumerate(value))
-            else:
-                fkw[key] = rd.number(d[key], f"{p}.{key}", positive=True)
-        kw["fuzzy"] = FuzzyConfig(**fkw)
-    if "posture" in m:
-        p = f"{path}.posture"
-        d = rd.mapping(m["posture"], p, ("stiffness", "damping"))
-        for key in ("stiffness", "damping"):
-            if key in d:
-                kw[f"posture_{key}"] = rd.number(d[key], f"{p}.{key}", nonneg=True)
-    if "pd" in m:
-        p = f"{path}.pd"
-        d = rd.mapping(m["pd"], p, ("kp", "kd"))
-        for key in ("kp", "kd"):
-            if key in d:
-                kw[f"pd_{key}"] = rd.number(d[key], f"{p}.{key}", positive=True)
-    if "acceptance" in m:
-        p = f"{path}.acceptance"
-        d = rd.mapping(m["acceptance"], p, ("max_error_mm", "steady_window"))
-        for key in ("max_error_mm", "steady_window"):
-            if key in d:
-                kw[key] = rd.number(d[key], f"{p}.{key}", positive=True)
+    for key, parse_section in _SECTIONS.items():
+        if key in m:
+            kw[key] = parse_section(rd, m[key], f"{path}.{key}")
+    for part, keys, prefix, sign in (
+        ("posture", ("stiffness", "damping"), "posture_", {"nonneg": True}),
+        ("pd", ("kp", "kd"), "pd_", {"positive": True}),
+        ("acceptance", ("max_error_mm", "steady_window"), "", {"positive": True}),
+    ):
+        if part in m:
+            p = f"{path}.{part}"
+            d = rd.mapping(m[part], p, keys)
+            for key in keys:
+                if key in d:
+                    kw[prefix + key] = rd.number(d[key], f"{p}.{key}", **sign)
     if "steady_window" in kw and kw["steady_window"] >= kw.get("duration", 5.0):
         raise rd.fail(f"{path}.acceptance.steady_window", "must be shorter than the duration")
     if round(kw.get("duration", 5.0) / kw.get("timestep", 1e-3)) < 2:
@@ -824,36 +832,47 @@ def simulate_variant(
     reference: Reference,
     nominal: IiwaArm,
     plant: IiwaArm,
-    mjcf: ArmMjcf,
+    mjcf: MjcfModel,
     *,
     progress: Callable[[float], None] | None = None,
 ) -> VariantRun:
     """Run one variant in MuJoCo (step 3-4 of the run).
 
-    Each period: ``mj_step1`` (kinematics at the current state), the
-    controller on the measured ``(q, q_dot)``, the torques into ``ctrl``
-    (MuJoCo clamps them to the torque limits), the disturbance into
-    ``xfrc_applied``, ``mj_step2``.
+    Each period the controller runs on the measured ``(q, q_dot)``, and the
+    torques are applied for one step by the project's MuJoCo executor
+    (:class:`~hocil_control.mujoco_executor.MujocoExecutor`, which clamps them
+    to the torque limits), with the disturbance set on ``xfrc_applied``
+    between ``mj_step1`` and ``mj_step2``, when the tool tip's position is
+    that of the measured state.
 
     Raises
     ------
     SimulationUnstableError
-        When a joint speed or position becomes non-finite or a joint moves
-        faster than 10 times its rated speed.
+        When the state becomes non-finite or the joint speeds exceed
+        :data:`_DIVERGENCE_FACTOR` times the rated speeds (the executor's check).
     """
-    import mujoco
+    robot = MjcfRobot.arm(plant.model, plant.tcp_frame_id, plant.collision_model)
+    clock = [0.0]
 
-    mm = mujoco.MjModel.from_xml_string(mjcf.xml)
-    data = mujoco.MjData(mm)
-    data.qpos[:] = config.initial_joints
-    mujoco.mj_forward(mm, data)
-    body = mm.body(mjcf.tcp_body).id
-    site = mm.site(mjcf.tcp_site).id
+    def disturbance(data: Any) -> None:
+        force = config.disturbance.force(clock[0])
+        data.xfrc_applied[body, :3] = force
+        data.xfrc_applied[body, 3:] = _cross(data.site_xpos[site] - data.xipos[body], force)
+
+    executor = MujocoExecutor.for_model(
+        mjcf,
+        robot,
+        np.abs(plant.model.velocityLimit),
+        ControlState(np.asarray(config.initial_joints, dtype=float)),
+        divergence_factor=_DIVERGENCE_FACTOR,
+        perturbation=disturbance,
+    )
+    body = executor.model.body(mjcf.ee_body).id
+    site = executor.model.site(mjcf.ee_site).id
     ctl = make_controller(config, variant, nominal)
     dt = config.timestep
     n = reference.t.shape[0] - 1
     limits = plant.torque_limits
-    speed_bound = _DIVERGENCE_FACTOR * np.abs(plant.model.velocityLimit)
     out_x = np.empty((n, 3))
     out_e = np.empty((n, 3))
     out_s = np.empty((n, 3))
@@ -863,59 +882,44 @@ def simulate_variant(
     out_theta = np.zeros(n)
     ctrl_time = np.empty(n)
     mj_time = np.empty(n)
-    contacts: list[tuple[float, str, str]] = []
-    in_contact: set[tuple[int, int]] = set()
     alpha_b = 0.0
     report_every = max(1, n // 50)
-    for k in range(n):
-        tk = k * dt
-        c0 = time.perf_counter()
-        mujoco.mj_step1(mm, data)
-        c1 = time.perf_counter()
-        q = data.qpos.copy()
-        v = data.qvel.copy()
-        out = ctl.step(q, v, reference.x[k], reference.xd[k], reference.xdd[k], dt)
-        c2 = time.perf_counter()
-        tau = np.minimum(np.maximum(out.tau, -limits), limits)
-        data.ctrl[:] = tau
-        force = config.disturbance.force(tk)
-        data.xfrc_applied[body, :3] = force
-        data.xfrc_applied[body, 3:] = _cross(data.site_xpos[site] - data.xipos[body], force)
-        out_x[k] = data.site_xpos[site]
-        out_e[k] = out.error
-        out_s[k] = out.sliding
-        out_h[k] = out.h_hat
-        out_tau[k] = tau
-        out_sat[k] = bool((np.abs(out.tau) >= limits).any())
-        out_theta[k] = out.theta_norm
-        c3 = time.perf_counter()
-        mujoco.mj_step2(mm, data)
-        c4 = time.perf_counter()
-        ctrl_time[k] = c2 - c1
-        mj_time[k] = (c1 - c0) + (c4 - c3)
-        if k % 20 == 0:
-            # ||B_x^-1|| = 1 / lambda_min(B_x): the alpha_B of Assumption 1, sampled.
-            alpha_b = max(alpha_b, 1.0 / float(np.linalg.eigvalsh(out.task_inertia)[0]))
-        if data.ncon or in_contact:
-            now: set[tuple[int, int]] = set()
-            for c in data.contact[: data.ncon]:
-                pair = (int(c.geom1), int(c.geom2))
-                now.add(pair)
-                if pair not in in_contact:
-                    contacts.append((tk, mm.geom(pair[0]).name, mm.geom(pair[1]).name))
-            in_contact = now
-        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
-            raise SimulationUnstableError(f"{variant}: non-finite joint state", time=tk)
-        fast = np.abs(data.qvel) > speed_bound
-        if fast.any():
-            j = int(np.argmax(fast))
-            raise SimulationUnstableError(
-                f"{variant}: joint {mjcf.joint_names[j]} at {data.qvel[j]:.3g} rad/s, more than "
-                f"{_DIVERGENCE_FACTOR:g} times its rated speed",
-                time=tk,
+    try:
+        for k in range(n):
+            clock[0] = k * dt
+            c1 = time.perf_counter()
+            out = ctl.step(
+                executor.state.q,
+                executor.velocity,
+                reference.x[k],
+                reference.xd[k],
+                reference.xdd[k],
+                dt,
             )
-        if progress is not None and k % report_every == 0:
-            progress(k / n)
+            c2 = time.perf_counter()
+            tau = np.minimum(np.maximum(out.tau, -limits), limits)
+            executor.step(tau)
+            c3 = time.perf_counter()
+            # After the step the site still holds the measured state's kinematics.
+            out_x[k] = executor.ee_position
+            out_e[k] = out.error
+            out_s[k] = out.sliding
+            out_h[k] = out.h_hat
+            out_tau[k] = tau
+            out_sat[k] = bool((np.abs(out.tau) >= limits).any())
+            out_theta[k] = out.theta_norm
+            ctrl_time[k] = c2 - c1
+            mj_time[k] = c3 - c2
+            if k % 20 == 0:
+                # ||B_x^-1|| = 1 / lambda_min(B_x): the alpha_B of Assumption 1, sampled.
+                alpha_b = max(alpha_b, 1.0 / float(np.linalg.eigvalsh(out.task_inertia)[0]))
+            if progress is not None and k % report_every == 0:
+                progress(k / n)
+    except SimulationUnstableError as exc:
+        raise SimulationUnstableError(f"{variant}: {exc.reason}", time=exc.time) from exc
+    contacts = [
+        (rec.first_time, rec.robot_geom, rec.obstacle) for rec in executor.report().contact_records
+    ]
     return VariantRun(
         variant=variant,
         t=reference.t[:n].copy(),
@@ -943,40 +947,38 @@ def _cross(a: np.ndarray, b: np.ndarray) -> list[float]:
 # ------------------------------------------------------------------ metrics
 def variant_metrics(
     config: FuzzySmcConfig, run: VariantRun, reference: Reference
-) -> dict[str, Any]:
-    """The per-variant metrics of the module docstring."""
+) -> FuzzySmcVariantReport:
+    """The per-variant metrics of the module docstring (SI units)."""
     norm = np.linalg.norm(run.error, axis=1)
     dt = config.timestep
     window = run.t >= run.t[-1] + dt - config.steady_window
     duration = run.t.shape[0] * dt
-    metrics: dict[str, Any] = {
-        "rms_error_mm": float(np.sqrt(np.mean(norm**2)) * 1e3),
-        "max_error_mm": float(norm.max() * 1e3),
-        "steady_state_error_mm": float(np.sqrt(np.mean(norm[window] ** 2)) * 1e3),
-        "steady_state_max_axis_mm": (np.abs(run.error[window]).max(axis=0) * 1e3).tolist(),
-        "torque_variation_nm_s": float(np.abs(np.diff(run.tau, axis=0)).sum() / duration),
-        "torque_saturation_fraction": float(run.saturated.mean()),
-        "theta_norm_max": float(run.theta_norm.max()),
-        "obstacle_contacts": len(run.contacts),
-        "first_contact": list(run.contacts[0]) if run.contacts else None,
-        "control_step_us": float(np.median(run.control_time) * 1e6),
-        "mujoco_step_us": float(np.median(run.mujoco_time) * 1e6),
-        "alpha_b": run.alpha_b,
-    }
+    report = FuzzySmcVariantReport(
+        rms_error_m=float(np.sqrt(np.mean(norm**2))),
+        max_error_m=float(norm.max()),
+        steady_state_error_m=float(np.sqrt(np.mean(norm[window] ** 2))),
+        steady_state_max_axis_error_m=np.abs(run.error[window]).max(axis=0).tolist(),
+        torque_variation_nm_s=float(np.abs(np.diff(run.tau, axis=0)).sum() / duration),
+        torque_saturation_fraction=float(run.saturated.mean()),
+        theta_norm_max_m_s2=float(run.theta_norm.max()),
+        obstacle_contacts=len(run.contacts),
+        first_contact=list(run.contacts[0]) if run.contacts else None,
+        control_step_us=float(np.median(run.control_time) * 1e6),
+        mujoco_step_us=float(np.median(run.mujoco_time) * 1e6),
+        alpha_b_per_kg=run.alpha_b,
+    )
     if reference.centres.shape[0]:
         dist = np.linalg.norm(run.x[:, None, :] - reference.centres[None], axis=2)
-        metrics["min_clearance_mm"] = float((dist - reference.radii).min() * 1e3)
+        report.min_clearance_m = float((dist - reference.radii).min())
     if run.variant != "pd":
         phi = np.asarray(config.smc.phi) if run.variant != "smc_sign" else np.zeros(3)
         inside = (np.abs(run.sliding) <= phi + 1e-12).all(axis=1)
         entry = int(np.argmax(inside)) if inside.any() else None
-        metrics["layer_entry_s"] = None if entry is None else float(run.t[entry])
-        metrics["layer_fraction_after_entry"] = (
-            None if entry is None else float(inside[entry:].mean())
-        )
+        report.layer_entry_s = None if entry is None else float(run.t[entry])
+        report.layer_fraction_after_entry = None if entry is None else float(inside[entry:].mean())
         start = entry if entry is not None else 0
-        metrics["max_sliding_after_entry"] = float(np.abs(run.sliding[start:]).max())
-    return metrics
+        report.max_sliding_after_entry_m_s = float(np.abs(run.sliding[start:]).max())
+    return report
 
 
 # --------------------------------------------------------------------- run
@@ -1017,7 +1019,7 @@ def run(
     start = nominal.tcp_position(config.initial_joints)
     reference = reference_builder(config, start)
     spheres = [
-        MarkerSphere(f"obstacle_{i}", (float(c[0]), float(c[1]), float(c[2])), float(r))
+        Obstacle.sphere(f"obstacle_{i}", c, float(r))
         for i, (c, r) in enumerate(zip(reference.centres, reference.radii, strict=True))
     ]
     mjcf = iiwa_arm_mjcf(
@@ -1043,57 +1045,50 @@ def run(
         progress(1.0)
     per_variant = {v: variant_metrics(config, r, reference) for v, r in runs.items()}
     phi, alpha, k = (np.asarray(a) for a in (config.smc.phi, config.smc.alpha, config.smc.k))
-    xi = config.disturbance.bound()
+    xi = float(np.linalg.norm(config.disturbance.bound()))
     alpha_b = max((r.alpha_b for r in runs.values()), default=float("nan"))
-    bound_mm = (phi / alpha * 1e3).tolist()
-    metrics: dict[str, Any] = {
-        "variants": per_variant,
-        "failed_variants": failures,
-        "alpha_b": alpha_b,
-        "disturbance_bound_n": float(np.linalg.norm(xi)),
-        "switching_gain_required": float(alpha_b * np.linalg.norm(xi)),
-        "switching_gain": np.asarray(k).tolist(),
-        "switching_gain_condition_met": bool((k > alpha_b * np.linalg.norm(xi)).all()),
-        "guaranteed_steady_state_bound_mm": bound_mm,
-        "fuzzy_rules": config.fuzzy.build().basis.n_rules,
-        "reference_min_clearance_mm": (
-            float(
-                (
-                    np.linalg.norm(reference.x[:, None] - reference.centres[None], axis=2)
-                    - reference.radii
-                ).min()
-                * 1e3
-            )
-            if reference.centres.shape[0]
-            else None
-        ),
-    }
-    problems = [f"{v} diverged: {msg}" for v, msg in failures.items()]
+    bound = phi / alpha
+    reference_clearance = None
+    if reference.centres.shape[0]:
+        gaps = np.linalg.norm(reference.x[:, None] - reference.centres[None], axis=2)
+        reference_clearance = float((gaps - reference.radii).min())
+    report = FuzzySmcReport(
+        variants=per_variant,
+        failed_variants=failures,
+        alpha_b_per_kg=alpha_b,
+        disturbance_bound_n=xi,
+        switching_gain_required_m_s2=float(alpha_b * xi),
+        switching_gain_m_s2=np.asarray(k, dtype=float).tolist(),
+        switching_gain_condition_met=bool((k > alpha_b * xi).all()),
+        guaranteed_steady_state_bound_m=bound.tolist(),
+        fuzzy_rules=config.fuzzy.build().basis.n_rules,
+        problems=[f"{v} diverged: {msg}" for v, msg in failures.items()],
+        reference_min_clearance_m=reference_clearance,
+    )
+    problems = report.problems
     for v, mv in per_variant.items():
-        if mv["obstacle_contacts"]:
-            problems.append(f"{v}: arm touched an obstacle ({mv['first_contact']})")
-        if mv.get("min_clearance_mm", 1.0) <= 0:
+        if mv.obstacle_contacts:
+            problems.append(f"{v}: arm touched an obstacle ({mv.first_contact})")
+        if mv.min_clearance_m is not None and mv.min_clearance_m <= 0:
             problems.append(f"{v}: tool tip inside an obstacle")
         if v in ("smc_fuzzy", "smc"):
-            ss = np.asarray(mv["steady_state_max_axis_mm"])
-            if (ss > np.asarray(bound_mm)).any():
+            ss = np.asarray(mv.steady_state_max_axis_error_m)
+            if (ss > bound).any():
                 problems.append(
-                    f"{v}: steady-state error {ss.round(3).tolist()} mm exceeds phi/alpha "
-                    f"{np.round(bound_mm, 3).tolist()} mm"
+                    f"{v}: steady-state error {(ss * 1e3).round(3).tolist()} mm exceeds "
+                    f"phi/alpha {np.round(bound * 1e3, 3).tolist()} mm"
                 )
-            if mv["max_error_mm"] > config.max_error_mm:
+            if mv.max_error_m * 1e3 > config.max_error_mm:
                 problems.append(
-                    f"{v}: max error {mv['max_error_mm']:.2f} mm > {config.max_error_mm:g} mm"
+                    f"{v}: max error {mv.max_error_m * 1e3:.2f} mm > {config.max_error_mm:g} mm"
                 )
     if "smc_fuzzy" in per_variant and "smc" in per_variant:
-        gain = per_variant["smc"]["rms_error_mm"] / max(
-            per_variant["smc_fuzzy"]["rms_error_mm"], 1e-12
-        )
-        metrics["fuzzy_rms_reduction"] = gain
+        gain = per_variant["smc"].rms_error_m / max(per_variant["smc_fuzzy"].rms_error_m, 1e-15)
+        report.fuzzy_rms_reduction_ratio = gain
         if gain <= 1.0:
             problems.append("the fuzzy compensation did not lower the RMS error")
-    metrics["problems"] = problems
-    summary = _summary(config, per_variant, metrics)
+    metrics = report.to_dict()
+    summary = _summary(config, report)
     summary.extend(f"FAIL: {p}" for p in problems)
     files: list[Path] = []
     if out_dir is not None:
@@ -1105,31 +1100,29 @@ def run(
     )
 
 
-def _summary(
-    config: FuzzySmcConfig, per_variant: Mapping[str, Mapping[str, Any]], metrics: Mapping[str, Any]
-) -> list[str]:
+def _summary(config: FuzzySmcConfig, report: FuzzySmcReport) -> list[str]:
     lines = [
         f"fuzzy sliding-mode control, {config.duration:g} s at {config.timestep * 1e3:g} ms, "
-        f"{metrics['fuzzy_rules']} fuzzy rules, payload {config.plant.payload_mass:g} kg unknown, "
-        f"|xi| = {metrics['disturbance_bound_n']:.1f} N",
+        f"{report.fuzzy_rules} fuzzy rules, payload {config.plant.payload_mass:g} kg unknown, "
+        f"|xi| = {report.disturbance_bound_n:.1f} N",
         f"{'variant':<10} {'RMS mm':>9} {'max mm':>9} {'steady mm':>10} {'TV Nm/s':>9} "
         f"{'ctrl us':>8} {'mj us':>7}",
     ]
-    for v, mv in per_variant.items():
+    for v, mv in report.variants.items():
         lines.append(
-            f"{v:<10} {mv['rms_error_mm']:9.4f} {mv['max_error_mm']:9.4f} "
-            f"{mv['steady_state_error_mm']:10.4f} {mv['torque_variation_nm_s']:9.1f} "
-            f"{mv['control_step_us']:8.1f} {mv['mujoco_step_us']:7.1f}"
+            f"{v:<10} {mv.rms_error_m * 1e3:9.4f} {mv.max_error_m * 1e3:9.4f} "
+            f"{mv.steady_state_error_m * 1e3:10.4f} {mv.torque_variation_nm_s:9.1f} "
+            f"{mv.control_step_us:8.1f} {mv.mujoco_step_us:7.1f}"
         )
     k = np.asarray(config.smc.k)
     lines.append(
         f"Eq. 3.64 (corrected): k = {k.min():g} m/s^2 vs alpha_B |xi| = "
-        f"{metrics['switching_gain_required']:.2f} m/s^2; guaranteed steady-state bound "
-        f"phi/alpha = {max(metrics['guaranteed_steady_state_bound_mm']):.2f} mm"
+        f"{report.switching_gain_required_m_s2:.2f} m/s^2; guaranteed steady-state bound "
+        f"phi/alpha = {max(report.guaranteed_steady_state_bound_m) * 1e3:.2f} mm"
     )
-    if "fuzzy_rms_reduction" in metrics:
+    if report.fuzzy_rms_reduction_ratio is not None:
         lines.append(
-            f"fuzzy compensation lowers the RMS error {metrics['fuzzy_rms_reduction']:.1f}x"
+            f"fuzzy compensation lowers the RMS error {report.fuzzy_rms_reduction_ratio:.1f}x"
         )
     return lines
 
@@ -1138,7 +1131,7 @@ def _write_csv(
     out_dir: Path,
     reference: Reference,
     runs: Mapping[str, VariantRun],
-    per_variant: Mapping[str, Mapping[str, Any]],
+    per_variant: Mapping[str, FuzzySmcVariantReport],
 ) -> list[Path]:
     if not runs:
         return []
@@ -1155,12 +1148,12 @@ def _write_csv(
     )
     table = out_dir / "fuzzy_smc_errors.csv"
     keys = (
-        "rms_error_mm",
-        "max_error_mm",
-        "steady_state_error_mm",
+        "rms_error_m",
+        "max_error_m",
+        "steady_state_error_m",
         "torque_variation_nm_s",
         "torque_saturation_fraction",
-        "min_clearance_mm",
+        "min_clearance_m",
         "obstacle_contacts",
         "control_step_us",
         "mujoco_step_us",
@@ -1169,7 +1162,8 @@ def _write_csv(
         writer = csv.writer(fh)
         writer.writerow(["variant", *keys])
         for v, mv in per_variant.items():
-            writer.writerow([v, *(mv.get(key, "") for key in keys)])
+            row = mv.to_dict()
+            writer.writerow([v, *(row.get(key, "") for key in keys)])
     return [series, table]
 
 
