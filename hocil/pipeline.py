@@ -198,7 +198,7 @@ class RunConfig:
                 raise ValueError(
                     f"RunConfig.learner = {self.learner!r}; choose one of {', '.join(MODEL_KINDS)}"
                 )
-            family = MODEL_KINDS[self.learner].family
+            family = MODEL_KINDS.get(self.learner).family
             if family != self.source:
                 choices = [k for k, v in MODEL_KINDS.items() if v.family == self.source]
                 raise ValueError(
@@ -352,8 +352,6 @@ def learned_model(config: RunConfig) -> Any:
         ``ds``, a dynamical system for ``dmp``) or not 3-D, or the
         demonstrations cannot be fitted.
     """
-    from hocil_learn.io import MODEL_KINDS
-
     if config.model is not None:
         model, origin = config.model, "the given model"
     elif config.model_file is not None:
@@ -385,7 +383,7 @@ def learned_model(config: RunConfig) -> Any:
         kind = kind_of(model)
     except TypeError as exc:
         raise ValueError(f"source {config.source!r}: {exc}") from None
-    if MODEL_KINDS[kind].family != config.source:
+    if MODEL_KINDS.get(kind).family != config.source:
         wanted = [k for k, v in MODEL_KINDS.items() if v.family == config.source]
         message = (
             f"holds a model of kind {kind} ({type(model).__name__}); source "
@@ -394,7 +392,7 @@ def learned_model(config: RunConfig) -> Any:
         if config.model_file is not None:
             raise ModelFileError(config.model_file, message)
         raise ValueError(f"{origin} {message}")
-    n_dims = getattr(model, "n_dims_", getattr(model, "n_features_in_", None))
+    n_dims = model.n_dims_
     if n_dims != 3:
         message = f"the model is {n_dims}-D; source {config.source!r} needs 3-D positions"
         if config.model_file is not None:

@@ -213,7 +213,7 @@ def fuzzy_smc_reference(config: FuzzySmcConfig, start: np.ndarray) -> Reference:
     if tr.goal is not None:
         dmp.configure(goal=tr.goal)
     dt = config.timestep
-    _, free, _, _ = dmp.rollout(dt, duration=config.duration)
+    free = dmp.rollout(dt, config.duration).x
     moving = round(tr.tau / dt)
     centres, radii = [], []
     for ob in tr.obstacles:
@@ -236,8 +236,11 @@ def fuzzy_smc_reference(config: FuzzySmcConfig, start: np.ndarray) -> Reference:
                 distance_scale=tr.coupling_distance_scale,
             )
         )
-    t, x, xd, xdd = dmp.rollout(dt, duration=config.duration)
-    return Reference(t, x, xd, xdd, free, centre_arr, radius_arr, [d.x for d in demos])
+    roll = dmp.rollout(dt, config.duration)
+    assert roll.xdd is not None  # a DMP is second order
+    return Reference(
+        roll.t, roll.x, roll.xd, roll.xdd, free, centre_arr, radius_arr, [d.x for d in demos]
+    )
 
 
 SCENARIOS.add("ramis", ScenarioEntry("hocil_control.scenarios.ramis"))

@@ -5,12 +5,15 @@ movement_primitives style)::
 
     dmp = EnhancedDMP(n_basis=30).fit(demos)      # or .imitate(t, x)
     dmp.configure(start=x0, goal=g)               # optional: tau=..., coupling=...
-    t, x, xd, xdd = dmp.rollout(dt=1e-3, duration=2.0)
+    roll = dmp.rollout(1e-3, 2.0)                 # Rollout: t, x, xd, xdd
 
 Learned attributes end in ``_`` (``weights_``, ``tau_``, ``start_``,
 ``goal_``); the shape weights are the flat parameter vector of
 :class:`hocil_learn.params.Parametric`, so PI² (:mod:`hocil_learn.pi2`) and
-xNES optimise any primitive through ``get_params`` / ``set_params``.
+xNES optimise any primitive through ``get_params`` / ``set_params``
+(:func:`hocil_learn.optimize.optimize`). ``rollout`` has the signature and
+result of :mod:`hocil_learn.rollout`; ``to_state`` / ``from_state`` are the
+primitive's part of the model file (:mod:`hocil_learn.io`).
 
 Temporal scaling
 ----------------
@@ -152,7 +155,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from scipy.interpolate import make_interp_spline, make_smoothing_spline
@@ -160,6 +163,8 @@ from scipy.signal import lfilter, lfiltic
 
 from hocil_learn.demos import Demonstration, as_demonstrations
 from hocil_learn.params import check_params
+from hocil_learn.rollout import Rollout, n_steps, resample, until_goal
+from hocil_learn.state import ModelState, StateReader, floats
 
 __all__ = [
     "DMP",
@@ -174,8 +179,6 @@ __all__ = [
 
 #: A coupling term: ``(x (d,), x_dot (d,)) -> acceleration (d,)``, m/s².
 Coupling = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-Rollout = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 @dataclass
@@ -265,6 +268,38 @@ class ObstacleCoupling:
             scale = scale * np.exp(-np.sqrt(dist2) / self.distance_scale)
         perp = xd[None, :] * dot[:, None] - rel * speed2
         return np.asarray(scale @ perp)
+
+    def to_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """Scalars (``configuration.coupling``) and arrays of a model file."""
+        assert self.radii is not None  # set in __post_init__
+        scalars = {
+            "gain": float(self.gain),
+            "alpha": float(self.alpha),
+            "distance_scale": None if self.distance_scale is None else float(self.distance_scale),
+            "eps": float(self._eps),
+        }
+        return scalars, {"coupling_centers": self.centers, "coupling_radii": self.radii}
+
+    @classmethod
+    def from_state(cls, reader: StateReader, scalars: Any) -> ObstacleCoupling:
+        """The coupling saved by :meth:`to_state` (``scalars``: ``configuration.coupling``)."""
+        if not isinstance(scalars, dict):
+            raise reader.fail("header key 'configuration.coupling' must be an object or null")
+        centers = reader.array("coupling_centers")
+        radii = reader.array("coupling_radii", (centers.shape[0],) if centers.ndim == 2 else None)
+        try:
+            return cls(
+                centers,
+                gain=float(scalars["gain"]),
+                alpha=float(scalars["alpha"]),
+                radii=radii,
+                distance_scale=scalars["distance_scale"],
+                _eps=float(scalars["eps"]),
+            )
+        except KeyError as exc:
+            raise reader.fail(f"missing key 'configuration.coupling.{exc.args[0]}'") from None
+        except (TypeError, ValueError) as exc:
+            raise reader.fail(f"bad obstacle coupling in the configuration: {exc}") from None
 
     def from_lists(self, x: list[float], xd: list[float]) -> list[float]:
         """:meth:`__call__` on Python lists (the same formula; used by the stepped roll-out)."""
@@ -417,7 +452,10 @@ def _simulate_linear(
 
 
 class _PrimitiveBase:
-    """Shared machinery: basis functions, LWR fit, exact ZOH rollout, Parametric."""
+    """Shared machinery: basis functions, LWR fit, exact ZOH rollout, Parametric, state."""
+
+    #: A primitive has a time constant: it is rolled out for a duration.
+    time_invariant: ClassVar[bool] = False
 
     #: ``"exponential"`` (Eq. 3.19) or ``"linear"`` (Eq. 3.21).
     _phase_kind: str = "exponential"
@@ -644,16 +682,8 @@ class _PrimitiveBase:
         return self._tau
 
     # ------------------------------------------------------------------ rollout
-    def _grid(self, dt: float, duration: float | None, n_steps: int | None) -> int:
-        dt = _positive(dt, "dt")
-        if n_steps is not None:
-            if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
-                raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
-            if duration is not None:
-                raise ValueError("give duration or n_steps, not both")
-            return int(n_steps)
-        length = self._tau if duration is None else _positive(duration, "duration")
-        return max(1, round(length / dt))
+    def _grid(self, dt: float, duration: float | None) -> int:
+        return n_steps(dt, self._tau if duration is None else duration)
 
     def _discretisation(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact ZOH matrices per coordinate: A (d, 2, 2), B (d, 2); see zoh_second_order."""
@@ -684,9 +714,9 @@ class _PrimitiveBase:
         return value
 
     def rollout(
-        self, dt: float, duration: float | None = None, n_steps: int | None = None
+        self, dt: float, duration: float | None = None, *, tol: float | None = None
     ) -> Rollout:
-        """Integrate the configured primitive from its start.
+        """Integrate the configured primitive from its start (:mod:`hocil_learn.rollout`).
 
         Parameters
         ----------
@@ -695,18 +725,17 @@ class _PrimitiveBase:
         duration : float, optional
             Length, s (default ``tau``); the grid has ``round(duration / dt)``
             steps.
-        n_steps : int, optional
-            Number of steps instead of a duration.
+        tol : float, optional
+            End at the first sample closer than ``tol`` (m) to the goal.
 
         Returns
         -------
-        t : ndarray, shape (n + 1,)
-            ``k dt``, s.
-        x, xd, xdd : ndarray, shape (n + 1, d)
-            Position (m), velocity (m/s), acceleration (m/s²).
+        Rollout
+            ``t`` (n + 1,) = ``k dt`` in s; ``x``, ``xd``, ``xdd`` (n + 1, d):
+            position (m), velocity (m/s), acceleration (m/s²).
         """
         self._check_fitted()
-        n = self._grid(dt, duration, n_steps)
+        n = self._grid(dt, duration)
         dt = float(dt)
         t, s, h = self._grid_features(dt, n)
         u = self._inputs(t, s, h)
@@ -725,7 +754,22 @@ class _PrimitiveBase:
         xdd = (u - self._kp * x - self._kd * self._tau * xd) / tau2
         if coupling_acc is not None:
             xdd += coupling_acc
-        return t, x, xd, xdd
+        keep, settled = until_goal(x, self.goal, tol)
+        if keep <= n:
+            t, x, xd, xdd = t[:keep], x[:keep], xd[:keep], xdd[:keep]
+        return Rollout(t, x, xd, xdd, settled)
+
+    def reproduce(self, demo: Demonstration, dt: float = 1e-3) -> Rollout:
+        """Roll out configured to a demonstration's start, goal and duration (``tau``).
+
+        The configuration is restored afterwards.
+        """
+        saved = {"start": self.start, "goal": self.goal, "tau": self._tau}
+        self.configure(start=demo.x[0], goal=demo.x[-1], tau=demo.duration)
+        try:
+            return self.rollout(dt, demo.duration)
+        finally:
+            self.configure(**saved)
 
     def _stepped(
         self,
@@ -783,9 +827,7 @@ class _PrimitiveBase:
         coupling_acc[n] = coupling(xa, va)
         return coupling_acc
 
-    def parameter_activations(
-        self, dt: float, duration: float | None = None, n_steps: int | None = None
-    ) -> np.ndarray:
+    def parameter_activations(self, dt: float, duration: float | None = None) -> np.ndarray:
         """How active each parameter is at each rollout sample, shape (n + 1, n_params).
 
         The normalised kernel activations ``phi_j / sum phi`` of Eq. (3.18),
@@ -793,7 +835,7 @@ class _PrimitiveBase:
         them as the time weights ``w_{j, t_i}`` of Eq. (3.15).
         """
         self._check_fitted()
-        n = self._grid(dt, duration, n_steps)
+        n = self._grid(dt, duration)
         _, _, h = self._grid_features(float(dt), n)
         return np.tile(h, (1, self.n_dims_))
 
@@ -818,6 +860,124 @@ class _PrimitiveBase:
     def _check_fitted(self) -> None:
         if self.weights_ is None:
             raise RuntimeError(f"{type(self).__name__} is not fitted; call fit(demos) first")
+
+    # ------------------------------------------------------------------ state
+    def to_state(self) -> ModelState:
+        """The learned and configured state, for a model file (:mod:`hocil_learn.state`).
+
+        Raises
+        ------
+        RuntimeError
+            If the primitive is not fitted.
+        ValueError
+            If it holds a coupling term other than :class:`ObstacleCoupling`.
+        """
+        self._check_fitted()
+        assert self.weights_ is not None
+        state = ModelState(
+            hyperparameters={
+                "n_basis": self.n_basis,
+                "stiffness": floats(self.stiffness),
+                "damping": None if self.damping is None else floats(self.damping),
+                "decay": self.decay,
+                "width": self.width,
+                "smoothing": (
+                    self.smoothing
+                    if self.smoothing is None or self.smoothing == "gcv"
+                    else float(self.smoothing)
+                ),
+                "regularization": self.regularization,
+            },
+            attributes={"n_dims_": int(self.n_dims_), "tau_": float(self.tau_)},
+            arrays={
+                "weights_": self.weights_,
+                "centers_": self.centers_,
+                "variances_": self.variances_,
+                "start_": self.start_,
+                "goal_": self.goal_,
+                "stiffness_gain": self._kp,
+                "damping_gain": self._kd,
+                "start": self.start,
+                "goal": self.goal,
+                "start_velocity": self.start_velocity,
+            },
+        )
+        self._add_state(state)
+        coupling: dict[str, Any] | None = None
+        if self.coupling is not None:
+            if type(self.coupling) is not ObstacleCoupling:
+                raise ValueError(
+                    f"cannot save the coupling term {type(self.coupling).__name__}: only "
+                    "ObstacleCoupling is stored; remove it first (model.coupling = None)"
+                )
+            coupling, arrays = self.coupling.to_state()
+            state.arrays.update(arrays)
+        state.configuration = {"tau": float(self.tau), "coupling": coupling}
+        return state
+
+    def _add_state(self, state: ModelState) -> None:
+        """Hook: a subclass's own hyperparameters, attributes and arrays."""
+
+    @classmethod
+    def _state_options(cls, reader: StateReader, rng: np.random.Generator) -> dict[str, Any]:
+        """Hook: a subclass's own constructor arguments, read from the file."""
+        return {}
+
+    def _restore_state(self, reader: StateReader, rng: np.random.Generator) -> None:
+        """Hook: a subclass's own learned state, read from the file."""
+
+    @classmethod
+    def from_state(cls, reader: StateReader, rng: np.random.Generator) -> Any:
+        """The primitive saved by :meth:`to_state` (its roll-outs are identical).
+
+        Raises
+        ------
+        ModelFileError
+            For a missing, misshapen or invalid entry (named in the message).
+        """
+        hp = reader.section("hyperparameters")
+        for key in ("n_basis", "stiffness", "damping", "decay", "width", "smoothing"):
+            reader.value("hyperparameters", key)
+        common = {
+            "n_basis": reader.number("hyperparameters", "n_basis", integer=True),
+            "stiffness": hp["stiffness"],
+            "damping": hp["damping"],
+            "decay": reader.number("hyperparameters", "decay"),
+            "width": reader.number("hyperparameters", "width"),
+            "smoothing": hp["smoothing"],
+            "regularization": reader.number("hyperparameters", "regularization"),
+        }
+        options = cls._state_options(reader, rng)
+        model = reader.construct(lambda: cls(**common, **options))
+        d = reader.number("attributes", "n_dims_", integer=True)
+        if d < 1:
+            raise reader.fail(f"header key 'attributes.n_dims_' must be >= 1, got {d}")
+        n = model.n_basis
+        vec = (d,)
+        model.n_dims_ = d
+        model.tau_ = float(reader.number("attributes", "tau_"))
+        model.weights_ = reader.array("weights_", (d, n))
+        model.centers_ = reader.array("centers_", (n,))
+        model.variances_ = reader.array("variances_", (n,))
+        model.start_ = reader.array("start_", vec)
+        model.goal_ = reader.array("goal_", vec)
+        model._kp = reader.array("stiffness_gain", vec)
+        model._kd = reader.array("damping_gain", vec)
+        if (model._kp <= 0).any() or (model.variances_ <= 0).any() or model.tau_ <= 0:
+            raise reader.fail("stiffness_gain, variances_ and tau_ must be positive")
+        model._restore_state(reader, rng)
+        model._cache = {}
+        model.coupling = None
+        model.start_velocity = reader.array("start_velocity", vec)
+        model.start = reader.array("start", vec)
+        model.goal = reader.array("goal", vec)
+        model._tau = float(reader.number("configuration", "tau"))
+        if model._tau <= 0:
+            raise reader.fail(f"header key 'configuration.tau' must be positive, got {model._tau}")
+        coupling = reader.section("configuration").get("coupling")
+        if coupling is not None:
+            model.coupling = ObstacleCoupling.from_state(reader, coupling)
+        return model
 
 
 class DMP(_PrimitiveBase):
@@ -875,6 +1035,17 @@ class DMP(_PrimitiveBase):
     ) -> None:
         super().__init__(n_basis, stiffness, damping, decay, width, smoothing, regularization)
         self.min_amplitude = _positive(min_amplitude, "min_amplitude")
+
+    def _add_state(self, state: ModelState) -> None:
+        state.hyperparameters["min_amplitude"] = self.min_amplitude
+        state.arrays["unscaled_"] = np.asarray(self.unscaled_, dtype=bool)
+
+    @classmethod
+    def _state_options(cls, reader: StateReader, rng: np.random.Generator) -> dict[str, Any]:
+        return {"min_amplitude": reader.number("hyperparameters", "min_amplitude")}
+
+    def _restore_state(self, reader: StateReader, rng: np.random.Generator) -> None:
+        self.unscaled_ = reader.array("unscaled_", (self.n_dims_,), boolean=True)
 
     def _prepare_fit(self, demos: list[Demonstration]) -> None:
         spans = np.array([np.abs(demo.x[-1] - demo.x[0]) for demo in demos])
@@ -1009,6 +1180,61 @@ class GMMDMP(_PrimitiveBase):
         ).fit(data)
         self.goal_path_ = self.attractor(np.array([1.0]))[0]
 
+    def _add_state(self, state: ModelState) -> None:
+        state.hyperparameters.update(
+            n_components=self.n_components,
+            reg_covar=self.reg_covar,
+            max_iter=self.max_iter,
+            tol=self.tol,
+        )
+        gmm = self.gmm_
+        state.attributes.update(
+            gmm_converged=bool(gmm.converged_),
+            gmm_n_iter=int(gmm.n_iter_),
+            gmm_log_likelihood=(
+                float(gmm.log_likelihood_) if math.isfinite(gmm.log_likelihood_) else None
+            ),
+        )
+        state.arrays.update(
+            goal_path_=self.goal_path_,
+            gmm_weights=gmm.weights_,
+            gmm_means=gmm.means_,
+            gmm_covariances=gmm.covariances_,
+            gmm_log_likelihood_history=gmm.log_likelihood_history_,
+        )
+
+    @classmethod
+    def _state_options(cls, reader: StateReader, rng: np.random.Generator) -> dict[str, Any]:
+        return {
+            "n_components": reader.number("hyperparameters", "n_components", integer=True),
+            "reg_covar": reader.number("hyperparameters", "reg_covar"),
+            "max_iter": reader.number("hyperparameters", "max_iter", integer=True),
+            "tol": reader.number("hyperparameters", "tol"),
+            "rng": rng,
+        }
+
+    def _restore_state(self, reader: StateReader, rng: np.random.Generator) -> None:
+        from hocil_learn.gmm import GaussianMixture
+
+        k, d = self.n_components, self.n_dims_
+        gmm = GaussianMixture(
+            k, reg_covar=self.reg_covar, max_iter=self.max_iter, tol=self.tol, rng=rng
+        )
+        gmm.weights_ = reader.array("gmm_weights", (k,))
+        gmm.means_ = reader.array("gmm_means", (k, d + 1))
+        gmm.covariances_ = reader.array("gmm_covariances", (k, d + 1, d + 1))
+        history = reader.array("gmm_log_likelihood_history")
+        if history.ndim != 1:
+            raise reader.fail("array 'gmm_log_likelihood_history' must be 1-D")
+        gmm.log_likelihood_history_ = history
+        gmm.converged_ = bool(reader.value("attributes", "gmm_converged"))
+        gmm.n_iter_ = int(reader.number("attributes", "gmm_n_iter", integer=True))
+        ll = reader.value("attributes", "gmm_log_likelihood")
+        gmm.log_likelihood_ = float("nan") if ll is None else float(ll)
+        reader.cholesky("gmm_covariances", gmm.covariances_)
+        self.gmm_ = gmm
+        self.goal_path_ = reader.array("goal_path_", (d,))
+
     def attractor(self, u: np.ndarray) -> np.ndarray:
         """GMR path ``x_hat(u)``, shape (K, d), at normalised times ``u`` (Eq. 3.10)."""
         from hocil_learn.gmm import gmr
@@ -1047,16 +1273,13 @@ class GMMDMP(_PrimitiveBase):
 def reproduction_rms(model: _PrimitiveBase, demo: Demonstration, dt: float = 1e-3) -> float:
     """RMS distance between a demonstration and the model configured to its start, goal, duration.
 
-    The rollout is interpolated (linearly, at ``dt``) onto the demonstration's
-    sample times. The model's configuration is changed.
+    The roll-out (:meth:`_PrimitiveBase.reproduce`) is interpolated (linearly,
+    at ``dt``) onto the demonstration's sample times.
 
     Returns
     -------
     float
         m.
     """
-    model.configure(start=demo.x[0], goal=demo.x[-1], tau=demo.duration)
-    t, x, _, _ = model.rollout(dt, duration=demo.duration)
-    times = demo.t - demo.t[0]
-    rep = np.column_stack([np.interp(times, t, x[:, j]) for j in range(x.shape[1])])
+    rep = resample(model.reproduce(demo, dt), demo.t - demo.t[0])
     return float(np.sqrt(np.mean(np.sum((rep - demo.x) ** 2, axis=1))))

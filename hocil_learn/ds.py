@@ -98,8 +98,8 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.optimize import line_search, minimize
@@ -107,8 +107,12 @@ from scipy.optimize import line_search, minimize
 from hocil.errors import UnstableModelError
 from hocil_learn.gmm import GaussianMixture, log_gaussian_density
 from hocil_learn.params import check_params
+from hocil_learn.rollout import Rollout, n_steps
+from hocil_learn.state import ModelState, StateReader, floats
+from hocil_learn.xnes import StableDSNoiseShaper
 
 __all__ = [
+    "BatchRollout",
     "DSFitInfo",
     "GMMDynamicalSystem",
     "StabilityReport",
@@ -116,6 +120,27 @@ __all__ = [
     "project_stable",
     "stable_matrix",
 ]
+
+
+#: Default length of a roll-out, s (a dynamical system has no time constant).
+_DEFAULT_DURATION = 20.0
+
+
+@dataclass
+class BatchRollout(Rollout):
+    """Roll-outs of many starts (:meth:`GMMDynamicalSystem.rollout_batch`), shape (T, M, d).
+
+    Attributes
+    ----------
+    arrival : ndarray of int, shape (M,)
+        Index of each start's first sample within ``tol`` of the goal, or
+        T - 1 if it never got there.
+    arrived : ndarray of bool, shape (M,)
+        Whether it got there.
+    """
+
+    arrival: np.ndarray = field(kw_only=True)
+    arrived: np.ndarray = field(kw_only=True)
 
 
 @dataclass(frozen=True)
@@ -452,6 +477,9 @@ class _Reference:
 class GMMDynamicalSystem:
     r"""GMM/GMR autonomous dynamical system, Eqs. (4.1)-(4.8), optionally stable.
 
+    Rolled out until it reaches its goal (``time_invariant``; the signature
+    and result of :mod:`hocil_learn.rollout`).
+
     Parameters
     ----------
     n_components : int
@@ -562,6 +590,9 @@ class GMMDynamicalSystem:
         self.gtol = float(gtol)
         self._start: np.ndarray | None = None
         self._goal: np.ndarray | None = None
+
+    #: A time-invariant system: rolled out until it reaches its goal.
+    time_invariant: ClassVar[bool] = True
 
     # ------------------------------------------------------------------ fit
     def fit(self, demos: Any) -> GMMDynamicalSystem:
@@ -1015,7 +1046,9 @@ class GMMDynamicalSystem:
 
     __call__ = velocity
 
-    def configure(self, start: np.ndarray | None = None, goal: np.ndarray | None = None) -> None:
+    def configure(
+        self, *, start: np.ndarray | None = None, goal: np.ndarray | None = None
+    ) -> GMMDynamicalSystem:
         r"""Set the roll-out start and the goal.
 
         Moving the goal translates the whole vector field so that the
@@ -1026,6 +1059,11 @@ class GMMDynamicalSystem:
         ----------
         start : ndarray, shape (d,), optional
         goal : ndarray, shape (d,), optional
+
+        Returns
+        -------
+        GMMDynamicalSystem
+            ``self``.
         """
         self._check_fitted()
         d = self.n_features_in_
@@ -1038,6 +1076,13 @@ class GMMDynamicalSystem:
             self._start = np.asarray(start, dtype=float).copy()
         if goal is not None:
             self._goal = np.asarray(goal, dtype=float).copy()
+        return self
+
+    @property
+    def n_dims_(self) -> int:
+        """Dimension d (``n_features_in_``)."""
+        self._check_fitted()
+        return int(self.n_features_in_)
 
     @property
     def goal(self) -> np.ndarray:
@@ -1054,9 +1099,9 @@ class GMMDynamicalSystem:
         return self._start.copy()
 
     def rollout(
-        self, dt: float = 0.01, max_duration: float = 20.0, tol: float = 1e-3
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        r"""Integrate from the configured start until the goal is reached.
+        self, dt: float, duration: float | None = None, *, tol: float | None = None
+    ) -> Rollout:
+        r"""Integrate from the configured start (:mod:`hocil_learn.rollout`).
 
         Classic 4th-order Runge-Kutta with a fixed step.
 
@@ -1064,60 +1109,62 @@ class GMMDynamicalSystem:
         ----------
         dt : float
             Step, s.
-        max_duration : float
-            Stop after this long, s.
-        tol : float
+        duration : float, optional
+            Longest roll-out, s (default 20 s); ``round(duration / dt)`` steps.
+        tol : float, optional
             Stop once :math:`\|x - g\| <` ``tol`` (position units).
 
         Returns
         -------
-        t : ndarray, shape (T,)
-        x : ndarray, shape (T, d)
-        xd : ndarray, shape (T, d)
+        Rollout
+            ``t`` (T,), ``x`` and ``xd`` (T, d); no acceleration.
         """
-        t, x, xd, _ = self.rollout_batch(self.start[None], dt, max_duration, tol)
-        n = int(_[0]) + 1
-        return t[:n], x[:n, 0], xd[:n, 0]
+        roll = self.rollout_batch(self.start[None], dt, duration, tol=tol)
+        n = int(roll.arrival[0]) + 1
+        return Rollout(roll.t[:n], roll.x[:n, 0], roll.xd[:n, 0], None, bool(roll.arrived[0]))
 
     def rollout_batch(
-        self, starts: np.ndarray, dt: float = 0.01, max_duration: float = 20.0, tol: float = 1e-3
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        self,
+        starts: np.ndarray,
+        dt: float,
+        duration: float | None = None,
+        *,
+        tol: float | None = None,
+    ) -> BatchRollout:
         """Integrate many starts at once (RK4, fixed step).
 
         Parameters
         ----------
         starts : ndarray, shape (M, d)
-        dt, max_duration, tol : float
-            As in :meth:`rollout`. Points that reach the goal are frozen.
+        dt, duration, tol : float
+            As in :meth:`rollout`. Points that reach the goal are frozen, and
+            the roll-out ends once all have.
 
         Returns
         -------
-        t : ndarray, shape (T,)
-        x : ndarray, shape (T, M, d)
-        xd : ndarray, shape (T, M, d)
-        arrival : ndarray of int, shape (M,)
-            Index of the first sample within ``tol`` of the goal, or T - 1 if
-            it never got there (check ``converged`` with ``final distance``).
+        BatchRollout
+            ``x``, ``xd`` of shape (T, M, d); ``arrival`` and ``arrived``.
         """
         self._check_fitted()
-        if not (dt > 0.0 and max_duration > 0.0 and tol > 0.0):
-            raise ValueError("dt, max_duration and tol must be positive")
+        n_total = n_steps(dt, _DEFAULT_DURATION if duration is None else duration)
+        if tol is not None and not (np.isfinite(tol) and tol > 0.0):
+            raise ValueError(f"tol must be positive and finite, got {tol}")
         x = np.array(starts, dtype=float)
         if x.ndim != 2 or x.shape[1] != self.n_features_in_:
             raise ValueError(f"starts must have shape (M, {self.n_features_in_}), got {x.shape}")
-        n_steps = int(np.ceil(max_duration / dt))
         goal = self.goal
         xs = [x.copy()]
         vs = [self.velocity(x)]
         arrival = np.full(x.shape[0], -1)
         active = np.ones(x.shape[0], dtype=bool)
-        for step in range(n_steps):
-            dist = np.linalg.norm(x - goal, axis=1)
-            newly = active & (dist < tol)
-            arrival[newly] = step
-            active &= ~newly
-            if not active.any():
-                break
+        for step in range(n_total):
+            if tol is not None:
+                dist = np.linalg.norm(x - goal, axis=1)
+                newly = active & (dist < tol)
+                arrival[newly] = step
+                active &= ~newly
+                if not active.any():
+                    break
             xa = x[active]
             k1 = vs[-1][active]
             k2 = self.velocity(xa + 0.5 * dt * k1)
@@ -1130,12 +1177,41 @@ class GMMDynamicalSystem:
             xs.append(x)
             vs.append(v)
         else:
-            dist = np.linalg.norm(x - goal, axis=1)
-            newly = active & (dist < tol)
-            arrival[newly] = n_steps
+            if tol is not None:
+                dist = np.linalg.norm(x - goal, axis=1)
+                newly = active & (dist < tol)
+                arrival[newly] = n_total
         T = len(xs)
-        arrival[arrival < 0] = T - 1
-        return np.arange(T) * dt, np.asarray(xs), np.asarray(vs), arrival
+        arrived = arrival >= 0
+        arrival[~arrived] = T - 1
+        return BatchRollout(
+            np.arange(T) * dt,
+            np.asarray(xs),
+            np.asarray(vs),
+            None,
+            bool(arrived.all()),
+            arrival=arrival,
+            arrived=arrived,
+        )
+
+    def reproduce(self, demo: Any) -> Rollout:
+        """Roll out from a demonstration's start, to the attractor, for its duration.
+
+        The step is the demonstration's mean sample period, and the roll-out
+        has one sample more than the demonstration (it covers its end). The
+        configuration is restored afterwards.
+
+        Parameters
+        ----------
+        demo : Demonstration
+        """
+        dt = float(np.mean(np.diff(demo.t)))
+        saved = {"start": self.start, "goal": self.goal}
+        self.configure(start=demo.x[0], goal=self.attractor_)
+        try:
+            return self.rollout(dt, demo.duration + dt)
+        finally:
+            self.configure(**saved)
 
     # -------------------------------------------------------------- stability
     def check_stability(
@@ -1188,6 +1264,124 @@ class GMMDynamicalSystem:
             self.priors_, np.hstack([self.means_, mu_v]), cov, rng=self.rng
         )
 
+    # ------------------------------------------------------------------ state
+    def to_state(self) -> ModelState:
+        """The learned and configured state, for a model file (:mod:`hocil_learn.state`).
+
+        The random generator is only used by :meth:`fit` and is not saved.
+
+        Raises
+        ------
+        RuntimeError
+            If the system is not fitted.
+        """
+        self._check_fitted()
+        info = self.fit_info_
+        return ModelState(
+            hyperparameters={
+                "n_components": self.n_components,
+                "stable": self.stable,
+                "stability_margin": self.stability_margin,
+                "reg_covar": self.reg_covar,
+                "max_iter": self.max_iter,
+                "max_samples": self.max_samples,
+                "attractor": None if self.attractor is None else floats(self.attractor),
+                "optimizer": self.optimizer,
+                "ridge": self.ridge,
+                "mixture_reg": self.mixture_reg,
+                "gtol": self.gtol,
+            },
+            attributes={
+                "n_features_in_": int(self.n_features_in_),
+                "scale_": float(self.scale_),
+                "fit_info": {
+                    "mse_initial": float(info.mse_initial),
+                    "mse_final": float(info.mse_final),
+                    "n_iter": int(info.n_iter),
+                    "success": bool(info.success),
+                    "message": str(info.message),
+                    "n_samples": int(info.n_samples),
+                },
+            },
+            arrays={
+                "attractor_": self.attractor_,
+                "priors_": self.priors_,
+                "means_": self.means_,
+                "covariances_": self.covariances_,
+                "A_": self.A_,
+                "b_": self.b_,
+                "start": self.start,
+                "goal": self.goal,
+            },
+        )
+
+    @classmethod
+    def from_state(cls, reader: StateReader, rng: np.random.Generator) -> GMMDynamicalSystem:
+        """The system saved by :meth:`to_state`; a stable one must satisfy Eq. (4.40).
+
+        Raises
+        ------
+        ModelFileError
+            For a missing, misshapen or invalid entry, or a "stable" system
+            that violates Eq. (4.40).
+        """
+        hp = reader.section("hyperparameters")
+        for key in ("stable", "attractor", "optimizer"):
+            reader.value("hyperparameters", key)
+        attractor = hp["attractor"]
+        kwargs = {
+            "stable": bool(hp["stable"]),
+            "stability_margin": reader.number("hyperparameters", "stability_margin"),
+            "reg_covar": reader.number("hyperparameters", "reg_covar"),
+            "max_iter": reader.number("hyperparameters", "max_iter", integer=True),
+            "max_samples": reader.number("hyperparameters", "max_samples", integer=True),
+            "attractor": None if attractor is None else np.asarray(attractor, dtype=float),
+            "optimizer": str(hp["optimizer"]),
+            "ridge": reader.number("hyperparameters", "ridge"),
+        }
+        # Files written before these fit settings were stored lack them; the
+        # model then refits with the defaults (they do not affect predictions).
+        for key in ("mixture_reg", "gtol"):
+            if key in hp:
+                kwargs[key] = reader.number("hyperparameters", key)
+        k = reader.number("hyperparameters", "n_components", integer=True)
+        model = reader.construct(lambda: cls(k, rng=rng, **kwargs))
+        d = reader.number("attributes", "n_features_in_", integer=True)
+        if d < 1:
+            raise reader.fail(f"header key 'attributes.n_features_in_' must be >= 1, got {d}")
+        model.n_features_in_ = d
+        model.scale_ = float(reader.number("attributes", "scale_"))
+        model.attractor_ = reader.array("attractor_", (d,))
+        model.priors_ = reader.array("priors_", (k,))
+        model.means_ = reader.array("means_", (k, d))
+        model.covariances_ = reader.array("covariances_", (k, d, d))
+        model.A_ = reader.array("A_", (k, d, d))
+        model.b_ = reader.array("b_", (k, d))
+        if (model.priors_ < 0).any() or not model.priors_.sum() > 0:
+            raise reader.fail("array 'priors_' must be non-negative and not all zero")
+        reader.cholesky("covariances_", model.covariances_)
+        info = reader.value("attributes", "fit_info")
+        try:
+            model.fit_info_ = DSFitInfo(
+                float(info["mse_initial"]),
+                float(info["mse_final"]),
+                int(info["n_iter"]),
+                bool(info["success"]),
+                str(info["message"]),
+                int(info["n_samples"]),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise reader.fail(f"bad header key 'attributes.fit_info' ({exc!r})") from None
+        model._start = reader.array("start", (d,))
+        model._goal = reader.array("goal", (d,))
+        if model.stable:
+            report = model.check_stability()
+            if not report.ok:
+                raise reader.fail(
+                    f"the stable dynamical system violates Eq. (4.40): {report.summary()}"
+                )
+        return model
+
     # -------------------------------------------- Parametric, Eqs. 4.12-4.13
     @property
     def n_params(self) -> int:
@@ -1201,6 +1395,13 @@ class GMMDynamicalSystem:
         self._check_fitted()
         k = self.n_components
         return np.concatenate([self.A_.reshape(k, -1), self.b_], axis=1).reshape(-1)
+
+    def stability_shaper(self, margin: float = 1e-3) -> StableDSNoiseShaper:
+        """The stability-shaped xNES noise of Eqs. (4.44)-(4.48) for :meth:`get_params`."""
+        self._check_fitted()
+        return StableDSNoiseShaper.for_layout(
+            self.n_components, self.n_features_in_, self.attractor_, margin=margin
+        )
 
     def set_params(self, theta: np.ndarray) -> None:
         r"""Replace :math:`(\Lambda_k, d_k)` from a flat :math:`\Theta` (Eq. 4.12).

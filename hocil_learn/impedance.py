@@ -609,7 +609,7 @@ class PandaPlant:
         thetas: np.ndarray,
         start: np.ndarray,
         dt: float,
-        n_steps: int,
+        duration: float,
     ) -> PlantRollout:
         """Execute a population on the Panda.
 
@@ -621,7 +621,8 @@ class PandaPlant:
         start : ndarray, shape (2,)
         dt : float
             Sample period of the reference, s.
-        n_steps : int
+        duration : float
+            s (``round(duration / dt)`` steps).
 
         Returns
         -------
@@ -635,7 +636,7 @@ class PandaPlant:
             raise ValueError(f"PandaPlant needs a planar policy (d = 2), got d = {d}")
         if self._start is None or not np.allclose(self._start, start, atol=1e-12, rtol=0.0):
             self.prepare(start, dt)
-        desired, K = desired_reference(policy, th, start, dt, n_steps, self.stiffness_filter)
+        desired, K = desired_reference(policy, th, start, dt, duration, self.stiffness_filter)
         T, P = desired.t.size, th.shape[0]
         K_axes = np.broadcast_to(K, (T, P, d)) if K.shape[2] == 1 else K
         runs = self.sim.track_batch(
@@ -660,10 +661,10 @@ class PandaPlant:
         self.runs_ = runs
         return PlantRollout(
             t=desired.t,
-            x_d=desired.x,
-            xd_d=desired.xd,
             x=x,
             xd=v,
+            x_d=desired.x,
+            xd_d=desired.xd,
             K_p=K,
             rho=np.concatenate([desired.xd, desired.extra], axis=2),
         )

@@ -2,8 +2,9 @@
 
 Model kinds
 -----------
-:data:`MODEL_KINDS` names every learner that ``hocil learn`` fits and
-``hocil run --source dmp|ds`` runs; :func:`fit_model` fits one by name:
+:data:`MODEL_KINDS` (a :class:`hocil.registry.Registry`) names every learner
+that ``hocil learn`` fits and ``hocil run --source dmp|ds`` runs;
+:func:`fit_model` fits one by name:
 
 ==============  ======================================  ==========================
 kind            class                                   ``hocil run --source``
@@ -14,6 +15,15 @@ gmm-dmp         :class:`~hocil_learn.dmp.GMMDMP`        dmp
 gmr-ds          :class:`~hocil_learn.ds.GMMDynamicalSystem`, ``stable=False``  ds
 stable-ds       :class:`~hocil_learn.ds.GMMDynamicalSystem`, ``stable=True``   ds (its default)
 ==============  ======================================  ==========================
+
+Model classes
+-------------
+:data:`MODEL_CLASSES` registers every class a model file can hold, by the
+name in its header, with the module that defines it (imported when a file
+needs it). Each class writes and reads its own part of the file
+(``to_state()`` / ``from_state()``, :mod:`hocil_learn.state`); this module
+only knows the file format, so a new model class needs its two methods and
+one line here.
 
 Model file format (version 1)
 -----------------------------
@@ -77,12 +87,11 @@ leaves a truncated model file (nor destroys the previous one).
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
-import os
-import uuid
 import zipfile
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeAlias
@@ -90,6 +99,9 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 import numpy as np
 
 from hocil.errors import ModelFileError
+from hocil.io import atomic_open, to_jsonable
+from hocil.registry import Registry
+from hocil_learn.state import StateReader
 
 if TYPE_CHECKING:
     from hocil_learn.demos import Demonstration
@@ -104,6 +116,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FORMAT",
+    "MODEL_CLASSES",
     "MODEL_KINDS",
     "VERSION",
     "LoadedModel",
@@ -112,6 +125,7 @@ __all__ = [
     "fit_summary",
     "kind_of",
     "load_model",
+    "model_class",
     "read_model_file",
     "reproduction_errors",
     "save_model",
@@ -123,6 +137,26 @@ FORMAT = "hocil-model"
 VERSION = 1
 
 _HEADER_KEYS = ("format", "version", "model", "hyperparameters", "attributes", "arrays")
+
+
+# ---------------------------------------------------------------- model classes
+#: ``header.model`` -> ``"module:Class"`` of the class (``to_state`` / ``from_state``).
+MODEL_CLASSES: Registry[str] = Registry("model class")
+MODEL_CLASSES.add("DMP", "hocil_learn.dmp:DMP")
+MODEL_CLASSES.add("EnhancedDMP", "hocil_learn.dmp:EnhancedDMP")
+MODEL_CLASSES.add("GMMDMP", "hocil_learn.dmp:GMMDMP")
+MODEL_CLASSES.add("GMMDynamicalSystem", "hocil_learn.ds:GMMDynamicalSystem")
+
+
+def model_class(name: str) -> Any:
+    """The class registered as ``name`` in :data:`MODEL_CLASSES` (its module is imported)."""
+    module, _, attr = MODEL_CLASSES.get(name).partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def _class_names() -> str:
+    names = MODEL_CLASSES.names()
+    return ", ".join(names[:-1]) + " and " + names[-1]
 
 
 # ------------------------------------------------------------------ model kinds
@@ -139,9 +173,16 @@ class ModelKind:
     description : str
         One line for ``--help``.
     default_components : int or None
-        Default number of GMM components (None: the learner has none).
+        Default number of GMM components (None: the learner has none). A
+        GMM-based learner also gets the random generator (EM's initialisation).
     default_kernels : int or None
         Default number of DMP kernels per coordinate (None: none).
+    model : str
+        Its class in :data:`MODEL_CLASSES`.
+    options : mapping
+        Constructor arguments that make the kind (``stable`` of the
+        dynamical system); a model is of this kind if its attributes of these
+        names have these values.
     """
 
     name: str
@@ -149,19 +190,56 @@ class ModelKind:
     description: str
     default_components: int | None = None
     default_kernels: int | None = None
+    model: str = ""
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def build(self, components: int, kernels: int, rng: np.random.Generator) -> Any:
+        """An unfitted model of this kind."""
+        kwargs: dict[str, Any] = dict(self.options)
+        if self.default_components is not None:
+            kwargs.update(n_components=components, rng=rng)
+        if self.default_kernels is not None:
+            kwargs["n_basis"] = kernels
+        return model_class(self.model)(**kwargs)
+
+    def matches(self, model: Any) -> bool:
+        """Whether ``model`` (of this kind's class) is of this kind."""
+        return all(getattr(model, key) == value for key, value in self.options.items())
 
 
 #: The kinds, by name (see the module docstring).
-MODEL_KINDS: dict[str, ModelKind] = {
-    k.name: k
-    for k in (
-        ModelKind("dmp", "dmp", "classic DMP, Eqs. (3.17)-(3.20)", None, 50),
-        ModelKind("enhanced-dmp", "dmp", "DMP with goal adaptation, Eqs. (3.21)-(3.26)", None, 50),
-        ModelKind("gmm-dmp", "dmp", "GMM-based DMP, Eq. (3.2)", 10, 50),
-        ModelKind("gmr-ds", "ds", "unconstrained GMR dynamical system, Eqs. (4.5)-(4.8)", 6),
-        ModelKind("stable-ds", "ds", "stable GMM dynamical system, Eqs. (4.40), (4.43)", 6),
-    )
-}
+MODEL_KINDS: Registry[ModelKind] = Registry("model kind")
+for _kind in (
+    ModelKind("dmp", "dmp", "classic DMP, Eqs. (3.17)-(3.20)", None, 50, "DMP"),
+    ModelKind(
+        "enhanced-dmp",
+        "dmp",
+        "DMP with goal adaptation, Eqs. (3.21)-(3.26)",
+        None,
+        50,
+        "EnhancedDMP",
+    ),
+    ModelKind("gmm-dmp", "dmp", "GMM-based DMP, Eq. (3.2)", 10, 50, "GMMDMP"),
+    ModelKind(
+        "gmr-ds",
+        "ds",
+        "unconstrained GMR dynamical system, Eqs. (4.5)-(4.8)",
+        6,
+        None,
+        "GMMDynamicalSystem",
+        {"stable": False},
+    ),
+    ModelKind(
+        "stable-ds",
+        "ds",
+        "stable GMM dynamical system, Eqs. (4.40), (4.43)",
+        6,
+        None,
+        "GMMDynamicalSystem",
+        {"stable": True},
+    ),
+):
+    MODEL_KINDS.add(_kind.name, _kind)
 
 
 def kind_of(model: Any) -> str:
@@ -173,21 +251,12 @@ def kind_of(model: Any) -> str:
         For a class this module cannot save (subclasses included: their
         behaviour may differ from what a file can restore).
     """
-    from hocil_learn.dmp import DMP, GMMDMP, EnhancedDMP
-    from hocil_learn.ds import GMMDynamicalSystem
-
-    cls = type(model)
-    if cls is DMP:
-        return "dmp"
-    if cls is EnhancedDMP:
-        return "enhanced-dmp"
-    if cls is GMMDMP:
-        return "gmm-dmp"
-    if cls is GMMDynamicalSystem:
-        return "stable-ds" if model.stable else "gmr-ds"
-    raise TypeError(
-        f"cannot save a {cls.__name__}; supported: DMP, EnhancedDMP, GMMDMP, GMMDynamicalSystem"
-    )
+    name = type(model).__name__
+    if name in MODEL_CLASSES and type(model) is model_class(name):
+        for kind, spec in MODEL_KINDS.items():
+            if spec.model == name and spec.matches(model):
+                return kind
+    raise TypeError(f"cannot save a {name}; supported: {', '.join(MODEL_CLASSES.names())}")
 
 
 def _count(value: int | None, name: str) -> int | None:
@@ -211,7 +280,7 @@ def fit_model(
     Parameters
     ----------
     kind : str
-        A key of :data:`MODEL_KINDS`.
+        A name in :data:`MODEL_KINDS`.
     demos : Demonstration or sequence of Demonstration
         Positions in m (world coordinates for ``hocil run``).
     rng : numpy.random.Generator
@@ -230,42 +299,32 @@ def fit_model(
 
     Raises
     ------
+    UnknownNameError
+        On an unknown kind (the message lists the known ones).
     ValueError
-        On an unknown kind, a bad count, or (from the learner) data it
-        cannot fit, e.g. fewer samples than components.
+        On a bad count, or (from the learner) data it cannot fit, e.g. fewer
+        samples than components.
     DemonstrationError
         If the demonstrations are unusable.
     UnstableModelError
         If a stable dynamical system fails its Eq. (4.40) check.
     """
     from hocil_learn.demos import as_demonstrations
-    from hocil_learn.dmp import DMP, GMMDMP, EnhancedDMP
-    from hocil_learn.ds import GMMDynamicalSystem
 
-    if kind not in MODEL_KINDS:
-        raise ValueError(f"unknown model kind {kind!r}; choose one of {', '.join(MODEL_KINDS)}")
+    spec = MODEL_KINDS.get(kind)
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-    spec = MODEL_KINDS[kind]
     for value, attr, label, what in (
         (n_components, "default_components", "n_components", "GMM components"),
         (n_kernels, "default_kernels", "n_kernels", "DMP kernels"),
     ):
         if value is not None and getattr(spec, attr) is None:
-            users = [k.name for k in MODEL_KINDS.values() if getattr(k, attr) is not None]
+            users = [k.name for _, k in MODEL_KINDS.items() if getattr(k, attr) is not None]
             raise ValueError(f"{kind} has no {what}; {label} applies to {', '.join(users)}")
     components = _count(n_components, "n_components") or spec.default_components or 1
     kernels = _count(n_kernels, "n_kernels") or spec.default_kernels or 2
     items = as_demonstrations(demos, owner=f"fit {kind}")
-    model: LearnedModel
-    if kind == "dmp":
-        model = DMP(n_basis=kernels)
-    elif kind == "enhanced-dmp":
-        model = EnhancedDMP(n_basis=kernels)
-    elif kind == "gmm-dmp":
-        model = GMMDMP(n_components=components, rng=rng, n_basis=kernels)
-    else:
-        model = GMMDynamicalSystem(components, stable=kind == "stable-ds", rng=rng)
+    model: LearnedModel = spec.build(components, kernels, rng)
     model.fit(items)
     return model
 
@@ -275,11 +334,11 @@ def reproduction_errors(
 ) -> tuple[np.ndarray, np.ndarray]:
     """How well the model reproduces each demonstration, in time and as a path.
 
-    Each demonstration is reproduced from its own start: a DMP configured to
-    its start, goal and duration and rolled out at 1 ms; the dynamical
-    system started there with its own attractor and integrated for the
-    demonstration's duration at its mean sample period. The model's
-    configuration is restored afterwards.
+    Each demonstration is reproduced from its own start by the model's
+    ``reproduce`` (a DMP configured to its start, goal and duration and
+    rolled out at 1 ms; the dynamical system started there with its own
+    attractor and integrated for the demonstration's duration at its mean
+    sample period). The model's configuration is restored afterwards.
 
     Returns
     -------
@@ -294,179 +353,38 @@ def reproduction_errors(
     from scipy.spatial import cKDTree
 
     from hocil_learn.demos import as_demonstrations
-    from hocil_learn.ds import GMMDynamicalSystem
+    from hocil_learn.rollout import resample
 
     items = as_demonstrations(list(demos), owner="reproduction_errors")
     timed = np.empty(len(items))
     path = np.empty(len(items))
-
-    def reproduce(demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
-        if isinstance(model, GMMDynamicalSystem):
-            dt = float(np.mean(np.diff(demo.t)))
-            model.configure(start=demo.x[0], goal=model.attractor_)
-            t, xs, _, _ = model.rollout_batch(
-                demo.x[:1], dt=dt, max_duration=demo.duration + 0.5 * dt, tol=1e-12
-            )
-            return t, xs[:, 0]
-        model.configure(start=demo.x[0], goal=demo.x[-1], tau=demo.duration)
-        t, x, _, _ = model.rollout(1e-3, duration=demo.duration)
-        return t, x
-
-    if isinstance(model, GMMDynamicalSystem):
-        saved: dict[str, Any] = {"start": model.start, "goal": model.goal}
-    else:
-        saved = {"start": model.start.copy(), "goal": model.goal.copy(), "tau": model.tau}
-    try:
-        for i, demo in enumerate(items):
-            t, x = reproduce(demo)
-            times = demo.t - demo.t[0]
-            rep = np.column_stack([np.interp(times, t, x[:, j]) for j in range(demo.n_dims)])
-            timed[i] = math.sqrt(float(np.mean(np.sum((rep - demo.x) ** 2, axis=1))))
-            nearest, _ = cKDTree(x).query(demo.x)
-            path[i] = math.sqrt(float(np.mean(nearest**2)))
-    finally:
-        model.configure(**saved)
+    for i, demo in enumerate(items):
+        roll = model.reproduce(demo)
+        rep = resample(roll, demo.t - demo.t[0])
+        timed[i] = math.sqrt(float(np.mean(np.sum((rep - demo.x) ** 2, axis=1))))
+        nearest, _ = cKDTree(roll.x).query(demo.x)
+        path[i] = math.sqrt(float(np.mean(nearest**2)))
     return timed, path
 
 
-# ------------------------------------------------------------------- encoding
-def _floats(value: Any) -> Any:
-    """A gain (float or sequence) as JSON: float or list of float."""
-    arr = np.asarray(value, dtype=float)
-    return float(arr) if arr.ndim == 0 else [float(v) for v in arr.ravel()]
-
-
-def _encode_coupling(model: Any, path: Path) -> tuple[dict[str, Any] | None, dict[str, np.ndarray]]:
-    from hocil_learn.dmp import ObstacleCoupling
-
-    coupling = model.coupling
-    if coupling is None:
-        return None, {}
-    if type(coupling) is not ObstacleCoupling:
-        raise ModelFileError(
-            path,
-            f"cannot save the coupling term {type(coupling).__name__}: only ObstacleCoupling "
-            "is stored; remove it first (model.coupling = None)",
-        )
-    assert coupling.radii is not None
-    scalars = {
-        "gain": float(coupling.gain),
-        "alpha": float(coupling.alpha),
-        "distance_scale": (
-            None if coupling.distance_scale is None else float(coupling.distance_scale)
-        ),
-        "eps": float(coupling._eps),
-    }
-    return scalars, {"coupling_centers": coupling.centers, "coupling_radii": coupling.radii}
-
-
+# -------------------------------------------------------------------- saving
 def _encode(model: LearnedModel, path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Header fields (without format/version/metadata) and arrays of a fitted model."""
-    from hocil_learn.dmp import DMP, GMMDMP
-    from hocil_learn.ds import GMMDynamicalSystem
-
     kind = kind_of(model)
-    arrays: dict[str, np.ndarray] = {}
-    if isinstance(model, GMMDynamicalSystem):
-        if not hasattr(model, "A_"):
-            raise ModelFileError(path, "GMMDynamicalSystem is not fitted; call fit(demos) first")
-        hyper: dict[str, Any] = {
-            "n_components": model.n_components,
-            "stable": model.stable,
-            "stability_margin": model.stability_margin,
-            "reg_covar": model.reg_covar,
-            "max_iter": model.max_iter,
-            "max_samples": model.max_samples,
-            "attractor": None if model.attractor is None else _floats(model.attractor),
-            "optimizer": model.optimizer,
-            "ridge": model.ridge,
-            "mixture_reg": model.mixture_reg,
-            "gtol": model.gtol,
-        }
-        info = model.fit_info_
-        attributes: dict[str, Any] = {
-            "n_features_in_": int(model.n_features_in_),
-            "scale_": float(model.scale_),
-            "fit_info": {
-                "mse_initial": float(info.mse_initial),
-                "mse_final": float(info.mse_final),
-                "n_iter": int(info.n_iter),
-                "success": bool(info.success),
-                "message": str(info.message),
-                "n_samples": int(info.n_samples),
-            },
-        }
-        for name in ("attractor_", "priors_", "means_", "covariances_", "A_", "b_"):
-            arrays[name] = getattr(model, name)
-        arrays["start"], arrays["goal"] = model.start, model.goal
-        configuration: dict[str, Any] = {}
-    else:
-        if model.weights_ is None:
-            raise ModelFileError(path, f"{type(model).__name__} is not fitted; call fit first")
-        hyper = {
-            "n_basis": model.n_basis,
-            "stiffness": _floats(model.stiffness),
-            "damping": None if model.damping is None else _floats(model.damping),
-            "decay": model.decay,
-            "width": model.width,
-            "smoothing": (
-                model.smoothing
-                if model.smoothing is None or model.smoothing == "gcv"
-                else float(model.smoothing)
-            ),
-            "regularization": model.regularization,
-        }
-        attributes = {"n_dims_": int(model.n_dims_), "tau_": float(model.tau_)}
-        arrays.update(
-            weights_=model.weights_,
-            centers_=model.centers_,
-            variances_=model.variances_,
-            start_=model.start_,
-            goal_=model.goal_,
-            stiffness_gain=model._kp,
-            damping_gain=model._kd,
-            start=model.start,
-            goal=model.goal,
-            start_velocity=model.start_velocity,
-        )
-        if isinstance(model, DMP):
-            hyper["min_amplitude"] = model.min_amplitude
-            arrays["unscaled_"] = np.asarray(model.unscaled_, dtype=bool)
-        if isinstance(model, GMMDMP):
-            hyper.update(
-                n_components=model.n_components,
-                reg_covar=model.reg_covar,
-                max_iter=model.max_iter,
-                tol=model.tol,
-            )
-            gmm = model.gmm_
-            attributes.update(
-                gmm_converged=bool(gmm.converged_),
-                gmm_n_iter=int(gmm.n_iter_),
-                gmm_log_likelihood=(
-                    float(gmm.log_likelihood_) if math.isfinite(gmm.log_likelihood_) else None
-                ),
-            )
-            arrays.update(
-                goal_path_=model.goal_path_,
-                gmm_weights=gmm.weights_,
-                gmm_means=gmm.means_,
-                gmm_covariances=gmm.covariances_,
-                gmm_log_likelihood_history=gmm.log_likelihood_history_,
-            )
-        coupling, coupling_arrays = _encode_coupling(model, path)
-        arrays.update(coupling_arrays)
-        configuration = {"tau": float(model.tau), "coupling": coupling}
+    try:
+        state = model.to_state()
+    except (RuntimeError, ValueError) as exc:  # not fitted, or an unsaveable coupling
+        raise ModelFileError(path, str(exc)) from None
     fields = {
         "model": type(model).__name__,
         "kind": kind,
-        "hyperparameters": hyper,
-        "attributes": attributes,
-        "configuration": configuration,
-        "arrays": sorted(arrays),
+        "hyperparameters": state.hyperparameters,
+        "attributes": state.attributes,
+        "configuration": state.configuration,
+        "arrays": sorted(state.arrays),
     }
     out = {}
-    for name, value in arrays.items():
+    for name, value in state.arrays.items():
         arr = np.asarray(value)
         out[name] = arr if arr.dtype == bool else np.asarray(arr, dtype=np.float64)
         if out[name].dtype != bool and not np.isfinite(out[name]).all():
@@ -474,29 +392,6 @@ def _encode(model: LearnedModel, path: Path) -> tuple[dict[str, Any], dict[str, 
                 path, f"refusing to save: array '{name}' has NaN or infinite values"
             )
     return fields, out
-
-
-# -------------------------------------------------------------------- saving
-def _jsonable(value: Any) -> Any:
-    """Metadata as plain JSON (numpy scalars and arrays converted, paths as strings)."""
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    if isinstance(value, Path):
-        return str(value)
-    if value is None or isinstance(value, str):
-        return value
-    raise TypeError(f"metadata value {value!r} ({type(value).__name__}) is not JSON-serialisable")
 
 
 def save_model(
@@ -534,30 +429,17 @@ def save_model(
         "format": FORMAT,
         "version": VERSION,
         **fields,
-        "metadata": _jsonable(dict(metadata or {})),
+        "metadata": to_jsonable(dict(metadata or {})),
     }
     text = json.dumps(header, allow_nan=False, sort_keys=False)
     if "header" in arrays:
         raise ModelFileError(file, "internal error: an array is named 'header'")
     try:
-        file.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ModelFileError(file, f"cannot create the folder ({exc.strerror})") from None
-    tmp = file.parent / f".{file.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
-    try:
-        # os.open with mode 0o666 honours the umask (mkstemp would make it 0o600).
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with os.fdopen(fd, "wb") as fh:
+        with atomic_open(file, "wb") as fh:
             payload: dict[str, Any] = {"header": np.array(text), **arrays}
             np.savez_compressed(fh, **payload)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, file)
     except OSError as exc:
         raise ModelFileError(file, f"cannot write the model file ({exc.strerror or exc})") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return file
 
 
@@ -585,65 +467,6 @@ class LoadedModel:
     version: int
     metadata: dict[str, Any] = field(default_factory=dict)
     path: Path = Path()
-
-
-class _Reader:
-    """Validated access to a model file's header and arrays; errors name the file and key."""
-
-    def __init__(self, file: Path, header: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
-        self.file = file
-        self.header = header
-        self.arrays = arrays
-
-    def fail(self, reason: str) -> ModelFileError:
-        return ModelFileError(self.file, reason)
-
-    def section(self, name: str) -> dict[str, Any]:
-        value = self.header.get(name, {})
-        if not isinstance(value, dict):
-            raise self.fail(f"header key '{name}' must be a JSON object, got {value!r}")
-        return value
-
-    def value(self, section: str, key: str) -> Any:
-        values = self.section(section)
-        if key not in values:
-            raise self.fail(f"missing key '{section}.{key}' in the header")
-        return values[key]
-
-    def number(self, section: str, key: str, integer: bool = False) -> Any:
-        value = self.value(section, key)
-        ok = isinstance(value, int) if integer else isinstance(value, (int, float))
-        if isinstance(value, bool) or not ok:
-            kind = "an integer" if integer else "a number"
-            raise self.fail(f"header key '{section}.{key}' must be {kind}, got {value!r}")
-        if not math.isfinite(value):
-            raise self.fail(f"header key '{section}.{key}' is NaN or infinite")
-        return value
-
-    def array(self, name: str, shape: tuple[int, ...] | None = None, boolean: bool = False) -> Any:
-        if name not in self.arrays:
-            raise self.fail(
-                f"missing key '{name}' (an array that a {self.header.get('model')} file needs)"
-            )
-        arr = self.arrays[name]
-        if boolean:
-            if arr.dtype != bool:
-                raise self.fail(f"array '{name}' must be boolean, got dtype {arr.dtype}")
-        else:
-            if arr.dtype.kind not in "fiu":
-                raise self.fail(f"array '{name}' must be numeric, got dtype {arr.dtype}")
-            arr = np.asarray(arr, dtype=np.float64)
-            bad = ~np.isfinite(arr)
-            if bad.any():
-                raise self.fail(
-                    f"array '{name}' has {int(bad.sum())} NaN or infinite values "
-                    f"(first at flat index {int(np.argmax(bad.ravel()))})"
-                )
-        if shape is not None and arr.shape != shape:
-            raise self.fail(f"array '{name}' has shape {arr.shape}, expected {shape}")
-        # order="K" keeps a Fortran-ordered array (the DMP weights) Fortran-ordered:
-        # products with it then round exactly as they did before saving.
-        return arr.copy(order="K")
 
 
 def _read_archive(file: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -701,177 +524,6 @@ def _read_archive(file: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     return header, arrays
 
 
-def _construct(reader: _Reader, factory: Callable[[], Any]) -> Any:
-    try:
-        return factory()
-    except (TypeError, ValueError) as exc:
-        raise reader.fail(f"bad hyperparameters: {exc}") from None
-
-
-def _decode_primitive(reader: _Reader, cls_name: str, rng: np.random.Generator) -> Any:
-    from hocil_learn.dmp import DMP, GMMDMP, EnhancedDMP, ObstacleCoupling
-    from hocil_learn.gmm import GaussianMixture
-
-    hp = reader.section("hyperparameters")
-    for key in ("n_basis", "stiffness", "damping", "decay", "width", "smoothing"):
-        reader.value("hyperparameters", key)
-    common = {
-        "n_basis": reader.number("hyperparameters", "n_basis", integer=True),
-        "stiffness": hp["stiffness"],
-        "damping": hp["damping"],
-        "decay": reader.number("hyperparameters", "decay"),
-        "width": reader.number("hyperparameters", "width"),
-        "smoothing": hp["smoothing"],
-        "regularization": reader.number("hyperparameters", "regularization"),
-    }
-    model: Any
-    if cls_name == "DMP":
-        amplitude = reader.number("hyperparameters", "min_amplitude")
-        model = _construct(reader, lambda: DMP(min_amplitude=amplitude, **common))
-    elif cls_name == "EnhancedDMP":
-        model = _construct(reader, lambda: EnhancedDMP(**common))
-    else:
-        extra = {
-            "n_components": reader.number("hyperparameters", "n_components", integer=True),
-            "reg_covar": reader.number("hyperparameters", "reg_covar"),
-            "max_iter": reader.number("hyperparameters", "max_iter", integer=True),
-            "tol": reader.number("hyperparameters", "tol"),
-        }
-        model = _construct(reader, lambda: GMMDMP(rng=rng, **extra, **common))
-    d = reader.number("attributes", "n_dims_", integer=True)
-    if d < 1:
-        raise reader.fail(f"header key 'attributes.n_dims_' must be >= 1, got {d}")
-    n = model.n_basis
-    vec = (d,)
-    model.n_dims_ = d
-    model.tau_ = float(reader.number("attributes", "tau_"))
-    model.weights_ = reader.array("weights_", (d, n))
-    model.centers_ = reader.array("centers_", (n,))
-    model.variances_ = reader.array("variances_", (n,))
-    model.start_ = reader.array("start_", vec)
-    model.goal_ = reader.array("goal_", vec)
-    model._kp = reader.array("stiffness_gain", vec)
-    model._kd = reader.array("damping_gain", vec)
-    if (model._kp <= 0).any() or (model.variances_ <= 0).any() or model.tau_ <= 0:
-        raise reader.fail("stiffness_gain, variances_ and tau_ must be positive")
-    if cls_name == "DMP":
-        model.unscaled_ = reader.array("unscaled_", vec, boolean=True)
-    if cls_name == "GMMDMP":
-        k = model.n_components
-        gmm = GaussianMixture(
-            k, reg_covar=model.reg_covar, max_iter=model.max_iter, tol=model.tol, rng=rng
-        )
-        gmm.weights_ = reader.array("gmm_weights", (k,))
-        gmm.means_ = reader.array("gmm_means", (k, d + 1))
-        gmm.covariances_ = reader.array("gmm_covariances", (k, d + 1, d + 1))
-        history = reader.array("gmm_log_likelihood_history")
-        if history.ndim != 1:
-            raise reader.fail("array 'gmm_log_likelihood_history' must be 1-D")
-        gmm.log_likelihood_history_ = history
-        gmm.converged_ = bool(reader.value("attributes", "gmm_converged"))
-        gmm.n_iter_ = int(reader.number("attributes", "gmm_n_iter", integer=True))
-        ll = reader.value("attributes", "gmm_log_likelihood")
-        gmm.log_likelihood_ = float("nan") if ll is None else float(ll)
-        try:
-            np.linalg.cholesky(gmm.covariances_)
-        except np.linalg.LinAlgError:
-            raise reader.fail("array 'gmm_covariances' is not positive definite") from None
-        model.gmm_ = gmm
-        model.goal_path_ = reader.array("goal_path_", vec)
-    model._cache = {}
-    model.coupling = None
-    model.start_velocity = reader.array("start_velocity", vec)
-    model.start = reader.array("start", vec)
-    model.goal = reader.array("goal", vec)
-    model._tau = float(reader.number("configuration", "tau"))
-    if model._tau <= 0:
-        raise reader.fail(f"header key 'configuration.tau' must be positive, got {model._tau}")
-    coupling = reader.section("configuration").get("coupling")
-    if coupling is not None:
-        if not isinstance(coupling, dict):
-            raise reader.fail("header key 'configuration.coupling' must be an object or null")
-        centers = reader.array("coupling_centers")
-        radii = reader.array("coupling_radii", (centers.shape[0],) if centers.ndim == 2 else None)
-        try:
-            model.coupling = ObstacleCoupling(
-                centers,
-                gain=float(coupling["gain"]),
-                alpha=float(coupling["alpha"]),
-                radii=radii,
-                distance_scale=coupling["distance_scale"],
-                _eps=float(coupling["eps"]),
-            )
-        except KeyError as exc:
-            raise reader.fail(f"missing key 'configuration.coupling.{exc.args[0]}'") from None
-        except (TypeError, ValueError) as exc:
-            raise reader.fail(f"bad obstacle coupling in the configuration: {exc}") from None
-    return model
-
-
-def _decode_ds(reader: _Reader, rng: np.random.Generator) -> GMMDynamicalSystem:
-    from hocil_learn.ds import DSFitInfo, GMMDynamicalSystem
-
-    hp = reader.section("hyperparameters")
-    for key in ("stable", "attractor", "optimizer"):
-        reader.value("hyperparameters", key)
-    attractor = hp["attractor"]
-    kwargs = {
-        "stable": bool(hp["stable"]),
-        "stability_margin": reader.number("hyperparameters", "stability_margin"),
-        "reg_covar": reader.number("hyperparameters", "reg_covar"),
-        "max_iter": reader.number("hyperparameters", "max_iter", integer=True),
-        "max_samples": reader.number("hyperparameters", "max_samples", integer=True),
-        "attractor": None if attractor is None else np.asarray(attractor, dtype=float),
-        "optimizer": str(hp["optimizer"]),
-        "ridge": reader.number("hyperparameters", "ridge"),
-    }
-    # Files written before these fit settings were stored lack them; the
-    # model then refits with the defaults (they do not affect predictions).
-    for key in ("mixture_reg", "gtol"):
-        if key in hp:
-            kwargs[key] = reader.number("hyperparameters", key)
-    k = reader.number("hyperparameters", "n_components", integer=True)
-    model = _construct(reader, lambda: GMMDynamicalSystem(k, rng=rng, **kwargs))
-    d = reader.number("attributes", "n_features_in_", integer=True)
-    if d < 1:
-        raise reader.fail(f"header key 'attributes.n_features_in_' must be >= 1, got {d}")
-    model.n_features_in_ = d
-    model.scale_ = float(reader.number("attributes", "scale_"))
-    model.attractor_ = reader.array("attractor_", (d,))
-    model.priors_ = reader.array("priors_", (k,))
-    model.means_ = reader.array("means_", (k, d))
-    model.covariances_ = reader.array("covariances_", (k, d, d))
-    model.A_ = reader.array("A_", (k, d, d))
-    model.b_ = reader.array("b_", (k, d))
-    if (model.priors_ < 0).any() or not model.priors_.sum() > 0:
-        raise reader.fail("array 'priors_' must be non-negative and not all zero")
-    try:
-        np.linalg.cholesky(model.covariances_)
-    except np.linalg.LinAlgError:
-        raise reader.fail("array 'covariances_' is not positive definite") from None
-    info = reader.value("attributes", "fit_info")
-    try:
-        model.fit_info_ = DSFitInfo(
-            float(info["mse_initial"]),
-            float(info["mse_final"]),
-            int(info["n_iter"]),
-            bool(info["success"]),
-            str(info["message"]),
-            int(info["n_samples"]),
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise reader.fail(f"bad header key 'attributes.fit_info' ({exc!r})") from None
-    model._start = reader.array("start", (d,))
-    model._goal = reader.array("goal", (d,))
-    if model.stable:
-        report = model.check_stability()
-        if not report.ok:
-            raise reader.fail(
-                f"the stable dynamical system violates Eq. (4.40): {report.summary()}"
-            )
-    return model
-
-
 def read_model_file(path: str | Path, rng: np.random.Generator | None = None) -> LoadedModel:
     """Read a model file (format in the module docstring) with its header.
 
@@ -898,19 +550,12 @@ def read_model_file(path: str | Path, rng: np.random.Generator | None = None) ->
     if not isinstance(gen, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(gen).__name__}")
     header, arrays = _read_archive(file)
-    reader = _Reader(file, header, arrays)
     cls_name = header["model"]
-    model: LearnedModel
-    if cls_name in ("DMP", "EnhancedDMP", "GMMDMP"):
-        model = _decode_primitive(reader, cls_name, gen)
-    elif cls_name == "GMMDynamicalSystem":
-        model = _decode_ds(reader, gen)
-    else:
+    if not isinstance(cls_name, str) or cls_name not in MODEL_CLASSES:
         raise ModelFileError(
-            file,
-            f"unknown model type {cls_name!r}; this hocil reads DMP, EnhancedDMP, GMMDMP "
-            "and GMMDynamicalSystem",
+            file, f"unknown model type {cls_name!r}; this hocil reads {_class_names()}"
         )
+    model: LearnedModel = model_class(cls_name).from_state(StateReader(file, header, arrays), gen)
     metadata = header.get("metadata") or {}
     if not isinstance(metadata, dict):
         raise ModelFileError(file, "header key 'metadata' must be a JSON object")

@@ -3,8 +3,9 @@
 PI² (thesis Algorithm 2) and xNES (Algorithm 3) are black-box optimisers:
 they only need to read a model's parameters as one vector, perturb it and
 write it back. Every primitive and dynamical system in :mod:`hocil_learn`
-therefore implements :class:`Parametric`, and the optimisers take any
-object that does.
+therefore implements :class:`Parametric`, and the optimisation loop
+(:func:`hocil_learn.optimize.optimize`) takes any object that does;
+:class:`ParameterVector` is a bare vector, for minimising a plain function.
 
 :func:`check_params` is the shared validation for ``set_params``, so every
 model rejects a wrong size or a non-finite entry with the same message.
@@ -80,3 +81,29 @@ def check_params(theta: np.ndarray, n_params: int, owner: str = "model") -> np.n
             f"(first at index {int(np.argmax(bad))})"
         )
     return arr
+
+
+class ParameterVector:
+    """A bare parameter vector as a :class:`Parametric` model (to minimise a plain function).
+
+    Parameters
+    ----------
+    theta : array_like, shape (n,)
+        Initial parameters.
+    """
+
+    def __init__(self, theta: np.ndarray) -> None:
+        self.theta = np.array(theta, dtype=float).reshape(-1)
+
+    @property
+    def n_params(self) -> int:
+        """Length of the vector."""
+        return int(self.theta.size)
+
+    def get_params(self) -> np.ndarray:
+        """The vector, a copy, shape (n,)."""
+        return self.theta.copy()
+
+    def set_params(self, theta: np.ndarray) -> None:
+        """Replace the vector (shape (n,), finite)."""
+        self.theta = check_params(theta, self.n_params, "ParameterVector")

@@ -3,10 +3,14 @@
 PI² improves the parameters of any :class:`hocil_learn.params.Parametric`
 model (a DMP's shape weights, a dynamical system's parameters) under a user
 cost, by sampling perturbed parameters, rolling them out, and averaging the
-perturbations weighted by the exponentiated negative cost::
+perturbations weighted by the exponentiated negative cost. :class:`PI2` is
+an ask/tell :class:`hocil_learn.optimize.Optimizer`, run by the loop that
+also runs xNES::
 
-    result = pi2(dmp, cost, rollout=lambda m: m.rollout(1e-3),
-                 config=PI2Config(n_iterations=50), rng=np.random.default_rng(0))
+    opt = PI2(dmp.get_params(), PI2Config(exploration_std=0.3), rng,
+              activations=dmp.parameter_activations(1e-3, 1.0))
+    result = optimize(dmp, opt, rollout_objective(cost, 1e-3, 1.0),
+                      n_iterations=50, evaluate_mean=True)
 
 Each iteration (Algorithm 2):
 
@@ -27,7 +31,8 @@ Each iteration (Algorithm 2):
    DMP's normalised kernel, :meth:`~hocil_learn.dmp.DMP.parameter_activations`;
    1 for models without one);
 4. ``theta <- theta + delta theta`` (Eq. 3.16) and the exploration is
-   decayed, ``sigma <- decay * sigma``.
+   decayed, ``sigma <- decay * sigma``; with ``evaluate_mean`` the loop then
+   rolls out the noise-free ``theta`` for the cost curve.
 
 If the cost returns a single number per roll-out there is only one "time
 step" and step 3 reduces to ``delta theta = sum_n P_n eps_n`` (episodic PI²).
@@ -53,21 +58,18 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from hocil_learn.params import Parametric
+from hocil_learn.rollout import Rollout
 
 __all__ = [
+    "PI2",
     "PI2Config",
-    "PI2Result",
     "RCMCost",
     "line_distance",
     "path_distance",
-    "pi2",
     "probabilities",
 ]
 
@@ -76,12 +78,10 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class PI2Config:
-    """PI² settings.
+    """PI² settings (when to stop is the loop's: :func:`hocil_learn.optimize.optimize`).
 
     Attributes
     ----------
-    n_iterations : int
-        Maximum number of updates.
     n_rollouts : int
         Roll-outs per update, ``N_k`` of Algorithm 2 (>= 2).
     exploration_std : float or tuple of float
@@ -93,25 +93,15 @@ class PI2Config:
         ``h``: the spread of ``exp(-h ...)`` over the cost range (> 0).
     control_cost : float
         ``R = control_cost * I`` of Eq. (3.11) (>= 0), per time step.
-    cost_tol : float, optional
-        Stop early when the noise-free cost improved by less than this
-        fraction over the last ``patience`` iterations.
-    patience : int
-        Iterations considered by ``cost_tol``.
     """
 
-    n_iterations: int = 50
     n_rollouts: int = 10
     exploration_std: float | tuple[float, ...] = 1.0
     decay: float = 0.98
     eliteness: float = 10.0
     control_cost: float = 0.0
-    cost_tol: float | None = None
-    patience: int = 10
 
     def __post_init__(self) -> None:
-        if int(self.n_iterations) != self.n_iterations or self.n_iterations < 1:
-            raise ValueError(f"PI2Config.n_iterations must be >= 1, got {self.n_iterations}")
         if int(self.n_rollouts) != self.n_rollouts or self.n_rollouts < 2:
             raise ValueError(f"PI2Config.n_rollouts must be >= 2, got {self.n_rollouts}")
         std = np.atleast_1d(np.asarray(self.exploration_std, dtype=float))
@@ -125,50 +115,6 @@ class PI2Config:
             raise ValueError(f"PI2Config.eliteness must be positive, got {self.eliteness}")
         if not (math.isfinite(self.control_cost) and self.control_cost >= 0):
             raise ValueError(f"PI2Config.control_cost must be >= 0, got {self.control_cost}")
-        if self.cost_tol is not None and not (self.cost_tol >= 0):
-            raise ValueError(f"PI2Config.cost_tol must be >= 0, got {self.cost_tol}")
-        if int(self.patience) < 1:
-            raise ValueError(f"PI2Config.patience must be >= 1, got {self.patience}")
-
-
-@dataclass
-class PI2Result:
-    """What a PI² run produced.
-
-    Attributes
-    ----------
-    params : ndarray, shape (n_params,)
-        Final parameters (also written to the model).
-    best_params : ndarray, shape (n_params,)
-        Noise-free parameters with the lowest cost seen.
-    best_cost : float
-    costs : ndarray, shape (n_done + 1,)
-        Total cost of the noise-free parameters before the first update and
-        after every update.
-    rollout_costs : ndarray, shape (n_done, n_rollouts)
-        Total cost of every perturbed roll-out.
-    exploration_std : ndarray, shape (n_done,)
-        Scale of ``sigma`` (relative to the initial one) at each iteration.
-    n_evaluations : int
-        Roll-outs evaluated (perturbed and noise-free).
-    converged : bool
-        Whether ``cost_tol`` stopped the run before ``n_iterations``.
-    """
-
-    params: np.ndarray
-    best_params: np.ndarray
-    best_cost: float
-    costs: np.ndarray
-    rollout_costs: np.ndarray
-    exploration_std: np.ndarray
-    n_evaluations: int
-    converged: bool = False
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def n_iterations(self) -> int:
-        """Updates done."""
-        return int(self.rollout_costs.shape[0])
 
 
 def probabilities(costs: np.ndarray, eliteness: float = 10.0) -> np.ndarray:
@@ -195,36 +141,13 @@ def probabilities(costs: np.ndarray, eliteness: float = 10.0) -> np.ndarray:
     return np.asarray(w / w.sum(axis=0, keepdims=True))
 
 
-def _as_cost(value: Any) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
-    if arr.ndim != 1 or arr.size == 0:
-        raise ValueError(f"cost must return a number or a 1-D array, got shape {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ValueError("cost returned a NaN or infinite value")
-    return arr
-
-
-def pi2(
-    model: Parametric,
-    cost: Callable[[Any], float | np.ndarray],
-    rollout: Callable[[Any], Any],
-    config: PI2Config,
-    rng: np.random.Generator,
-    activations: np.ndarray | None = None,
-) -> PI2Result:
-    """Improve ``model``'s parameters by PI² (Algorithm 2).
+class PI2:
+    """PI² (Algorithm 2) as an ask/tell optimiser (:class:`hocil_learn.optimize.Optimizer`).
 
     Parameters
     ----------
-    model : Parametric
-        Changed in place; ends with the final parameters.
-    cost : callable
-        ``cost(rollout(model)) ->`` a number (episodic) or an array of shape
-        (K,) of immediate costs per time step, the terminal cost included in
-        the last entry (Eq. 3.11). Must be finite.
-    rollout : callable
-        ``rollout(model) -> anything cost accepts``, e.g.
-        ``lambda m: m.rollout(1e-3)``.
+    x0 : ndarray, shape (n_params,)
+        Initial parameters ``theta``, e.g. ``model.get_params()``.
     config : PI2Config
     rng : numpy.random.Generator
         Source of the exploration noise.
@@ -233,99 +156,134 @@ def pi2(
         ``dmp.parameter_activations(dt, duration)`` on the roll-out's grid;
         default: uniform weights (``w = 1``).
 
-    Returns
-    -------
-    PI2Result
+    Notes
+    -----
+    Costs are validated as in Algorithm 2: they must be finite, and every
+    evaluation must give the same number K of time steps.
     """
-    if not isinstance(rng, np.random.Generator):
-        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-    theta = np.asarray(model.get_params(), dtype=float).copy()
-    n_params = theta.shape[0]
-    if np.atleast_1d(np.asarray(config.exploration_std)).size not in (1, n_params):
-        raise ValueError(
-            f"PI2Config.exploration_std has {np.size(config.exploration_std)} values "
-            f"for {n_params} parameters"
-        )
-    std0 = np.broadcast_to(np.asarray(config.exploration_std, dtype=float), (n_params,))
-    K = config.n_rollouts
-    r = config.control_cost
 
-    def evaluate(params: np.ndarray) -> np.ndarray:
-        model.set_params(params)
-        return _as_cost(cost(rollout(model)))
+    def __init__(
+        self,
+        x0: np.ndarray,
+        config: PI2Config,
+        rng: np.random.Generator,
+        activations: np.ndarray | None = None,
+    ) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        theta = np.array(x0, dtype=float).reshape(-1)
+        if theta.size == 0 or not np.isfinite(theta).all():
+            raise ValueError("x0 must be a non-empty finite vector")
+        n_params = theta.shape[0]
+        if np.atleast_1d(np.asarray(config.exploration_std)).size not in (1, n_params):
+            raise ValueError(
+                f"PI2Config.exploration_std has {np.size(config.exploration_std)} values "
+                f"for {n_params} parameters"
+            )
+        self.config = config
+        self.rng = rng
+        self.theta = theta
+        self.std0 = np.broadcast_to(np.asarray(config.exploration_std, dtype=float), (n_params,))
+        self.activations = None if activations is None else np.asarray(activations, dtype=float)
+        self.scale = 1.0
+        self._eps: np.ndarray | None = None
+        self._n_steps: int | None = None
+        self._time_weight = np.ones((1, n_params))
+        self._remaining = np.ones(1)
 
-    first = evaluate(theta)
-    n_steps = first.size
-    if activations is not None:
-        w = np.asarray(activations, dtype=float)
-        if n_steps == 1:
-            raise ValueError("activations need a per-time-step cost (cost returned one number)")
-        if w.shape != (n_steps, n_params):
-            raise ValueError(f"activations must have shape ({n_steps}, {n_params}), got {w.shape}")
-    else:
-        w = np.ones((n_steps, n_params))
-    # (N - i) w_{j, t_i} of Eq. (3.15), normalised per parameter.
-    time_weight = (n_steps - np.arange(n_steps))[:, None] * w
-    norm = time_weight.sum(axis=0)
-    time_weight = time_weight / np.where(norm > 0, norm, 1.0)
-    remaining = (n_steps - np.arange(n_steps)).astype(float)
+    # ----------------------------------------------------------- Optimizer
+    @property
+    def mean(self) -> np.ndarray:
+        """Current ``theta``, shape (n_params,)."""
+        return self.theta
 
-    def total(c: np.ndarray, params: np.ndarray) -> float:
-        return float(c.sum() + 0.5 * r * n_steps * float(params @ params))
+    @property
+    def step_size(self) -> float:
+        """Scale of ``sigma`` relative to the initial one (``decay`` per update)."""
+        return self.scale
 
-    costs = [total(first, theta)]
-    best_cost, best_params = costs[0], theta.copy()
-    rollout_costs: list[np.ndarray] = []
-    scales: list[float] = []
-    evaluations = 1
-    converged = False
-    scale = 1.0
-    for iteration in range(config.n_iterations):
-        eps = rng.standard_normal((K, n_params)) * (scale * std0)
-        to_go = np.empty((K, n_steps))
-        totals = np.empty(K)
-        for n in range(K):
-            c = evaluate(theta + eps[n])
-            if c.size != n_steps:
-                raise ValueError(
-                    f"cost returned {c.size} values, the first roll-out returned {n_steps}"
-                )
+    @property
+    def popsize(self) -> int:
+        """``N_k``."""
+        return int(self.config.n_rollouts)
+
+    def ask(self) -> np.ndarray:
+        """``theta + eps_n``, ``eps_n ~ N(0, sigma^2 Sigma)``, shape (N_k, n_params)."""
+        eps = self.rng.standard_normal((self.popsize, self.theta.size)) * (self.scale * self.std0)
+        self._eps = eps
+        return self.theta + eps
+
+    def total(self, costs: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+        """Total cost of each roll-out (Eq. 3.11), shape (P,): immediate costs plus ``R``."""
+        c = self._costs(costs)
+        out = c.sum(axis=1)
+        r = self.config.control_cost
+        if r > 0:
+            out = out + 0.5 * r * c.shape[1] * np.array([float(p @ p) for p in thetas])
+        return np.asarray(out)
+
+    def tell(self, costs: np.ndarray) -> None:
+        """Eqs. (3.12)-(3.16) from the costs of the last :meth:`ask`, shape (N_k,) or (N_k, K)."""
+        if self._eps is None:
+            raise ValueError("tell() needs the candidates of an ask() first")
+        c = self._costs(costs)
+        if c.shape[0] != self.popsize:
+            raise ValueError(f"expected the costs of {self.popsize} roll-outs, got {c.shape[0]}")
+        eps, self._eps = self._eps, None
+        r = self.config.control_cost
+        to_go = np.empty_like(c)
+        for n in range(c.shape[0]):
             # Cost-to-go S(tau_i) of Eq. (3.12), one row per roll-out.
-            to_go[n] = np.cumsum(c[::-1])[::-1]
+            to_go[n] = np.cumsum(c[n, ::-1])[::-1]
             if r > 0:
-                p = theta + eps[n]
-                to_go[n] += 0.5 * r * float(p @ p) * remaining
-            totals[n] = to_go[n, 0]
-        evaluations += K
-        P = probabilities(to_go, config.eliteness)  # (K, n_steps), Eq. (3.14)
-        delta_t = P.T @ eps  # (n_steps, n_params), delta theta_{t_i}
-        delta = (time_weight * delta_t).sum(axis=0)  # Eq. (3.15)
-        theta = theta + delta  # Eq. (3.16)
-        rollout_costs.append(totals)
-        scales.append(scale)
-        current = total(evaluate(theta), theta)
-        evaluations += 1
-        costs.append(current)
-        if current < best_cost:
-            best_cost, best_params = current, theta.copy()
-        log.debug("PI2 iteration %d: cost %.6g (sigma x%.3g)", iteration, current, scale)
-        scale *= config.decay
-        if config.cost_tol is not None and len(costs) > config.patience:
-            old = costs[-1 - config.patience]
-            if old - min(costs[-config.patience :]) <= config.cost_tol * abs(old):
-                converged = True
-                break
-    model.set_params(theta)
-    return PI2Result(
-        params=theta,
-        best_params=best_params,
-        best_cost=best_cost,
-        costs=np.asarray(costs),
-        rollout_costs=np.asarray(rollout_costs),
-        exploration_std=np.asarray(scales),
-        n_evaluations=evaluations,
-        converged=converged,
-    )
+                p = self.theta + eps[n]
+                to_go[n] += 0.5 * r * float(p @ p) * self._remaining
+        P = probabilities(to_go, self.config.eliteness)  # (N_k, K), Eq. (3.14)
+        delta_t = P.T @ eps  # (K, n_params), delta theta_{t_i}
+        delta = (self._time_weight * delta_t).sum(axis=0)  # Eq. (3.15)
+        self.theta = self.theta + delta  # Eq. (3.16)
+        log.debug("PI2 update: |delta theta| %.3g (sigma x%.3g)", np.linalg.norm(delta), self.scale)
+        self.scale *= self.config.decay
+
+    def converged(self) -> bool:
+        """PI² has no internal stopping criterion (the loop's ``cost_tol`` is its own)."""
+        return False
+
+    # ------------------------------------------------------------- helpers
+    def _costs(self, costs: np.ndarray) -> np.ndarray:
+        """``costs`` as (P, K) finite floats; fixes K (and the time weights) on first use."""
+        c = np.asarray(costs, dtype=float)
+        c = c[:, None] if c.ndim == 1 else c
+        if c.ndim != 2 or c.size == 0:
+            raise ValueError(f"costs must have shape (P,) or (P, K), got {np.shape(costs)}")
+        if not np.isfinite(c).all():
+            raise ValueError("cost returned a NaN or infinite value")
+        if self._n_steps is None:
+            self._set_steps(c.shape[1])
+        elif c.shape[1] != self._n_steps:
+            raise ValueError(
+                f"cost returned {c.shape[1]} values, the first roll-out returned {self._n_steps}"
+            )
+        return c
+
+    def _set_steps(self, n_steps: int) -> None:
+        n_params = self.theta.size
+        if self.activations is not None:
+            w = self.activations
+            if n_steps == 1:
+                raise ValueError("activations need a per-time-step cost (cost returned one number)")
+            if w.shape != (n_steps, n_params):
+                raise ValueError(
+                    f"activations must have shape ({n_steps}, {n_params}), got {w.shape}"
+                )
+        else:
+            w = np.ones((n_steps, n_params))
+        # (N - i) w_{j, t_i} of Eq. (3.15), normalised per parameter.
+        time_weight = (n_steps - np.arange(n_steps))[:, None] * w
+        norm = time_weight.sum(axis=0)
+        self._time_weight = time_weight / np.where(norm > 0, norm, 1.0)
+        self._remaining = (n_steps - np.arange(n_steps)).astype(float)
+        self._n_steps = n_steps
 
 
 @dataclass(frozen=True)
@@ -363,9 +321,11 @@ class RCMCost:
     eta2: float = 1e3
     eta3: float = 1e10
 
-    def __call__(self, rollout: tuple[np.ndarray, ...]) -> np.ndarray:
-        """Per-step costs, shape (K,), of a roll-out ``(t, x, xd, xdd)``."""
-        t, x, _, xdd = rollout[:4]
+    def __call__(self, rollout: Rollout) -> np.ndarray:
+        """Per-step costs, shape (K,), of a roll-out with accelerations (a DMP's)."""
+        t, x, xdd = rollout.t, rollout.x, rollout.xdd
+        if xdd is None:
+            raise ValueError("RCMCost needs a roll-out with accelerations (xdd)")
         dt = float(t[1] - t[0]) if t.shape[0] > 1 else 1.0
         a = x[0] if self.start is None else np.asarray(self.start, dtype=float)
         b = x[-1] if self.goal is None else np.asarray(self.goal, dtype=float)

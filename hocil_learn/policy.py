@@ -30,40 +30,37 @@ those of the training frame translated to the configured goal, exactly as in
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from hocil_learn.ds import GMMDynamicalSystem
 from hocil_learn.params import check_params
+from hocil_learn.rollout import Rollout, n_steps
 from hocil_learn.xnes import StableDSNoiseShaper
 
 __all__ = ["DSPolicy", "PolicyRollout"]
 
 
 @dataclass
-class PolicyRollout:
-    """A batch of policy roll-outs (explicit Euler).
+class PolicyRollout(Rollout):
+    """A batch of policy roll-outs (explicit Euler), a :class:`~hocil_learn.rollout.Rollout`.
+
+    ``x`` (T, P, d) are the states (a roll-out that stopped, at a collision,
+    keeps its last state) and ``xd`` (T, P, d) the velocities (0 after
+    stopping); ``settled``: the roll-outs ended early, every one within
+    ``tol`` of the goal or stopped.
 
     Attributes
     ----------
-    t : ndarray, shape (T,)
-        Time, s.
-    x : ndarray, shape (T, P, d)
-        States; a roll-out that stopped (collision) keeps its last state.
-    xd : ndarray, shape (T, P, d)
-        Velocities (0 after stopping).
     extra : ndarray, shape (T, P, r - d)
         Extra policy outputs (e.g. stiffness targets).
     alive : ndarray of bool, shape (T, P)
         False from the step a roll-out was stopped.
     """
 
-    t: np.ndarray
-    x: np.ndarray
-    xd: np.ndarray
-    extra: np.ndarray
-    alive: np.ndarray
+    extra: np.ndarray = field(kw_only=True)
+    alive: np.ndarray = field(kw_only=True)
 
 
 class DSPolicy:
@@ -233,9 +230,10 @@ class DSPolicy:
         thetas: np.ndarray,
         start: np.ndarray,
         dt: float,
-        n_steps: int,
+        duration: float,
+        *,
+        tol: float | None = None,
         stop: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-        settle_tol: float | None = None,
         chunk: int = 32,
     ) -> PolicyRollout:
         """Roll out a population of parameter vectors from one start (explicit Euler).
@@ -246,16 +244,17 @@ class DSPolicy:
         start : ndarray, shape (d,)
         dt : float
             Euler step, s.
-        n_steps : int
+        duration : float
+            s; ``round(duration / dt)`` steps (:func:`hocil_learn.rollout.n_steps`).
+        tol : float, optional
+            End early once every roll-out is stopped or closer than this to
+            the goal (the arrays are then shorter than ``n_steps + 1``).
         stop : callable, optional
             ``stop(x_prev (M, d), x_new (M, d)) -> bool (M,)``: roll-outs for
             which it returns True on a step (e.g. a collision) freeze at
             ``x_prev`` (Sec. 4.6.2: "the motion will stop"). It must act row
             by row: it is called once per ``chunk`` steps with the steps of
             every roll-out stacked (M = P x steps).
-        settle_tol : float, optional
-            End early once every roll-out is stopped or closer than this to
-            the goal (the arrays are then shorter than ``n_steps + 1``).
         chunk : int
             Steps integrated between two evaluations of ``stop`` and of the
             settling test.
@@ -283,7 +282,7 @@ class DSPolicy:
         if int(chunk) != chunk or chunk < 1:
             raise ValueError(f"chunk must be an integer >= 1, got {chunk}")
         P, K, r, d = th.shape[0], self.K, self.r, self.d
-        n = int(n_steps)
+        n = n_steps(dt, duration)
         W1, S1, Th = self._rollout_operators(th, dt)
         # x1 = [x, 1]: the affine terms of the weights and of Phi(x) Theta are
         # folded into W1, S1 and Th, so each Euler step is a few small GEMMs.
@@ -293,7 +292,7 @@ class DSPolicy:
         outs = np.empty((n + 1, P, r))
         al = np.empty((n + 1, P), dtype=bool)
         alive = np.ones(P, dtype=bool)
-        tol2 = None if settle_tol is None else float(settle_tol) ** 2
+        tol2 = None if tol is None else float(tol) ** 2
         goal = self.goal
         T = n + 1
         s0 = 0
@@ -354,6 +353,7 @@ class DSPolicy:
             t=np.arange(T) * dt,
             x=xs[:T],
             xd=outs[:T, :, :d],
+            settled=T < n + 1,
             extra=outs[:T, :, d:],
             alive=al[:T],
         )

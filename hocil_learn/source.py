@@ -1,64 +1,50 @@
 """Learned models as trajectory sources for the tracking pipeline.
 
 :class:`LearnedSource` implements :class:`hocil.trajectory.TrajectorySource`
-for any model with the primitive API of :mod:`hocil_learn`:
+for any :class:`hocil_learn.rollout.RolloutModel` (the DMPs of
+:mod:`hocil_learn.dmp`, the dynamical system of :mod:`hocil_learn.ds`): it
+configures the model's start and goal, reads the goal back as
+``model.goal`` and rolls it out with ``model.rollout(dt, duration, tol=...)``,
+which returns a :class:`hocil_learn.rollout.Rollout` with ``x``, ``xd`` of
+shape (K, 3) sampled every ``dt`` from ``t = 0``.
 
-* ``configure(start=..., goal=...)`` (``goal`` is passed only when given);
-* ``rollout(dt, duration=...) -> (t, x, xd, ...)`` with ``x``, ``xd`` of
-  shape (K, 3) sampled every ``dt`` from ``t = 0``; a model whose
-  ``rollout`` takes ``max_duration`` (and ``tol``) instead, like a
-  time-invariant dynamical system that integrates until it reaches its
-  goal, is called with those.
+The model is started at the end effector of the start configuration (forward
+kinematics of the planning model), so the reference begins exactly where the
+robot is, and rolled out at the control period. Its velocity is the model's
+own state velocity, consistent with the positions to the integration order of
+the model (checked in the tests against finite differences).
 
-That covers the DMPs of :mod:`hocil_learn.dmp` and a time-invariant
-dynamical system alike. The model is started at the end effector of the
-start configuration (forward kinematics of the planning model), so the
-reference begins exactly where the robot is, and rolled out at the control
-period. Its velocity is the model's own state velocity, consistent with
-the positions to the integration order of the model (checked in the tests
-against finite differences).
-
-Duration: with ``duration`` given, the model is rolled out for exactly that
-long. Without it (the natural choice for a dynamical system, which has no
-time constant) the model is rolled out for up to ``max_duration`` and the
-reference ends at the first sample that is within ``tolerance`` of the goal
-and slower than ``velocity_tolerance`` (or at the last sample, if the model
-stopped itself within ``tolerance`` of the goal); then ``hold`` seconds at
-rest are appended, as :func:`hocil.trajectory.task_reference`
-does, so the tracker can settle. No hold is appended after a motion cut
-short away from the goal (the velocity would jump to 0); after a model that
-stopped itself at the goal the velocity steps from its final (small) value
-to 0.
+Duration: with ``duration`` given, the model is rolled out for that long (a
+time-invariant model, ``model.time_invariant``, stops earlier if it reaches
+its goal within ``tolerance``). Without it (the natural choice for a
+dynamical system, which has no time constant) the model is rolled out for up
+to ``max_duration`` (a time-invariant one until it is within ``tolerance`` of
+its goal) and the reference ends at the first sample that is within
+``tolerance`` of the goal and slower than ``velocity_tolerance`` (or at the
+last sample, if the model stopped itself within ``tolerance`` of the goal);
+then ``hold`` seconds at rest are appended, as
+:func:`hocil.trajectory.task_reference` does, so the tracker can settle. No
+hold is appended after a motion cut short away from the goal (the velocity
+would jump to 0); after a model that stopped itself at the goal the velocity
+steps from its final (small) value to 0.
 """
 
 from __future__ import annotations
 
-import inspect
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from hocil.robot import RobotModel
 from hocil.trajectory import TaskTrajectory
+from hocil_learn.rollout import RolloutModel
 
-__all__ = ["LearnedSource", "RolloutModel"]
+__all__ = ["LearnedSource"]
 
 log = logging.getLogger(__name__)
-
-
-class RolloutModel(Protocol):
-    """What :class:`LearnedSource` needs from a model."""
-
-    def configure(self, *args: Any, **kwargs: Any) -> Any:
-        """Set start (and goal)."""
-        ...
-
-    def rollout(self, dt: float, duration: float | None = None) -> tuple[np.ndarray, ...]:
-        """``(t, x, xd, ...)`` sampled every ``dt``."""
-        ...
 
 
 @dataclass
@@ -155,30 +141,6 @@ class LearnedSource:
         """End effector at the start configuration, shape (3,), m."""
         return self.robot.ee_position(self.start_configuration)
 
-    def _model_goal(self) -> np.ndarray | None:
-        if self.goal is not None:
-            return self.goal
-        for attr in ("goal", "goal_", "attractor_"):
-            value = getattr(self.model, attr, None)
-            if isinstance(value, np.ndarray) and value.shape == (3,):
-                return value
-        return None
-
-    def _rollout_kwargs(self, length: float) -> dict[str, float]:
-        """Keyword arguments for the model's ``rollout`` (``duration`` or ``max_duration``)."""
-        try:
-            names = inspect.signature(self.model.rollout).parameters
-        except (TypeError, ValueError):
-            return {"duration": length}
-        if "duration" in names:
-            return {"duration": length}
-        if "max_duration" in names:
-            kwargs = {"max_duration": length}
-            if "tol" in names:
-                kwargs["tol"] = self.tolerance
-            return kwargs
-        return {}
-
     def trajectory(self, control_period: float) -> TaskTrajectory:
         """Configure the model at the robot's end effector and roll it out.
 
@@ -191,21 +153,17 @@ class LearnedSource:
         dt = float(control_period)
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"control period must be positive, got {control_period}")
-        n_dims = getattr(self.model, "n_dims_", None)
-        if n_dims is not None and n_dims != 3:
+        n_dims = self.model.n_dims_
+        if n_dims != 3:
             raise ValueError(
                 f"{self.name}: the model must be 3-D (end-effector positions), it is {n_dims}-D"
             )
-        start = self.start_position()
-        if self.goal is None:
-            self.model.configure(start=start)
-        else:
-            self.model.configure(start=start, goal=self.goal)
+        self.model.configure(start=self.start_position(), goal=self.goal)
+        goal = np.asarray(self.model.goal, dtype=float)
         length = self.duration if self.duration is not None else self.max_duration
-        result = self.model.rollout(dt, **self._rollout_kwargs(length))
-        if len(result) < 3:
-            raise ValueError(f"{self.name}: rollout must return (t, x, xd, ...)")
-        t, x, xd = (np.asarray(a, dtype=float) for a in result[:3])
+        tol = self.tolerance if self.model.time_invariant else None
+        roll = self.model.rollout(dt, length, tol=tol)
+        t, x, xd = (np.asarray(a, dtype=float) for a in (roll.t, roll.x, roll.xd))
         if x.ndim != 2 or x.shape[1] != 3 or xd.shape != x.shape:
             raise ValueError(
                 f"{self.name}: the model must be 3-D (end-effector positions); "
@@ -217,13 +175,11 @@ class LearnedSource:
             )
         if not np.allclose(np.diff(t), dt, rtol=1e-6, atol=1e-12):
             raise ValueError(f"{self.name}: rollout is not sampled every {dt} s")
-        goal = self._model_goal()
         settled_at: int | None = None
-        at_goal = goal is not None and float(np.linalg.norm(x[-1] - goal)) <= self.tolerance
+        at_goal = float(np.linalg.norm(x[-1] - goal)) <= self.tolerance
         if self.duration is None:
             rest = np.linalg.norm(xd, axis=1) <= self.velocity_tolerance
-            if goal is not None:
-                rest &= np.linalg.norm(x - goal, axis=1) <= self.tolerance
+            rest &= np.linalg.norm(x - goal, axis=1) <= self.tolerance
             rest[0] = False  # keep at least two samples for a model that starts settled
             if rest.any():
                 settled_at = int(np.argmax(rest))
@@ -232,10 +188,10 @@ class LearnedSource:
                 settled_at = x.shape[0] - 1
             else:
                 log.warning(
-                    "%s: not settled within max_duration = %.3g s (final goal distance %s)",
+                    "%s: not settled within max_duration = %.3g s (final goal distance %.3g m)",
                     self.name,
                     self.max_duration,
-                    "n/a" if goal is None else f"{np.linalg.norm(x[-1] - goal):.3g} m",
+                    np.linalg.norm(x[-1] - goal),
                 )
         final_speed = float(np.linalg.norm(xd[-1]))
         if self.hold > 0 and (settled_at is not None or final_speed <= self.velocity_tolerance):
@@ -247,12 +203,11 @@ class LearnedSource:
             "model": type(self.model).__name__,
             "duration": float(times[-1]),
             "settled": "yes" if settled_at is not None else "no",
+            "goal_x": float(goal[0]),
+            "goal_y": float(goal[1]),
+            "goal_z": float(goal[2]),
+            "goal_error_m": float(np.linalg.norm(x[-1] - goal)),
         }
-        if goal is not None:
-            params.update(
-                {"goal_x": float(goal[0]), "goal_y": float(goal[1]), "goal_z": float(goal[2])}
-            )
-            params["goal_error_m"] = float(np.linalg.norm(x[-1] - goal))
         return TaskTrajectory(
             t=times,
             position=x,

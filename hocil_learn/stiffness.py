@@ -21,7 +21,8 @@ The desired motion and the stiffness depend on the desired state only, so
 :func:`desired_reference` computes them for a whole population (one
 :meth:`hocil_learn.policy.DSPolicy.rollout`) and a plant then tracks them.
 Two plants share one interface, ``rollout(policy, thetas, start, dt,
-n_steps) -> PlantRollout``:
+duration) -> PlantRollout`` (a :class:`hocil_learn.rollout.Rollout` of the
+plant's actual motion):
 
 * :class:`PointMassPlant`: the closed loop of the variable impedance law of
   Eq. (4.49) for a Cartesian point of mass ``mass`` (the Panda's
@@ -42,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hocil_learn.policy import DSPolicy, PolicyRollout
+from hocil_learn.rollout import Rollout, n_steps
 
 __all__ = [
     "CostTerms",
@@ -103,29 +105,25 @@ class StiffnessFilter:
 
 
 @dataclass
-class PlantRollout:
-    r"""Batched roll-out of the impedance-controlled plant.
+class PlantRollout(Rollout):
+    r"""Batched roll-out of the impedance-controlled plant, a :class:`~hocil_learn.rollout.Rollout`.
+
+    ``x``, ``xd`` (T, P, d) are the actual position and velocity of the plant.
 
     Attributes
     ----------
-    t : ndarray, shape (T,)
     x_d, xd_d : ndarray, shape (T, P, d)
         Desired state of the dynamical system and its velocity.
-    x, xd : ndarray, shape (T, P, d)
-        Actual position and velocity of the plant.
     K_p : ndarray, shape (T, P, n_s)
         Stiffness, N/m.
     rho : ndarray, shape (T, P, r)
         Policy outputs :math:`\Phi(x^d)(\Theta+\varpi)`.
     """
 
-    t: np.ndarray
-    x_d: np.ndarray
-    xd_d: np.ndarray
-    x: np.ndarray
-    xd: np.ndarray
-    K_p: np.ndarray
-    rho: np.ndarray
+    x_d: np.ndarray = field(kw_only=True)
+    xd_d: np.ndarray = field(kw_only=True)
+    K_p: np.ndarray = field(kw_only=True)
+    rho: np.ndarray = field(kw_only=True)
 
 
 def desired_reference(
@@ -133,7 +131,7 @@ def desired_reference(
     thetas: np.ndarray,
     start: np.ndarray,
     dt: float,
-    n_steps: int,
+    duration: float,
     stiffness_filter: StiffnessFilter,
 ) -> tuple[PolicyRollout, np.ndarray]:
     r"""Desired motion and stiffness of a population, Eqs. (4.9) and (4.56)-(4.59).
@@ -149,7 +147,8 @@ def desired_reference(
     start : ndarray, shape (d,)
     dt : float
         s.
-    n_steps : int
+    duration : float
+        s (``round(duration / dt)`` steps).
     stiffness_filter : StiffnessFilter
 
     Returns
@@ -161,7 +160,7 @@ def desired_reference(
         The filtered, clipped stiffness, N/m: :math:`K_p(0)` is the clipped
         first target, then Eq. (4.56) over each step.
     """
-    desired = policy.rollout(np.atleast_2d(thetas), start, dt, int(n_steps))
+    desired = policy.rollout(np.atleast_2d(thetas), start, dt, duration)
     T = desired.t.size
     K = np.empty((T, desired.x.shape[1], desired.extra.shape[2]))
     K[0] = np.clip(desired.extra[0], stiffness_filter.k_min, stiffness_filter.k_max)
@@ -228,7 +227,7 @@ class PointMassPlant:
         thetas: np.ndarray,
         start: np.ndarray,
         dt: float,
-        n_steps: int,
+        duration: float,
     ) -> PlantRollout:
         """Simulate a population.
 
@@ -241,7 +240,8 @@ class PointMassPlant:
             Start of both the desired and the actual state (at rest).
         dt : float
             s.
-        n_steps : int
+        duration : float
+            s (``round(duration / dt)`` steps).
 
         Returns
         -------
@@ -252,12 +252,12 @@ class PointMassPlant:
         ns = policy.r - d
         if ns not in (1, d):
             raise ValueError(f"policy needs 1 or {d} stiffness rows, has {ns}")
-        n = int(n_steps)
+        n = n_steps(dt, duration)
         sub = 1 if self.timestep is None else round(dt / self.timestep)
         if sub < 1 or (self.timestep is not None and abs(sub * self.timestep - dt) > 1e-9):
             raise ValueError(f"dt={dt} must be a multiple of the timestep {self.timestep}")
         h = dt / sub
-        desired, K = desired_reference(policy, th, start, dt, n, self.stiffness_filter)
+        desired, K = desired_reference(policy, th, start, dt, duration, self.stiffness_filter)
         x_d, v_d = desired.x, desired.xd  # (T, P, d)
         rho = np.concatenate([v_d, desired.extra], axis=2)
         Kd = np.broadcast_to(K, (n + 1, P, d)) if ns == 1 else K
@@ -283,15 +283,7 @@ class PointMassPlant:
                 F_ext = F_c if F_c is not None else self.external_force(x)
                 v = v + hm * (Fi - Ki * x - Di * v + F_ext)
                 x = x + h * v
-        return PlantRollout(
-            t=np.arange(n + 1) * dt,
-            x_d=x_d,
-            xd_d=v_d,
-            x=xs,
-            xd=vs,
-            K_p=K,
-            rho=rho,
-        )
+        return PlantRollout(t=np.arange(n + 1) * dt, x=xs, xd=vs, x_d=x_d, xd_d=v_d, K_p=K, rho=rho)
 
 
 @dataclass(frozen=True)

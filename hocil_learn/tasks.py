@@ -17,11 +17,14 @@ seeded noise) so the experiments are reproducible.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from hocil.trajectory import minimum_jerk
+from hocil_learn.optimize import Evaluation, Objective
 from hocil_learn.policy import DSPolicy, PolicyRollout
+from hocil_learn.stiffness import stiffness_cost
 
 __all__ = ["BucketCost", "BucketTask", "ViaPointTask", "min_jerk_demos"]
 
@@ -165,8 +168,7 @@ class BucketTask:
     ) -> PolicyRollout:
         """Roll out a population from ``start`` (default :attr:`start`)."""
         start = self.start if start is None else start
-        n = round(self.duration / self.dt)
-        return policy.rollout(thetas, start, self.dt, n, stop=self.stop, settle_tol=1e-3)
+        return policy.rollout(thetas, start, self.dt, self.duration, stop=self.stop, tol=1e-3)
 
     def cost(self, roll: PolicyRollout) -> BucketCost:
         r"""Eq. (4.61) with :math:`R = I` and the running terms integrated over time.
@@ -189,6 +191,23 @@ class BucketTask:
         return BucketCost(
             goal_term, a1 * acc, a2 * speed.sum(axis=0) * dt, a3 * ctrl, total, collided, path
         )
+
+    def objective(self) -> Objective:
+        """Eq. (4.61) of a population from :attr:`start`, an objective of the loop.
+
+        Returns
+        -------
+        callable
+            ``objective(policy, thetas) -> Evaluation`` with the costs' totals,
+            the :class:`PolicyRollout` and the :class:`BucketCost`.
+        """
+
+        def objective(policy: DSPolicy, thetas: np.ndarray) -> Evaluation:
+            roll = self.rollout(policy, thetas)
+            terms = self.cost(roll)
+            return Evaluation(terms.total, roll, terms)
+
+        return objective
 
 
 @dataclass
@@ -248,6 +267,31 @@ class ViaPointTask:
         """``n`` bowed minimum-jerk demonstrations from near :attr:`start`."""
         starts = self.start + rng.uniform(-0.01, 0.01, size=(n, 2))
         return min_jerk_demos(starts, self.goal, 2.0, 200, rng, bow=self.bow, noise=0.003)
+
+    def objective(self, plant: Any, via_points: np.ndarray) -> Objective:
+        """Eq. (4.62) of a population on ``plant``, an objective of the loop.
+
+        Parameters
+        ----------
+        plant : PointMassPlant or PandaPlant
+            Executes the policy (:mod:`hocil_learn.stiffness`).
+        via_points : ndarray, shape (N_via, 2)
+            m.
+
+        Returns
+        -------
+        callable
+            ``objective(policy, thetas) -> Evaluation`` with the costs' totals,
+            the :class:`hocil_learn.stiffness.PlantRollout` and the
+            :class:`hocil_learn.stiffness.CostTerms`.
+        """
+
+        def objective(policy: DSPolicy, thetas: np.ndarray) -> Evaluation:
+            roll = plant.rollout(policy, thetas, self.start, self.dt, self.duration)
+            terms = stiffness_cost(roll, self.goal, via_points)
+            return Evaluation(terms.total, roll, terms)
+
+        return objective
 
     def via_points(self, path: np.ndarray) -> np.ndarray:
         """Via-points offset sideways (to the left of the motion) from ``path`` (T, 2)."""

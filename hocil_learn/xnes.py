@@ -39,12 +39,17 @@ utilities :math:`v_i = \max(0, \ln(l/2 + 1) - \ln i) / \sum_j \max(0,
 Stability-shaped exploration (Sec. 4.5.1, Eqs. 4.44-4.48) is provided by
 :class:`StableDSNoiseShaper`; any object with the :class:`NoiseShaper`
 methods can be plugged in.
+
+:class:`XNES` is an ask/tell :class:`hocil_learn.optimize.Optimizer`: the
+loop :func:`hocil_learn.optimize.optimize` runs it on any
+:class:`hocil_learn.params.Parametric` model, as it runs PI²::
+
+    opt = XNES(policy.get_params(), 0.3, rng, popsize=10, shaper=policy.stability_shaper())
+    result = optimize(policy, opt, objective, n_iterations=200)
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -53,11 +58,8 @@ __all__ = [
     "XNES",
     "NoiseShaper",
     "StableDSNoiseShaper",
-    "XNESHistory",
-    "XNESResult",
     "default_learning_rates",
     "expm_symmetric",
-    "minimize_xnes",
     "rank_utilities",
 ]
 
@@ -147,62 +149,8 @@ class NoiseShaper(Protocol):
         ...
 
 
-@dataclass
-class XNESHistory:
-    """Per-generation record.
-
-    Attributes
-    ----------
-    n_evals : list of int
-        Cumulative evaluations after the generation.
-    best_cost, mean_cost : list of float
-        Best and mean cost of the generation's samples.
-    sigma : list of float
-        Step size after the update.
-    """
-
-    n_evals: list[int] = field(default_factory=list)
-    best_cost: list[float] = field(default_factory=list)
-    mean_cost: list[float] = field(default_factory=list)
-    sigma: list[float] = field(default_factory=list)
-
-
-@dataclass
-class XNESResult:
-    """Outcome of :func:`minimize_xnes`.
-
-    Attributes
-    ----------
-    x_best : ndarray, shape (m,)
-        Best sample evaluated.
-    f_best : float
-        Its cost.
-    mean : ndarray, shape (m,)
-        Final distribution mean.
-    sigma : float
-        Final step size.
-    n_evals, n_iter : int
-        Evaluations and generations used.
-    reached_target : bool
-        ``f_best <= target`` (False when no target was given).
-    evals_to_target : int or None
-        Evaluations when the target was first reached.
-    history : XNESHistory
-    """
-
-    x_best: np.ndarray
-    f_best: float
-    mean: np.ndarray
-    sigma: float
-    n_evals: int
-    n_iter: int
-    reached_target: bool
-    evals_to_target: int | None
-    history: XNESHistory
-
-
 class XNES:
-    r"""Ask/tell xNES optimiser (Algorithm 3); minimises a cost.
+    r"""Ask/tell xNES optimiser (Algorithm 3, :class:`hocil_learn.optimize.Optimizer`).
 
     Parameters
     ----------
@@ -223,6 +171,8 @@ class XNES:
         to the mean step; the gradient then uses the natural coordinates
         :math:`\tilde s_i = (\sigma B)^{-1} \tilde z_i` of the points actually
         evaluated.
+    min_sigma : float
+        :meth:`converged` once sigma falls below this.
     """
 
     def __init__(
@@ -237,6 +187,7 @@ class XNES:
         eta_sigma: float | None = None,
         eta_B: float | None = None,
         shaper: NoiseShaper | None = None,
+        min_sigma: float = 1e-14,
     ) -> None:
         mu = np.array(x0, dtype=float).reshape(-1)
         if mu.size == 0 or not np.all(np.isfinite(mu)):
@@ -274,49 +225,65 @@ class XNES:
         self.B = B
         self.rng = rng
         self.shaper = shaper
+        self.min_sigma = float(min_sigma)
         self.utilities = rank_utilities(self.popsize)
         self.n_evals = 0
         self.n_iter = 0
+        self._S: np.ndarray | None = None
 
     @property
     def dim(self) -> int:
         """Search dimension m."""
         return int(self.mean.size)
 
-    def ask(self) -> tuple[np.ndarray, np.ndarray]:
+    @property
+    def step_size(self) -> float:
+        """The step size sigma."""
+        return self.sigma
+
+    def ask(self) -> np.ndarray:
         r"""Sample a generation.
 
         Returns
         -------
-        X : ndarray, shape (l, m)
-            Candidates :math:`\xi_i` to evaluate.
-        S : ndarray, shape (l, m)
-            Their natural coordinates :math:`s_i` (pass back to :meth:`tell`).
+        ndarray, shape (l, m)
+            Candidates :math:`\xi_i = \mu + \sigma B s_i` to evaluate (their
+            natural coordinates :math:`s_i` are kept for :meth:`tell`).
         """
         S = self.rng.standard_normal((self.popsize, self.dim))
         Z = self.sigma * S @ self.B.T
         if self.shaper is not None:
             Z = self.shaper.shape_samples(self.mean, Z)
             S = np.asarray(np.linalg.solve(self.sigma * self.B, Z.T).T, dtype=float)
-        return self.mean[None] + Z, S
+        self._S = S
+        return self.mean[None] + Z
 
-    def tell(self, S: np.ndarray, costs: np.ndarray) -> None:
-        r"""Update the distribution from evaluated costs (lower is better).
+    def total(self, costs: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+        """The costs, shape (l,) (one per candidate; non-finite ones rank last)."""
+        c = np.asarray(costs, dtype=float)
+        if c.ndim != 1:
+            raise ValueError(f"xNES needs one cost per candidate, shape (l,), got {c.shape}")
+        return c
+
+    def converged(self) -> bool:
+        """Whether sigma fell below ``min_sigma``."""
+        return self.sigma < self.min_sigma
+
+    def tell(self, costs: np.ndarray) -> None:
+        r"""Update the distribution from the last :meth:`ask`'s costs (lower is better).
 
         Parameters
         ----------
-        S : ndarray, shape (l, m)
-            Natural coordinates from :meth:`ask`.
         costs : ndarray, shape (l,)
             Costs :math:`S(\xi_i)`; non-finite costs rank last.
         """
-        S = np.asarray(S, dtype=float)
+        if self._S is None:
+            raise ValueError("tell() needs the candidates of an ask() first")
+        S = self._S
         c = np.asarray(costs, dtype=float).reshape(-1)
-        if S.shape != (self.popsize, self.dim) or c.shape != (self.popsize,):
-            raise ValueError(
-                f"expected S {(self.popsize, self.dim)} and costs ({self.popsize},), "
-                f"got {S.shape} and {c.shape}"
-            )
+        if c.shape != (self.popsize,):
+            raise ValueError(f"expected costs ({self.popsize},), got {c.shape}")
+        self._S = None
         c = np.where(np.isfinite(c), c, np.inf)
         order = np.argsort(c, kind="stable")
         v = self.utilities
@@ -334,87 +301,6 @@ class XNES:
         self.B = self.B @ expm_symmetric(0.5 * self.eta_B * g_B)  # G_B is symmetric
         self.n_evals += self.popsize
         self.n_iter += 1
-
-
-def minimize_xnes(
-    f: Callable[[np.ndarray], float] | Callable[[np.ndarray], np.ndarray],
-    x0: np.ndarray,
-    sigma0: float,
-    budget: int,
-    rng: np.random.Generator,
-    *,
-    target: float | None = None,
-    vectorized: bool = False,
-    min_sigma: float = 1e-14,
-    **options: object,
-) -> XNESResult:
-    """Minimise ``f`` with xNES.
-
-    Parameters
-    ----------
-    f : callable
-        ``f(x) -> float`` for x of shape (m,), or with ``vectorized=True``
-        ``f(X) -> ndarray (l,)`` for a whole generation X (l, m).
-    x0 : ndarray, shape (m,)
-    sigma0 : float
-    budget : int
-        Maximum number of evaluations (whole generations are run, so up to
-        ``budget`` rounded down to a multiple of the population size).
-    rng : numpy.random.Generator
-    target : float, optional
-        Stop as soon as a sample reaches ``f <= target``.
-    vectorized : bool
-        See ``f``.
-    min_sigma : float
-        Stop when sigma falls below this.
-    **options
-        Passed to :class:`XNES` (``popsize``, ``eta_mu``, ``shaper``, ...).
-
-    Returns
-    -------
-    XNESResult
-    """
-    if int(budget) != budget or budget < 1:
-        raise ValueError(f"budget must be a positive integer, got {budget}")
-    opt = XNES(x0, sigma0, rng, **options)  # type: ignore[arg-type]
-    hist = XNESHistory()
-    x_best = opt.mean.copy()
-    f_best = np.inf
-    evals_to_target: int | None = None
-    while opt.n_evals + opt.popsize <= budget:
-        X, S = opt.ask()
-        if vectorized:
-            costs = np.asarray(f(X), dtype=float).reshape(-1)  # type: ignore[arg-type]
-        else:
-            costs = np.array([float(f(x)) for x in X])  # type: ignore[arg-type]
-        i = (
-            int(np.nanargmin(np.where(np.isfinite(costs), costs, np.nan)))
-            if np.any(np.isfinite(costs))
-            else 0
-        )
-        if costs[i] < f_best:
-            f_best, x_best = float(costs[i]), X[i].copy()
-        opt.tell(S, costs)
-        hist.n_evals.append(opt.n_evals)
-        hist.best_cost.append(float(np.min(costs)))
-        hist.mean_cost.append(float(np.mean(costs)))
-        hist.sigma.append(opt.sigma)
-        if target is not None and f_best <= target:
-            evals_to_target = opt.n_evals
-            break
-        if opt.sigma < min_sigma:
-            break
-    return XNESResult(
-        x_best=x_best,
-        f_best=float(f_best),
-        mean=opt.mean.copy(),
-        sigma=opt.sigma,
-        n_evals=opt.n_evals,
-        n_iter=opt.n_iter,
-        reached_target=evals_to_target is not None,
-        evals_to_target=evals_to_target,
-        history=hist,
-    )
 
 
 class StableDSNoiseShaper:

@@ -48,10 +48,13 @@ def _demos(seed: int = 0, n: int = 3) -> list[Demonstration]:
     return demos_from_trajectory(t, x, n, 0.005, np.random.default_rng(seed))
 
 
-def _rollout(model: Any) -> tuple[np.ndarray, ...]:
-    if hasattr(model, "rollout_batch"):  # a dynamical system integrates until it arrives
-        return tuple(model.rollout(0.01, max_duration=4.0, tol=1e-4))
-    return tuple(model.rollout(1e-3, duration=2.5))
+def _rollout(model: Any) -> list[np.ndarray]:
+    """The arrays of a roll-out: until the goal (a dynamical system) or for 2.5 s."""
+    if model.time_invariant:
+        roll = model.rollout(0.01, 4.0, tol=1e-4)
+    else:
+        roll = model.rollout(1e-3, 2.5)
+    return [a for a in (roll.t, roll.x, roll.xd, roll.xdd) if a is not None]
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +62,7 @@ def fitted() -> dict[str, Any]:
     demos = _demos()
     return {
         kind: fit_model(kind, demos, np.random.default_rng(1), n_components=3)
-        if MODEL_KINDS[kind].default_components
+        if MODEL_KINDS.get(kind).default_components
         else fit_model(kind, demos, np.random.default_rng(1), n_kernels=20)
         for kind in MODEL_KINDS
     }
@@ -68,7 +71,7 @@ def fitted() -> dict[str, Any]:
 @pytest.mark.parametrize("kind", list(MODEL_KINDS))
 def test_round_trip_gives_identical_rollouts(kind: str, fitted, tmp_path: Path) -> None:
     model = fitted[kind]
-    if MODEL_KINDS[kind].family == "dmp":
+    if MODEL_KINDS.get(kind).family == "dmp":
         # The configuration is part of the file: a new goal, time constant, coupling.
         model.configure(goal=model.goal_ + np.array([0.05, -0.03, 0.02]), tau=2.2)
         if kind == "enhanced-dmp":
@@ -93,18 +96,50 @@ def test_round_trip_gives_identical_rollouts(kind: str, fitted, tmp_path: Path) 
         np.testing.assert_array_equal(a, b)
     if kind == "stable-ds":
         assert loaded.model.check_stability().ok
-    if MODEL_KINDS[kind].family == "ds":
+    if MODEL_KINDS.get(kind).family == "ds":
         # The fit settings come back too, so a refit of the loaded model is the same fit.
         for setting in ("mixture_reg", "gtol", "ridge", "reg_covar"):
             assert getattr(loaded.model, setting) == getattr(model, setting)
-    if MODEL_KINDS[kind].family == "dmp":
+    if MODEL_KINDS.get(kind).family == "dmp":
         model.coupling = None
+
+
+@pytest.mark.parametrize("kind", list(MODEL_KINDS))
+def test_files_of_the_previous_code_load_and_save_unchanged(kind: str, tmp_path: Path) -> None:
+    """tests/data/models: files written by hocil 5833b55, with roll-outs recorded then.
+
+    They load into the same roll-outs, and saving the loaded model again writes
+    the same header text and the same arrays (the format is unchanged).
+    """
+    data = ROOT / "tests" / "data" / "models"
+    loaded = read_model_file(data / f"{kind}.npz")
+    assert loaded.kind == kind and loaded.metadata["written_by"] == "hocil 5833b55"
+    model = loaded.model
+    if model.time_invariant:
+        roll = model.rollout(0.01, 4.0, tol=1e-4)
+    else:
+        roll = model.rollout(1e-2, 2.5)
+    with np.load(data / "rollouts.npz") as recorded:
+        for name in ("t", "x", "xd", "xdd"):
+            if f"{kind}.{name}" in recorded.files:
+                np.testing.assert_allclose(
+                    getattr(roll, name), recorded[f"{kind}.{name}"], rtol=1e-12, atol=1e-12
+                )
+            else:
+                assert getattr(roll, name) is None
+    again = save_model(model, tmp_path / "again.npz", metadata=loaded.metadata)
+    with np.load(data / f"{kind}.npz") as old, np.load(again) as new:
+        assert old.files == new.files
+        assert str(old["header"]) == str(new["header"])
+        for name in old.files:
+            assert old[name].dtype == new[name].dtype
+            np.testing.assert_array_equal(old[name], new[name])
 
 
 def test_load_model_returns_the_model_and_refuses_bad_input(fitted, tmp_path: Path) -> None:
     path = save_model(fitted["dmp"], tmp_path / "dmp.npz")
     assert kind_of(load_model(path)) == "dmp"
-    unfitted = MODEL_KINDS  # anything that is not a model
+    unfitted = {"weights_": None}  # anything that is not a model
     with pytest.raises(TypeError, match="cannot save a dict"):
         save_model(unfitted, tmp_path / "x.npz")  # type: ignore[arg-type]
     model = fitted["enhanced-dmp"]

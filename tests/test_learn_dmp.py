@@ -77,7 +77,8 @@ def test_converges_to_new_goal(kind: str) -> None:
         start = demo.x[0] + rng.normal(0, 0.1, 3)
         goal = demo.x[-1] + rng.normal(0, 0.3, 3)
         model.configure(start=start, goal=goal)
-        _, x, xd, _ = model.rollout(1e-3, duration=4 * model.tau)
+        roll = model.rollout(1e-3, 4 * model.tau)
+        x, xd = roll.x, roll.xd
         np.testing.assert_allclose(x[0], start, atol=1e-12)
         assert np.linalg.norm(x[-1] - goal) < 1e-3
         assert np.linalg.norm(xd[-1]) < 1e-2
@@ -85,15 +86,23 @@ def test_converges_to_new_goal(kind: str) -> None:
 
 def test_rollout_shapes_and_grid() -> None:
     model = EnhancedDMP(n_basis=20).fit(_curve(np.random.default_rng(1), d=2))
-    t, x, xd, xdd = model.rollout(0.01, n_steps=1000)
+    roll = model.rollout(0.01, 10.0)
+    t, x, xd, xdd = roll.t, roll.x, roll.xd, roll.xdd
+    assert xdd is not None and not roll.settled
     assert t.shape == (1001,) and x.shape == xd.shape == xdd.shape == (1001, 2)
     np.testing.assert_allclose(t, np.arange(1001) * 0.01)
-    t2, *_ = model.rollout(0.01)  # default: tau
-    assert t2[-1] == pytest.approx(model.tau)
-    with pytest.raises(ValueError, match="not both"):
-        model.rollout(0.01, duration=1.0, n_steps=10)
+    assert model.rollout(0.01).duration == pytest.approx(model.tau)  # default: tau
+    # tol ends the roll-out at the first sample that close to the goal.
+    stopped = model.rollout(0.01, 10.0, tol=1e-2)
+    k = stopped.t.shape[0]
+    assert stopped.settled and k < 1001
+    np.testing.assert_array_equal(stopped.x, x[:k])
+    dist = np.linalg.norm(x[:k] - model.goal, axis=1)
+    assert dist[-1] < 1e-2 <= dist[:-1].min()
     with pytest.raises(ValueError, match="dt"):
         model.rollout(-1.0)
+    with pytest.raises(ValueError, match="tol"):
+        model.rollout(0.01, tol=0.0)
     with pytest.raises(ValueError, match=r"goal must have shape \(2,\)"):
         model.configure(goal=np.zeros(3))
 
@@ -102,10 +111,13 @@ def test_state_consistency_and_loop_equivalence() -> None:
     """The filter path equals the stepped path, and x, xd, xdd are mutually consistent."""
     model = DMP().fit(_curve(np.random.default_rng(2)))
     dt = 1e-3
-    _, x, xd, xdd = model.rollout(dt, duration=3.0)
+    filtered = model.rollout(dt, 3.0)
     model.configure(coupling=lambda p, v: np.zeros(3))
-    _, x2, xd2, xdd2 = model.rollout(dt, duration=3.0)
+    stepped = model.rollout(dt, 3.0)
     model.coupling = None
+    x, xd, xdd = filtered.x, filtered.xd, filtered.xdd
+    x2, xd2, xdd2 = stepped.x, stepped.xd, stepped.xdd
+    assert xdd is not None and xdd2 is not None
     np.testing.assert_allclose(x2, x, atol=1e-9)
     np.testing.assert_allclose(xd2, xd, atol=1e-9)
     np.testing.assert_allclose(xdd2, xdd, atol=1e-9)
@@ -125,11 +137,15 @@ def test_enhanced_goal_change_has_no_overshoot() -> None:
     rng = np.random.default_rng(3)
     demo = _curve(rng)
     model = EnhancedDMP().fit(demo)
-    _, base, _, base_acc = model.rollout(1e-3, duration=3 * model.tau)
+    reference = model.rollout(1e-3, 3 * model.tau)
+    base, base_acc = reference.x, reference.xdd
+    assert base_acc is not None
     for _ in range(10):
         shift = rng.normal(0, 0.5, 3)
         model.configure(goal=demo.x[-1] + shift)
-        _, x, _, acc = model.rollout(1e-3, duration=3 * model.tau)
+        roll = model.rollout(1e-3, 3 * model.tau)
+        x, acc = roll.x, roll.xdd
+        assert acc is not None
         e = x - base
         for j in range(3):
             lo, hi = sorted((0.0, shift[j]))
@@ -141,12 +157,12 @@ def test_enhanced_goal_change_has_no_overshoot() -> None:
     # The classic DMP scales its forcing term by (g' - x_0) / (g - x_0): the same
     # goal changes push it outside [0, g' - g] by centimetres.
     classic = DMP().fit(demo)
-    _, base, _, _ = classic.rollout(1e-3, duration=3 * classic.tau)
+    base = classic.rollout(1e-3, 3 * classic.tau).x
     worst = 0.0
     for _ in range(10):
         shift = rng.normal(0, 0.5, 3)
         classic.configure(goal=demo.x[-1] + shift)
-        _, x, _, _ = classic.rollout(1e-3, duration=3 * classic.tau)
+        x = classic.rollout(1e-3, 3 * classic.tau).x
         e = x - base
         lo, hi = np.minimum(0.0, shift), np.maximum(0.0, shift)
         worst = max(worst, float(np.max(np.maximum(lo - e, e - hi))))
@@ -164,7 +180,7 @@ def test_obstacle_coupling_keeps_clearance_and_reaches_goal() -> None:
     for d in (2, 3):
         demo = _curve(rng, d=d)
         model = EnhancedDMP().fit(demo)
-        _, path, _, _ = model.rollout(1e-3)
+        path = model.rollout(1e-3).x
         for _ in range(6):
             n_obstacles = int(rng.integers(1, 4))
             k = path.shape[0]
@@ -172,7 +188,8 @@ def test_obstacle_coupling_keeps_clearance_and_reaches_goal() -> None:
             centers = path[picks] + rng.normal(0, 0.002, (n_obstacles, d))
             coupling = ObstacleCoupling(centers)
             model.configure(coupling=coupling)
-            _, x, xd, _ = model.rollout(1e-3, duration=4 * model.tau)
+            roll = model.rollout(1e-3, 4 * model.tau)
+            x, xd = roll.x, roll.xd
             model.coupling = None
             assert min_clearance(x, coupling) > 0.02
             assert np.linalg.norm(x[-1] - demo.x[-1]) < 1e-4
@@ -219,9 +236,9 @@ def test_parametric_interface() -> None:
     assert theta.shape == (model.n_params,) == (30,)
     theta[:] = 0.0  # a copy: the model is unchanged
     assert np.any(model.get_params() != 0.0)
-    before = model.rollout(1e-3)[1]
+    before = model.rollout(1e-3).x
     model.set_params(model.get_params())
-    np.testing.assert_array_equal(model.rollout(1e-3)[1], before)
+    np.testing.assert_array_equal(model.rollout(1e-3).x, before)
     with pytest.raises(ValueError, match=r"shape \(30,\)"):
         model.set_params(np.zeros(29))
     with pytest.raises(ValueError, match="non-finite"):
@@ -358,7 +375,7 @@ def test_obstacle_rollout_list_path_matches_array_path() -> None:
     rng = np.random.default_rng(10)
     for d in (2, 3):
         model = EnhancedDMP(n_basis=20).fit(_curve(rng, d=d))
-        _, path, _, _ = model.rollout(1e-3)
+        path = model.rollout(1e-3).x
         coupling = ObstacleCoupling(path[[400, 1000, 1500]] + rng.normal(0, 0.01, (3, d)))
         model.configure(coupling=coupling)
         fast = model.rollout(1e-3)
@@ -366,8 +383,8 @@ def test_obstacle_rollout_list_path_matches_array_path() -> None:
         model.configure(coupling=coupling.__call__)  # a bound method has no from_lists
         slow = model.rollout(1e-3)
         model.coupling = None
-        for a, b in zip(fast, slow, strict=True):
-            np.testing.assert_allclose(a, b, atol=1e-10)
+        for name in ("t", "x", "xd", "xdd"):
+            np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), atol=1e-10)
 
 
 def test_zoh_discretisation_matches_matrix_exponential() -> None:

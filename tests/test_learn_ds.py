@@ -40,51 +40,47 @@ def fitted() -> tuple[GMMDynamicalSystem, GMMDynamicalSystem]:
     return stable, plain
 
 
-def test_fitted_model_satisfies_eq_4_40(
-    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
-) -> None:
-    ds, _ = fitted
-    rep = ds.check_stability(raise_on_failure=True)
+@pytest.fixture(scope="module")
+def stable(fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem]) -> GMMDynamicalSystem:
+    return fitted[0]
+
+
+def test_fitted_model_satisfies_eq_4_40(stable: GMMDynamicalSystem) -> None:
+    rep = stable.check_stability(raise_on_failure=True)
     assert rep.ok
-    sym = 0.5 * (ds.A_ + np.swapaxes(ds.A_, 1, 2))
-    assert np.all(np.linalg.eigvalsh(sym) <= -ds.stability_margin * (1 - 1e-9))
-    np.testing.assert_allclose(ds.velocity(ds.attractor_), 0.0, atol=1e-12)
+    sym = 0.5 * (stable.A_ + np.swapaxes(stable.A_, 1, 2))
+    assert np.all(np.linalg.eigvalsh(sym) <= -stable.stability_margin * (1 - 1e-9))
+    np.testing.assert_allclose(stable.velocity(stable.attractor_), 0.0, atol=1e-12)
 
 
-def test_lyapunov_derivative_is_negative_everywhere(
-    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
-) -> None:
-    ds, _ = fitted
-    rng = np.random.default_rng(5)
-    x = ds.attractor_ + rng.uniform(-20.0, 20.0, size=(5000, 2))
-    vdot = np.sum((x - ds.attractor_) * ds.velocity(x), axis=1)  # dV/dt, Eq. (4.41)
+def test_lyapunov_derivative_is_negative_everywhere(stable: GMMDynamicalSystem) -> None:
+    x = stable.attractor_ + np.random.default_rng(5).uniform(-20.0, 20.0, size=(5000, 2))
+    vdot = np.sum((x - stable.attractor_) * stable.velocity(x), axis=1)  # dV/dt, Eq. (4.41)
     assert np.all(vdot < 0.0)
 
 
-def test_rollouts_converge_from_random_starts(
-    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
-) -> None:
-    ds, _ = fitted
-    rng = np.random.default_rng(11)
-    starts = ds.attractor_ + rng.uniform(-3.0, 3.0, size=(200, 2))
+def test_rollouts_converge_from_random_starts(stable: GMMDynamicalSystem) -> None:
+    ds = stable
+    starts = ds.attractor_ + np.random.default_rng(11).uniform(-3.0, 3.0, size=(200, 2))
     # Worst case contraction is the margin (0.1 1/s): 150 s shrink 3 -> 1e-6.
-    _, x, _, _ = ds.rollout_batch(starts, dt=0.02, max_duration=150.0, tol=1e-2)
+    roll = ds.rollout_batch(starts, 0.02, 150.0, tol=1e-2)
+    x = roll.x
+    assert roll.settled and roll.arrived.all()
     assert np.all(np.linalg.norm(x[-1] - ds.goal, axis=1) < 1e-2)
     # Distances to the goal never increase along a roll-out (Lyapunov function).
     dist = np.linalg.norm(x - ds.goal, axis=2)
     assert np.all(np.diff(dist, axis=0) <= 1e-12)
 
 
-def test_translated_goal_keeps_convergence(
-    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
-) -> None:
-    ds, _ = fitted
+def test_translated_goal_keeps_convergence(stable: GMMDynamicalSystem) -> None:
+    ds = stable
     goal = np.array([3.0, 2.0])
     ds.configure(start=np.array([0.0, 0.0]), goal=goal)
     try:
-        t, x, xd = ds.rollout(dt=0.02, max_duration=150.0, tol=1e-2)
-        assert np.linalg.norm(x[-1] - goal) < 1e-2
-        assert x.shape == xd.shape and t.shape == (x.shape[0],)
+        roll = ds.rollout(0.02, 150.0, tol=1e-2)
+        assert roll.settled and roll.xdd is None
+        assert np.linalg.norm(roll.x[-1] - goal) < 1e-2
+        assert roll.x.shape == roll.xd.shape and roll.t.shape == (roll.x.shape[0],)
     finally:
         ds.configure(goal=ds.attractor_)
 
@@ -108,10 +104,8 @@ def test_unconstrained_model_is_flagged(
         plain.check_stability(raise_on_failure=True)
 
 
-def test_parametric_roundtrip_and_violation(
-    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
-) -> None:
-    ds, _ = fitted
+def test_parametric_roundtrip_and_violation(stable: GMMDynamicalSystem) -> None:
+    ds = stable
     theta = ds.get_params()
     assert theta.shape == (ds.n_params,) == (4 * (4 + 2),)
     ds.set_params(theta)
@@ -154,10 +148,8 @@ def test_stable_matrix_property() -> None:
     assert np.all(np.linalg.eigvalsh(0.5 * (A + np.swapaxes(A, 1, 2))) <= -1e-3 + 1e-12)
 
 
-def test_shaped_noise_keeps_stability(
-    fitted: tuple[GMMDynamicalSystem, GMMDynamicalSystem],
-) -> None:
-    ds, _ = fitted
+def test_shaped_noise_keeps_stability(stable: GMMDynamicalSystem) -> None:
+    ds = stable
     policy = DSPolicy(ds)
     shaper = policy.stability_shaper()
     assert isinstance(shaper, StableDSNoiseShaper)
@@ -290,7 +282,7 @@ def test_chunked_rollout_equals_stepwise_checks(chunk: int) -> None:
     shaper = policy.stability_shaper()
     X = theta + shaper.shape_samples(theta, 0.3 * rng.standard_normal((8, theta.size)))
     ref = _stepwise_rollout(policy, X, task.start, task.dt, 400, task.stop, 0.05)
-    roll = policy.rollout(X, task.start, task.dt, 400, stop=task.stop, settle_tol=0.05, chunk=chunk)
+    roll = policy.rollout(X, task.start, task.dt, 4.0, stop=task.stop, tol=0.05, chunk=chunk)
     assert 0 < (~ref.alive[-1]).sum() < 8  # some roll-outs stopped at the wall, some not
     assert roll.t.size == ref.t.size
     np.testing.assert_array_equal(roll.alive, ref.alive)
@@ -328,5 +320,5 @@ def _stepwise_rollout(
         alive &= ~hit
         x = np.where(hit[:, None], x, x_new)
     return PolicyRollout(
-        np.arange(len(xs)) * dt, np.array(xs), np.array(vs), np.array(es), np.array(al)
+        np.arange(len(xs)) * dt, np.array(xs), np.array(vs), extra=np.array(es), alive=np.array(al)
     )

@@ -13,6 +13,7 @@ from hocil.world import load_world
 from hocil_control.kinematics import ControlledRobot
 from hocil_learn.demos import Demonstration
 from hocil_learn.dmp import EnhancedDMP
+from hocil_learn.rollout import Rollout, RolloutModel, until_goal
 from hocil_learn.source import LearnedSource
 
 WORLD = Path(__file__).resolve().parents[1] / "worlds" / "empty_room.yaml"
@@ -87,32 +88,36 @@ def test_demos_from_world(setup) -> None:
 
 
 class _LinearDS:
-    """A time-invariant stand-in with the dynamical-system API: x_dot = -2 (x - g)."""
+    """A time-invariant stand-in with the roll-out protocol: x_dot = -2 (x - g)."""
+
+    time_invariant = True
+    n_dims_ = 3
 
     def __init__(self, goal: np.ndarray) -> None:
         self.goal = goal
         self.start = np.zeros(3)
 
-    def configure(self, start=None, goal=None) -> None:
+    def configure(self, *, start=None, goal=None) -> None:
         if start is not None:
             self.start = np.asarray(start, dtype=float)
         if goal is not None:
             self.goal = np.asarray(goal, dtype=float)
 
-    def rollout(self, dt: float = 0.01, max_duration: float = 20.0, tol: float = 1e-3):
-        n = round(max_duration / dt)
+    def rollout(self, dt: float, duration: float | None = None, *, tol: float | None = None):
+        n = round((20.0 if duration is None else duration) / dt)
         t = np.arange(n + 1) * dt
         x = self.goal + np.exp(-2.0 * t)[:, None] * (self.start - self.goal)
         xd = -2.0 * (x - self.goal)
-        inside = np.linalg.norm(x - self.goal, axis=1) < tol
-        end = int(np.argmax(inside)) if inside.any() else n
-        return t[: end + 1], x[: end + 1], xd[: end + 1]
+        keep, settled = until_goal(x, self.goal, tol)
+        return Rollout(t[:keep], x[:keep], xd[:keep], None, settled)
 
 
 def test_source_runs_a_dynamical_system_until_it_arrives(setup) -> None:
     _, robot, q0, ee, _ = setup
     goal = ee + np.array([0.1, 0.0, -0.05])
-    traj = LearnedSource(_LinearDS(goal), q0, robot.robot, name="ds", hold=0.1).trajectory(1e-3)
+    model = _LinearDS(goal)
+    assert isinstance(model, RolloutModel)
+    traj = LearnedSource(model, q0, robot.robot, name="ds", hold=0.1).trajectory(1e-3)
     np.testing.assert_allclose(traj.position[0], ee, atol=1e-12)
     assert np.linalg.norm(traj.position[-1] - goal) < 1e-3
     assert traj.parameters["settled"] == "yes"

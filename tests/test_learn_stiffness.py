@@ -42,7 +42,7 @@ def test_steady_state_deflection_is_force_over_stiffness(
 ) -> None:
     pol, task = policy
     plant = PointMassPlant(mass=2.0, force=np.array([0.0, 8.0]))
-    roll = plant.rollout(pol, pol.get_params()[None], task.goal, 0.005, 1200)
+    roll = plant.rollout(pol, pol.get_params()[None], task.goal, 0.005, 6.0)
     # Started at the goal, the DS stays there; the plant settles at F / K_p.
     np.testing.assert_allclose(roll.x[-1, 0] - task.goal, [0.0, 8.0 / 300.0], atol=2e-4)
 
@@ -56,7 +56,7 @@ def test_stiffer_policy_tracks_better_under_the_field(
     lam, off = pol.unpack(soft.copy())
     off[:, 2:] = 2000.0
     stiff = pol.pack(lam, off)
-    roll = plant.rollout(pol, np.stack([soft, stiff]), task.start, task.dt, 300)
+    roll = plant.rollout(pol, np.stack([soft, stiff]), task.start, task.dt, 3.0)
     via = ViaPointTask(via_offset=0.0).via_points(roll.x_d[:, 0])  # on the desired path
     c = stiffness_cost(roll, task.goal, via)
     assert c.via[1] < 0.1 * c.via[0]
@@ -119,12 +119,12 @@ def test_panda_follows_the_point_mass_plant(policy: tuple[DSPolicy, ViaPointTask
     assert 2.0 < mass < 5.0  # measured 3.48 kg at the home posture
     filt = StiffnessFilter(k_min=100.0)
     point = PointMassPlant(mass=mass, force=task.force_field, stiffness_filter=filt, timestep=1e-3)
-    ref = point.rollout(pol, pol.get_params()[None], task.start, task.dt, 250)
+    ref = point.rollout(pol, pol.get_params()[None], task.start, task.dt, 2.5)
     dev = {}
     for feedforward in (True, False):
         gains = ImpedanceGains(damping_mass=mass, velocity_product_feedforward=feedforward)
         panda = PandaPlant(PandaImpedanceSim(gains=gains), task.force_field, filt)
-        roll = panda.rollout(pol, pol.get_params()[None], task.start, task.dt, 250)
+        roll = panda.rollout(pol, pol.get_params()[None], task.start, task.dt, 2.5)
         assert roll.x.shape == ref.x.shape and panda.runs_[0].stable
         np.testing.assert_array_equal(roll.x_d, ref.x_d)  # same desired motion and stiffness
         np.testing.assert_array_equal(roll.K_p, ref.K_p)

@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     one = _demo(rng, 1)
     seven = _demo(rng, 7)
     demo = one[0]
-    dt, steps = 1e-3, 1000
+    dt, length = 1e-3, 1.0  # 1000 steps
     rows: list[list[str]] = []
 
     makers: dict[str, Callable[[], DMP | EnhancedDMP | GMMDMP]] = {
@@ -84,10 +84,10 @@ def main(argv: list[str] | None = None) -> int:
     rollout_ms: dict[str, float] = {}
     for name, make in makers.items():
         model = make().fit(one)
-        model.rollout(dt, n_steps=steps)
-        warm = _median_ms(lambda m=model: m.rollout(dt, n_steps=steps), args.repeats)
+        model.rollout(dt, length)
+        warm = _median_ms(lambda m=model: m.rollout(dt, length), args.repeats)
         cold = _median_ms(
-            lambda m=model: m.rollout(dt, n_steps=steps),
+            lambda m=model: m.rollout(dt, length),
             args.repeats,
             setup=lambda m=model: m._cache.clear(),
         )
@@ -101,11 +101,11 @@ def main(argv: list[str] | None = None) -> int:
 
     coupled = []
     model = EnhancedDMP(n_basis=50).fit(one)
-    _, path, _, _ = model.rollout(dt, n_steps=steps)
+    path = model.rollout(dt, length).x
     for n_obs in (1, 3):
         centers = path[np.linspace(300, 700, n_obs).astype(int)]
         model.configure(coupling=ObstacleCoupling(centers))
-        ms = _median_ms(lambda: model.rollout(dt, n_steps=steps), max(5, args.repeats // 5))
+        ms = _median_ms(lambda: model.rollout(dt, length), max(5, args.repeats // 5))
         coupled.append((n_obs, ms))
         model.coupling = None
 

@@ -41,6 +41,7 @@ import hocil_learn.ds as ds_module
 from hocil_learn.ds import GMMDynamicalSystem
 from hocil_learn.gmm import GaussianMixture
 from hocil_learn.lasa import load_shape, shape_names
+from hocil_learn.optimize import Generation, optimize
 from hocil_learn.policy import DSPolicy
 from hocil_learn.tasks import BucketTask, ViaPointTask
 from hocil_learn.xnes import XNES
@@ -147,13 +148,14 @@ def bench_xnes_rollouts(iterations: int = 200, rollouts: int = 10) -> dict[str, 
         popsize=rollouts,
         shaper=policy.stability_shaper(),
     )
-    t0 = time.perf_counter()
     steps = 0
-    for _ in range(iterations):
-        X, S = opt.ask()
-        roll = task.rollout(policy, X)
-        steps += roll.t.size
-        opt.tell(S, task.cost(roll).total)
+
+    def count(gen: Generation) -> None:
+        nonlocal steps
+        steps += gen.evaluation.rollout.t.size
+
+    t0 = time.perf_counter()
+    optimize(policy, opt, task.objective(), n_iterations=iterations, callback=count)
     return {
         "xnes_200x10_s": time.perf_counter() - t0,
         "xnes_mean_steps_per_rollout": steps / iterations,
@@ -164,10 +166,7 @@ def _reproduction(ds: GMMDynamicalSystem, demos) -> tuple[float, np.ndarray]:
     errs = []
     for d in demos:
         dt = float(np.mean(np.diff(d.t)))
-        _, x, _, _ = ds.rollout_batch(
-            d.x[:1], dt=dt, max_duration=dt * (d.t.size - 1) + 1e-9, tol=1e-9
-        )
-        xr = x[:, 0]
+        xr = ds.rollout_batch(d.x[:1], dt, dt * (d.t.size - 1), tol=1e-9).x[:, 0]
         n = min(xr.shape[0], d.t.size)
         xr = np.vstack([xr[:n], np.repeat(xr[n - 1 : n], d.t.size - n, axis=0)])
         errs.append(np.mean(np.sum((xr - d.x) ** 2, axis=1)))
@@ -175,7 +174,7 @@ def _reproduction(ds: GMMDynamicalSystem, demos) -> tuple[float, np.ndarray]:
 
 
 def _convergence(ds: GMMDynamicalSystem, starts: np.ndarray, horizon: float) -> float:
-    _, x, _, _ = ds.rollout_batch(starts, dt=0.01, max_duration=horizon, tol=1.0)
+    x = ds.rollout_batch(starts, 0.01, horizon, tol=1.0).x
     return float(np.mean(np.linalg.norm(x[-1] - ds.goal, axis=1) < 1.0))
 
 

@@ -20,7 +20,9 @@ import time
 
 import numpy as np
 
-from hocil_learn.xnes import minimize_xnes
+from hocil_learn.optimize import function_objective, optimize
+from hocil_learn.params import ParameterVector
+from hocil_learn.xnes import XNES
 
 
 def sphere(x: np.ndarray) -> float:
@@ -52,6 +54,13 @@ def _cma_evals(
     return int(es.result.evaluations) if es.result.fbest <= target else None
 
 
+def _spread(evals: list[float]) -> str:
+    """Median [min-max] (reached/runs) of the evaluations to the target (NaN: not reached)."""
+    e = np.asarray(evals)
+    reached = int(np.sum(np.isfinite(e)))
+    return f"{np.nanmedian(e):.0f} [{np.nanmin(e):.0f}-{np.nanmax(e):.0f}] ({reached}/{e.size})"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
@@ -73,21 +82,21 @@ def main(argv: list[str] | None = None) -> int:
         tt: list[float] = []
         for seed in range(args.seeds):
             t0 = time.perf_counter()
-            r = minimize_xnes(
-                f, x0, 1.0, args.budget, np.random.default_rng(seed), target=args.target
+            r = optimize(
+                ParameterVector(x0),
+                XNES(x0, 1.0, np.random.default_rng(seed)),
+                function_objective(f),
+                max_evaluations=args.budget,
+                target=args.target,
             )
             tt.append(time.perf_counter() - t0)
-            xe.append(float(r.evals_to_target) if r.evals_to_target is not None else np.nan)
+            evals = r.evaluations_to_target
+            xe.append(float(evals) if evals is not None else np.nan)
             if have_cma:
                 evals = _cma_evals(f, x0, 1.0, args.target, args.budget, seed)
                 ce.append(float(evals) if evals else np.nan)
-        xs = f"{np.nanmedian(xe):.0f} [{np.nanmin(xe):.0f}-{np.nanmax(xe):.0f}] ({np.sum(np.isfinite(xe))}/{args.seeds})"  # noqa: E501
-        cs = (
-            f"{np.nanmedian(ce):.0f} [{np.nanmin(ce):.0f}-{np.nanmax(ce):.0f}] ({np.sum(np.isfinite(ce))}/{args.seeds})"  # noqa: E501
-            if have_cma
-            else "n/a (pip install cma)"
-        )
-        print(f"{name:<12} {xs:<32} {cs:<28} {np.mean(tt):.2f}")
+        cs = _spread(ce) if have_cma else "n/a (pip install cma)"
+        print(f"{name:<12} {_spread(xe):<32} {cs:<28} {np.mean(tt):.2f}")
     print(f"reproduce: python tools/bench_xnes.py --seeds {args.seeds} --dim {args.dim}")
     return 0
 

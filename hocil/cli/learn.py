@@ -33,7 +33,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         description="Fit a learner to demonstration files (or to synthetic kinesthetic "
         "demonstrations of a world's planned path) and save it as a model file "
         "(hocil_learn.io). Kinds: "
-        + "; ".join(f"{k.name}: {k.description}" for k in MODEL_KINDS.values())
+        + "; ".join(f"{name}: {k.description}" for name, k in MODEL_KINDS.items())
         + ".",
     )
     learn.add_argument("kind", choices=tuple(MODEL_KINDS), help="the learner")
@@ -85,7 +85,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 def _learn_usage(args: argparse.Namespace) -> str | None:
     """The usage error of ``hocil learn``, if any."""
-    spec = MODEL_KINDS[args.kind]
+    spec = MODEL_KINDS.get(args.kind)
     if args.demos and args.from_world is not None:
         return "give DEMOS files or --from-world WORLD, not both"
     if not args.demos and args.from_world is None:

@@ -33,22 +33,22 @@ Reproduce::
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
-from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from _common import experiment_parser, finish, output_folder, save_figure
 from scipy.interpolate import CubicHermiteSpline
 
 from hocil_learn.demos import Demonstration, demos_from_trajectory, save_demonstrations
 from hocil_learn.dmp import GMMDMP
-from hocil_learn.pi2 import PI2Config, RCMCost, path_distance, pi2
+from hocil_learn.optimize import optimize, rollout_objective
+from hocil_learn.pi2 import PI2, PI2Config, RCMCost, path_distance
 
 P_RCM = np.array([-0.438, 0.4349, 0.2429])
 P_RCM_NEW = np.array([-0.345, 0.4342, 0.2521])
@@ -88,12 +88,21 @@ def _reproduce(
     paths, to_point, to_goal = [], [], []
     for s in starts:
         model.configure(start=s)
-        _, x, _, _ = model.rollout(dt, duration=3.0 * model.tau)
+        x = model.rollout(dt, 3.0 * model.tau).x
         paths.append(x)
         to_point.append(path_distance(x, point))
         to_goal.append(float(np.linalg.norm(x[-1] - TARGET)))
     model.configure(start=model.start_)
     return paths, np.array(to_point), np.array(to_goal)
+
+
+def _finish_axes(ax: Any, title: str) -> None:
+    """Title, axis labels (m) and legend of a 3-D panel."""
+    ax.set_title(title)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left", fontsize=8)
 
 
 def _stats(values: np.ndarray, scale: float = 1e3) -> dict[str, float]:
@@ -105,9 +114,7 @@ def _stats(values: np.ndarray, scale: float = 1e3) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/exp1")
-    ap.add_argument("--seed", type=int, default=0)
+    ap = experiment_parser(__doc__, "out/exp1")
     ap.add_argument("--components", type=int, default=10)
     ap.add_argument("--starts", type=int, default=20, help="random initial positions")
     ap.add_argument("--iterations", type=int, default=100, help="PI² updates")
@@ -115,8 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--exploration", type=float, default=10.0, help="PI² sigma, shape units")
     ap.add_argument("--dt", type=float, default=0.01, help="roll-out step, s")
     args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args)
     rng = np.random.default_rng(args.seed)
 
     demos = make_demonstrations(rng)
@@ -131,30 +137,26 @@ def main(argv: list[str] | None = None) -> int:
     # PI² towards the new RCM point, from the mean start.
     dt = args.dt
     horizon = 1.5 * model.tau
-
-    def rollout(m: GMMDMP) -> tuple[np.ndarray, ...]:
-        return m.rollout(dt, duration=horizon)
-
     cost = RCMCost(rcm=P_RCM_NEW, start=model.start_, goal=TARGET)
-    _, x_before, _, _ = model.rollout(dt, duration=3.0 * model.tau)
+    x_before = model.rollout(dt, 3.0 * model.tau).x
     params_before = model.get_params()
-    config = PI2Config(
-        n_iterations=args.iterations,
-        n_rollouts=args.rollouts,
-        exploration_std=args.exploration,
-        decay=0.97,
-    )
+    config = PI2Config(n_rollouts=args.rollouts, exploration_std=args.exploration, decay=0.97)
     t0 = time.perf_counter()
-    result = pi2(
-        model,
-        cost,
-        rollout,
+    optimizer = PI2(
+        params_before,
         config,
         np.random.default_rng(args.seed + 2),
-        model.parameter_activations(dt, duration=horizon),
+        activations=model.parameter_activations(dt, horizon),
+    )
+    result = optimize(
+        model,
+        optimizer,
+        rollout_objective(cost, dt, horizon),
+        n_iterations=args.iterations,
+        evaluate_mean=True,
     )
     pi2_s = time.perf_counter() - t0
-    _, x_after, _, _ = model.rollout(dt, duration=3.0 * model.tau)
+    x_after = model.rollout(dt, 3.0 * model.tau).x
     paths_new, to_new, to_goal_new = _reproduce(model, starts, dt, P_RCM_NEW)
 
     metrics = {
@@ -204,11 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     ax.scatter(*P_RCM, color="tab:red", s=40, label="RCM")
     ax.scatter(*TARGET, color="tab:green", s=40, label="target")
-    ax.set_title("GMM-GMR DMP from random starts (cf. Fig. 3.4)")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
-    ax.legend(loc="upper left", fontsize=8)
+    _finish_axes(ax, "GMM-GMR DMP from random starts (cf. Fig. 3.4)")
     ax = fig.add_subplot(1, 2, 2, projection="3d")
     ax.plot(*x_before.T, color="tab:blue", label="before PI²")
     for i, x in enumerate(paths_new):
@@ -222,20 +220,14 @@ def main(argv: list[str] | None = None) -> int:
     ax.plot(*x_after.T, color="tab:orange", lw=2.0, label="after PI²")
     ax.scatter(*P_RCM, color="tab:red", s=40, label="old RCM")
     ax.scatter(*P_RCM_NEW, color="tab:purple", s=40, label="new RCM")
-    ax.set_title("PI² adapting to the new RCM point (cf. Figs. 3.6b-3.7)")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
-    ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "demonstrations.png", dpi=120)
-    plt.close(fig)
+    _finish_axes(ax, "PI² adapting to the new RCM point (cf. Figs. 3.6b-3.7)")
+    save_figure(fig, out / "demonstrations.png")
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     ax[0].semilogy(result.costs, label="noise-free parameters")
     ax[0].semilogy(
         np.arange(1, result.n_iterations + 1),
-        result.rollout_costs.mean(axis=1),
+        result.sample_costs.mean(axis=1),
         alpha=0.6,
         label="mean of perturbed roll-outs",
     )
@@ -253,15 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     ax[1].set_ylabel("distance to new RCM [mm]")
     ax[1].set_yscale("log")
     ax[1].legend()
-    fig.tight_layout()
-    fig.savefig(out / "pi2.png", dpi=120)
-    plt.close(fig)
-
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    print(json.dumps(metrics, indent=2))
-    print(
-        f"reproduce: python tools/experiments/exp1_rcm_pi2.py --out {args.out} --seed {args.seed}"
-    )
+    save_figure(fig, out / "pi2.png")
+    finish("exp1_rcm_pi2.py", args, metrics)
     return 0
 
 

@@ -23,16 +23,14 @@ Reproduce::
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from _common import experiment_parser, finish, output_folder, path_length, save_figure
 
 from hocil.trajectory import minimum_jerk
 from hocil_learn.demos import Demonstration, demos_from_trajectory
@@ -65,15 +63,13 @@ def lateral(x: np.ndarray, start: np.ndarray, goal: np.ndarray) -> float:
     return float(line_distance(x, start, goal).max())
 
 
-def _length(x: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum())
-
-
 def evaluate(model: DMP | EnhancedDMP, demo: Demonstration, goal: np.ndarray) -> dict:
     """Roll out to ``goal`` and measure it against the demonstration."""
     model.configure(start=demo.x[0], goal=goal, tau=demo.duration)
     dt = 1e-3
-    t, x, _, xdd = model.rollout(dt, duration=3.0 * demo.duration)
+    roll = model.rollout(dt, 3.0 * demo.duration)
+    t, x, xdd = roll.t, roll.x, roll.xdd
+    assert xdd is not None  # a DMP is second order
     moving = t <= demo.duration
     times = demo.t - demo.t[0]
     demo_acc = np.gradient(np.gradient(demo.x, times, axis=0), times, axis=0)
@@ -82,7 +78,7 @@ def evaluate(model: DMP | EnhancedDMP, demo: Demonstration, goal: np.ndarray) ->
         "overshoot_mm": overshoot(x, demo.x[0], goal) * 1e3,
         "lateral_ratio": lateral(x, demo.x[0], goal) / lateral(demo.x, demo.x[0], demo.x[-1]),
         "goal_error_mm": float(np.linalg.norm(x[-1] - goal) * 1e3),
-        "path_length_ratio": _length(x[moving]) / _length(demo.x),
+        "path_length_ratio": path_length(x[moving]) / path_length(demo.x),
         "peak_acceleration_ratio": float(
             np.linalg.norm(xdd, axis=1).max() / np.linalg.norm(demo_acc[5:-5], axis=1).max()
         ),
@@ -91,14 +87,11 @@ def evaluate(model: DMP | EnhancedDMP, demo: Demonstration, goal: np.ndarray) ->
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/exp2")
-    ap.add_argument("--seed", type=int, default=0)
+    ap = experiment_parser(__doc__, "out/exp2")
     ap.add_argument("--goals", type=int, default=20, help="random new goals")
     ap.add_argument("--basis", type=int, default=50)
     args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args)
     rng = np.random.default_rng(args.seed)
     demo = demonstration(rng)
     models = {"classic": DMP(n_basis=args.basis), "enhanced": EnhancedDMP(n_basis=args.basis)}
@@ -154,15 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     axes[0].set_ylabel("y [m]")
     axes[0].legend(loc="lower left")
     fig.suptitle("Changed goals: original vs enhanced DMP (cf. Fig. 3.10)")
-    fig.tight_layout()
-    fig.savefig(out / "goal_adaptation.png", dpi=120)
-    plt.close(fig)
-
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    print(json.dumps(metrics, indent=2))
-    print(
-        f"reproduce: python tools/experiments/exp2_dmp_goal.py --out {args.out} --seed {args.seed}"
-    )
+    save_figure(fig, out / "goal_adaptation.png")
+    finish("exp2_dmp_goal.py", args, metrics)
     return 0
 
 

@@ -42,16 +42,15 @@ Reproduce::
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from _common import experiment_parser, finish, output_folder, path_length, save_figure
 
 from hocil_learn.demos import Demonstration, demos_from_trajectory
 from hocil_learn.dmp import EnhancedDMP, ObstacleCoupling, min_clearance
@@ -70,10 +69,6 @@ def demonstration(d: int, rng: np.random.Generator) -> Demonstration:
     return demo
 
 
-def _length(x: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum())
-
-
 def run_scene(
     model: EnhancedDMP,
     start: np.ndarray,
@@ -87,15 +82,17 @@ def run_scene(
     model.configure(start=start, goal=goal)
     dt = 1e-3
     horizon = 4.0 * model.tau
-    _, free, _, _ = model.rollout(dt, duration=horizon)
+    free = model.rollout(dt, horizon).x
     moving = round(model.tau / dt)
     centers = free[(fractions * moving).astype(int)]
     coupling = ObstacleCoupling(centers, alpha=args.alpha, radii=args.radius, **variant)
     model.configure(coupling=coupling)
     t0 = time.perf_counter()
-    _, x, xd, xdd = model.rollout(dt, duration=horizon)
+    roll = model.rollout(dt, horizon)
     elapsed = time.perf_counter() - t0
     model.coupling = None
+    x, xd, xdd = roll.x, roll.xd, roll.xdd
+    assert xdd is not None  # a DMP is second order
     free_dist = np.linalg.norm(free[:, None] - centers[None], axis=2).min()
     return {
         "obstacles": centers.tolist(),
@@ -106,7 +103,7 @@ def run_scene(
         "collision_free": bool(min_clearance(x, coupling) > 0),
         "goal_error_mm": float(np.linalg.norm(x[-1] - goal) * 1e3),
         "final_speed_mm_s": float(np.linalg.norm(xd[-1]) * 1e3),
-        "path_length_ratio": _length(x) / _length(free),
+        "path_length_ratio": path_length(x) / path_length(free),
         "peak_acceleration_m_s2": float(np.linalg.norm(xdd, axis=1).max()),
         "peak_acceleration_without_coupling_m_s2": float(
             np.linalg.norm(np.gradient(np.gradient(free, dt, axis=0), dt, axis=0), axis=1)[
@@ -122,9 +119,7 @@ def run_scene(
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/exp3")
-    ap.add_argument("--seed", type=int, default=0)
+    ap = experiment_parser(__doc__, "out/exp3")
     ap.add_argument("--trials", type=int, default=50, help="random obstacle sets per dimension")
     ap.add_argument("--radius", type=float, default=0.03, help="obstacle radius for reports, m")
     ap.add_argument("--gain", type=float, default=1000.0, help="mu of Eq. 3.28, 1/s (thesis)")
@@ -132,8 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--distance-scale", type=float, default=0.1, help="m (local variant)")
     ap.add_argument("--alpha", type=float, default=20.0 / np.pi, help="alpha of Eq. 3.28")
     args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args)
     rng = np.random.default_rng(args.seed)
     models, demos = {}, {}
     for d in (2, 3):
@@ -222,9 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     axes[0].set_ylabel("y [m]")
     axes[0].legend(loc="lower right", fontsize=8)
     fig.suptitle("Enhanced DMP with obstacle coupling, 2-D (cf. Figs. 3.11, 3.13)")
-    fig.tight_layout()
-    fig.savefig(out / "obstacles_2d.png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, out / "obstacles_2d.png")
 
     fig = plt.figure(figsize=(11, 5))
     u, v = np.mgrid[0 : 2 * np.pi : 20j, 0 : np.pi : 10j]
@@ -251,16 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         ax.set_zlabel("z [m]")
     fig.axes[0].legend(loc="upper left", fontsize=8)
     fig.suptitle("Enhanced DMP with obstacle coupling, 3-D (cf. Fig. 3.12)")
-    fig.tight_layout()
-    fig.savefig(out / "obstacles_3d.png", dpi=120)
-    plt.close(fig)
-
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    print(json.dumps(metrics, indent=2))
-    print(
-        "reproduce: python tools/experiments/exp3_dmp_obstacles.py "
-        f"--out {args.out} --seed {args.seed}"
-    )
+    save_figure(fig, out / "obstacles_3d.png")
+    finish("exp3_dmp_obstacles.py", args, metrics)
     return 0
 
 

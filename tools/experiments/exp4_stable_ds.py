@@ -13,11 +13,8 @@ Reproduce::
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import matplotlib
@@ -25,6 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from _common import experiment_parser, finish, output_folder
 
 from hocil_learn.ds import GMMDynamicalSystem
 from hocil_learn.lasa import load_shape
@@ -37,27 +35,24 @@ def _box_starts(X: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def _converge(ds: GMMDynamicalSystem, starts: np.ndarray, tol: float) -> dict[str, Any]:
-    t, x, _, arrival = ds.rollout_batch(starts, dt=0.01, max_duration=60.0, tol=tol)
-    final = np.linalg.norm(x[-1] - ds.goal, axis=1)
+    roll = ds.rollout_batch(starts, 0.01, 60.0, tol=tol)
+    final = np.linalg.norm(roll.x[-1] - ds.goal, axis=1)
     return {
-        "x": x,
+        "x": roll.x,
         "converged": final < tol,
         "final_dist": final,
-        "time_to_goal": t[arrival],
+        "time_to_goal": roll.t[roll.arrival],
     }
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/exp4")
-    ap.add_argument("--seed", type=int, default=0)
+    ap = experiment_parser(__doc__, "out/exp4")
     ap.add_argument("--shape", default="Sshape")
     ap.add_argument("--components", type=int, default=6)
     ap.add_argument("--starts", type=int, default=100)
     ap.add_argument("--tol", type=float, default=1.0, help="convergence radius, mm")
     args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args)
     rng = np.random.default_rng(args.seed)
     shape = load_shape(args.shape)
     X = np.concatenate([d.x for d in shape.demos])
@@ -138,11 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         "train_mse_stable": stable.fit_info_.mse_final,
         "train_mse_gmr": plain.fit_info_.mse_final,
     }
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    print(json.dumps(metrics, indent=2))
-    print(
-        f"reproduce: python tools/experiments/exp4_stable_ds.py --out {args.out} --seed {args.seed}"
-    )
+    finish("exp4_stable_ds.py", args, metrics)
     return 0 if metrics["stable_converged_fraction"] == 1.0 else 1
 
 

@@ -16,11 +16,8 @@ Reproduce::
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import matplotlib
@@ -28,8 +25,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from _common import experiment_parser, finish, output_folder, save_figure
 
 from hocil_learn.ds import GMMDynamicalSystem
+from hocil_learn.optimize import Evaluation, Generation, optimize
 from hocil_learn.policy import DSPolicy
 from hocil_learn.tasks import BucketTask
 from hocil_learn.xnes import XNES
@@ -44,25 +43,18 @@ def run(
     ds.check_stability(raise_on_failure=True)
     policy = DSPolicy(ds)
     shaper = policy.stability_shaper()
-    opt = XNES(
-        policy.get_params(),
-        sigma0,
-        np.random.default_rng(seed + 1),
-        popsize=rollouts,
-        shaper=shaper,
-    )
+    theta0 = policy.get_params()
+    opt = XNES(theta0, sigma0, np.random.default_rng(seed + 1), popsize=rollouts, shaper=shaper)
     hist: dict[str, list[float]] = {
         k: [] for k in ("best", "mean", "collision_rate", "sigma", "goal", "acc", "vel", "ctrl")
     }
-    first_paths = last_paths = None
+    first = last = Evaluation(np.empty(0))
     all_stable = True
-    t0 = time.perf_counter()
-    for it in range(iterations):
-        X, S = opt.ask()
-        all_stable &= all(shaper.is_stable(x) for x in X)
-        roll = task.rollout(policy, X)
-        c = task.cost(roll)
-        opt.tell(S, c.total)
+
+    def record(gen: Generation) -> None:
+        nonlocal first, last, all_stable
+        c = gen.evaluation.terms
+        all_stable &= all(shaper.is_stable(x) for x in gen.candidates)
         all_stable &= shaper.is_stable(opt.mean)
         for key, val in (
             ("best", c.total.min()),
@@ -75,20 +67,22 @@ def run(
             ("ctrl", c.control.mean()),
         ):
             hist[key].append(float(val))
-        if it == 0:
-            first_paths, first_cost = roll.x, c
-        if it == iterations - 1:
-            last_paths, last_cost = roll.x, c
+        if gen.iteration == 0:
+            first = gen.evaluation
+        last = gen.evaluation
+
+    t0 = time.perf_counter()
+    result = optimize(policy, opt, task.objective(), n_iterations=iterations, callback=record)
     elapsed = time.perf_counter() - t0
-    final = task.rollout(policy, opt.mean[None])
+    final = task.rollout(policy, result.params[None])
     fc = task.cost(final)
-    demo_start_roll = task.rollout(policy, policy.get_params()[None])
+    demo_start_roll = task.rollout(policy, theta0[None])
     return {
         "task": task,
         "ds": ds,
         "hist": hist,
-        "first_paths": first_paths,
-        "last_paths": last_paths,
+        "first_paths": first.rollout.x,
+        "last_paths": last.rollout.x,
         "final_path": final.x[:, 0],
         "initial_path": demo_start_roll.x[:, 0],
         "metrics": {
@@ -98,13 +92,13 @@ def run(
             "sigma0": sigma0,
             "n_params": policy.n_params,
             "learning_time_s": elapsed,
-            "collision_rate_first_iteration": float(first_cost.collided.mean()),
-            "collision_rate_last_iteration": float(last_cost.collided.mean()),
+            "collision_rate_first_iteration": float(first.terms.collided.mean()),
+            "collision_rate_last_iteration": float(last.terms.collided.mean()),
             "initial_policy_collides": bool(task.cost(demo_start_roll).collided[0]),
             "final_mean_collides": bool(fc.collided[0]),
             "final_mean_goal_error_m": float(np.linalg.norm(final.x[-1, 0] - task.goal)),
             "final_mean_path_length_m": float(fc.path_length[0]),
-            "path_length_last_iteration_mean_m": float(last_cost.path_length.mean()),
+            "path_length_last_iteration_mean_m": float(last.terms.path_length.mean()),
             "straight_line_m": float(np.linalg.norm(task.goal - task.start)),
             "cost_first_iteration_mean": hist["mean"][0],
             "cost_last_iteration_mean": hist["mean"][-1],
@@ -115,16 +109,13 @@ def run(
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/exp5")
-    ap.add_argument("--seed", type=int, default=0)
+    ap = experiment_parser(__doc__, "out/exp5")
     ap.add_argument("--iterations", type=int, default=200)
     ap.add_argument("--rollouts", type=int, default=10)
     ap.add_argument("--sigma0", type=float, default=0.3)
     ap.add_argument("--components", type=int, default=4)
     args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args)
     res = run(args.seed, args.iterations, args.rollouts, args.sigma0, args.components)
     task: BucketTask = res["task"]  # type: ignore[assignment]
     fig = plt.figure(figsize=(12, 5))
@@ -153,9 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         ax.set_title(f"{title} (x-z side view)")
         ax.set_aspect("equal")
         ax.legend(loc="upper right")
-    fig.tight_layout()
-    fig.savefig(out / "paths.png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, out / "paths.png")
     h = res["hist"]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4))
     axes[0].semilogy(h["mean"], label="mean cost")
@@ -166,15 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     axes[1].set_title("collision rate")
     axes[2].plot(h["sigma"])
     axes[2].set_title("sigma (Fig. 4.10a)")
-    fig.tight_layout()
-    fig.savefig(out / "cost.png", dpi=120)
-    plt.close(fig)
-    metrics = res["metrics"]
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    print(json.dumps(metrics, indent=2))
-    print(
-        f"reproduce: python tools/experiments/exp5_xnes_bucket.py --out {args.out} --seed {args.seed}"  # noqa: E501
-    )
+    save_figure(fig, out / "cost.png")
+    finish("exp5_xnes_bucket.py", args, res["metrics"])
     return 0
 
 

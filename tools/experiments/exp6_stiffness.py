@@ -53,11 +53,8 @@ Reproduce::
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import matplotlib
@@ -65,15 +62,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from _common import experiment_parser, finish, output_folder
 
 from hocil_learn.ds import GMMDynamicalSystem
+from hocil_learn.optimize import Generation, Objective, optimize
 from hocil_learn.policy import DSPolicy
-from hocil_learn.stiffness import (
-    PlantRollout,
-    PointMassPlant,
-    StiffnessFilter,
-    stiffness_cost,
-)
+from hocil_learn.stiffness import PlantRollout, PointMassPlant, StiffnessFilter
 from hocil_learn.tasks import ViaPointTask
 from hocil_learn.xnes import XNES
 
@@ -81,22 +75,14 @@ _HIST_KEYS = ("mean", "best", "via", "goal", "acc", "stiff", "ctrl", "sigma")
 
 
 def _learn(
-    opt: XNES,
-    plant: Any,
-    policy: DSPolicy,
-    task: ViaPointTask,
-    via: np.ndarray,
-    iterations: int,
-    hist: dict[str, list[float]],
+    opt: XNES, policy: DSPolicy, objective: Objective, iterations: int, hist: dict[str, list[float]]
 ) -> float:
-    """Run ``iterations`` xNES generations on ``plant``; returns the wall time, s."""
-    n_steps = round(task.duration / task.dt)
-    t0 = time.perf_counter()
-    for _ in range(iterations):
-        X, S = opt.ask()
-        roll = plant.rollout(policy, X, task.start, task.dt, n_steps)
-        c = stiffness_cost(roll, task.goal, via)
-        opt.tell(S, c.total)
+    """Run ``iterations`` xNES generations of ``objective``; returns the wall time, s."""
+    if iterations == 0:
+        return 0.0
+
+    def record(gen: Generation) -> None:
+        c = gen.evaluation.terms
         for key, val in (
             ("mean", c.total.mean()),
             ("best", c.total.min()),
@@ -108,6 +94,9 @@ def _learn(
             ("sigma", opt.sigma),
         ):
             hist[key].append(float(val))
+
+    t0 = time.perf_counter()
+    optimize(policy, opt, objective, n_iterations=iterations, callback=record)
     return time.perf_counter() - t0
 
 
@@ -115,8 +104,8 @@ def _evaluate(
     plant: Any, policy: DSPolicy, task: ViaPointTask, via: np.ndarray, theta: np.ndarray
 ) -> tuple[PlantRollout, dict[str, Any]]:
     """One roll-out of ``theta``: via-point and goal errors (mm) and the cost."""
-    roll = plant.rollout(policy, theta[None], task.start, task.dt, round(task.duration / task.dt))
-    c = stiffness_cost(roll, task.goal, via)
+    evaluation = task.objective(plant, via)(policy, theta[None])
+    roll, c = evaluation.rollout, evaluation.terms
     return roll, {
         "via_errors_mm": c.via_errors[0].tolist(),
         "via_error_max_mm": float(c.via_errors[0].max()),
@@ -149,12 +138,8 @@ def _stiffness_profile(K: np.ndarray, x_d: np.ndarray, task: ViaPointTask) -> di
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/exp6")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument(
-        "--iterations", type=int, default=200, help="generations on the point-mass plant"
-    )
+    ap = experiment_parser(__doc__, "out/exp6")
+    ap.add_argument("--iterations", type=int, default=200, help="point-mass plant generations")
     ap.add_argument(
         "--mujoco-iterations",
         type=int,
@@ -171,23 +156,18 @@ def main(argv: list[str] | None = None) -> int:
         help="exploration scale of the DS rows relative to sigma0",
     )
     ap.add_argument("--components", type=int, default=4)
-    ap.add_argument(
-        "--no-mujoco", action="store_true", help="point-mass plant only (no Panda stage)"
-    )
-    ap.add_argument(
-        "--uniform-field", action="store_true", help="apply F_ext everywhere (default: a band of y)"
-    )
+    ap.add_argument("--no-mujoco", action="store_true", help="point-mass plant only (no Panda)")
+    ap.add_argument("--uniform-field", action="store_true", help="F_ext everywhere, not in a band")
     args = ap.parse_args(argv)
     if args.iterations < 0 or args.mujoco_iterations < 0:
         ap.error("iteration counts must be >= 0")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args)
     rng = np.random.default_rng(args.seed)
     task = ViaPointTask(field_band=None) if args.uniform_field else ViaPointTask()
     ds = GMMDynamicalSystem(args.components, stable=True, rng=rng).fit(task.demos(rng))
     ds.check_stability(raise_on_failure=True)
     ds.configure(start=task.start)
-    nominal = ds.rollout(dt=task.dt, max_duration=task.duration, tol=1e-4)[1]
+    nominal = ds.rollout(task.dt, task.duration, tol=1e-4).x
     via = task.via_points(nominal)
     policy = DSPolicy(ds, n_extra=2, extra_init=args.k0)
     stiffness_filter = StiffnessFilter(k_min=100.0)
@@ -227,13 +207,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     theta0 = policy.get_params()
     hist: dict[str, list[float]] = {k: [] for k in _HIST_KEYS}
-    learn_plant_s = _learn(opt, plant, policy, task, via, args.iterations, hist)
+    learn_plant_s = _learn(opt, policy, task.objective(plant, via), args.iterations, hist)
     theta_plant = opt.mean.copy()
     learn_mujoco_s = 0.0
     n_mujoco = 0
     if panda is not None and args.mujoco_iterations > 0:
         n_mujoco = args.mujoco_iterations
-        learn_mujoco_s = _learn(opt, panda, policy, task, via, n_mujoco, hist)
+        learn_mujoco_s = _learn(opt, policy, task.objective(panda, via), n_mujoco, hist)
     theta_final = opt.mean.copy()
 
     results: dict[str, dict[str, Any]] = {}
@@ -281,7 +261,6 @@ def main(argv: list[str] | None = None) -> int:
     for name, entry in results.items():
         for key, val in entry.items():
             metrics[f"{name}_{key}"] = val
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
 
     fig, ax = plt.subplots(figsize=(7, 6))
     for _, x in task.demos(np.random.default_rng(args.seed)):
@@ -319,10 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     ax.set_xlabel("iteration")
     fig.savefig(out / "cost.png", dpi=120)
     plt.close(fig)
-    print(json.dumps(metrics, indent=2))
-    print(
-        f"reproduce: python tools/experiments/exp6_stiffness.py --out {args.out} --seed {args.seed}"
-    )
+    finish("exp6_stiffness.py", args, metrics)
     return 0
 
 
