@@ -764,12 +764,12 @@ class _PrimitiveBase:
 
         The configuration is restored afterwards.
         """
-        saved = {"start": self.start, "goal": self.goal, "tau": self._tau}
+        start, goal, tau = self.start, self.goal, self._tau
         self.configure(start=demo.x[0], goal=demo.x[-1], tau=demo.duration)
         try:
             return self.rollout(dt, demo.duration)
         finally:
-            self.configure(**saved)
+            self.configure(start=start, goal=goal, tau=tau)
 
     def _stepped(
         self,

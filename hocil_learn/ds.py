@@ -1206,12 +1206,12 @@ class GMMDynamicalSystem:
         demo : Demonstration
         """
         dt = float(np.mean(np.diff(demo.t)))
-        saved = {"start": self.start, "goal": self.goal}
+        start, goal = self.start, self.goal
         self.configure(start=demo.x[0], goal=self.attractor_)
         try:
             return self.rollout(dt, demo.duration + dt)
         finally:
-            self.configure(**saved)
+            self.configure(start=start, goal=goal)
 
     # -------------------------------------------------------------- stability
     def check_stability(
