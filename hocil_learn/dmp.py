@@ -451,6 +451,19 @@ def _simulate_linear(
     return out[0], out[1]
 
 
+@dataclass(frozen=True)
+class _Kinematics:
+    """One demonstration's samples, for inverting a transformation system."""
+
+    t: np.ndarray  # (K,) s, from 0
+    x: np.ndarray  # (K, d) m
+    xd: np.ndarray  # (K, d) m/s
+    xdd: np.ndarray  # (K, d) m/s²
+    tau: float  # its duration, s
+    x0: np.ndarray  # (d,) its start, m
+    g: np.ndarray  # (d,) its end, m
+
+
 class _PrimitiveBase:
     """Shared machinery: basis functions, LWR fit, exact ZOH rollout, Parametric, state."""
 
@@ -526,8 +539,12 @@ class _PrimitiveBase:
         """``f(s, rho)`` of Eq. (3.18), shape (K, d)."""
         self._check_fitted()
         s = np.asarray(s, dtype=float)
+        return self._shape(s, self._features(s))
+
+    def _shape(self, s: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """``sum_j h_j rho_j s`` (Eq. 3.18) for the normalised features ``h`` (K, N) at ``s``."""
         assert self.weights_ is not None
-        return np.asarray((self._features(s) @ self.weights_.T) * s[:, None])
+        return np.asarray((h @ self.weights_.T) * s[:, None])
 
     # ----------------------------------------------------------------- fitting
     def fit(self, demos: Demonstration | Sequence[Demonstration]) -> Any:
@@ -562,7 +579,9 @@ class _PrimitiveBase:
             t = demo.t - demo.t[0]
             s = self.phase(t, demo.duration)
             keep = s > 0.0
-            target = self._forcing_target(t, x, xd, xdd, demo.duration, demo.x[0], demo.x[-1])
+            target = self._forcing_target(
+                _Kinematics(t, x, xd, xdd, demo.duration, demo.x[0], demo.x[-1])
+            )
             phases.append(s[keep])
             targets.append(target[keep])
         s_all = np.concatenate(phases)
@@ -605,16 +624,8 @@ class _PrimitiveBase:
     def _prepare_fit(self, demos: list[Demonstration]) -> None:
         """Hook for subclasses that need more than the LWR (GMMDMP's GMM)."""
 
-    def _forcing_target(
-        self,
-        t: np.ndarray,
-        x: np.ndarray,
-        xd: np.ndarray,
-        xdd: np.ndarray,
-        tau: float,
-        x0: np.ndarray,
-        g: np.ndarray,
-    ) -> np.ndarray:
+    def _forcing_target(self, k: _Kinematics) -> np.ndarray:
+        """The forcing term that reproduces a demonstration, shape (K, d) (Eqs. 3.17, 3.24)."""
         raise NotImplementedError
 
     def _inputs(self, t: np.ndarray, s: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -1055,23 +1066,13 @@ class DMP(_PrimitiveBase):
     def _amplitude(self, x0: np.ndarray, g: np.ndarray) -> np.ndarray:
         return np.where(self.unscaled_, 1.0, g - x0)
 
-    def _forcing_target(
-        self,
-        t: np.ndarray,
-        x: np.ndarray,
-        xd: np.ndarray,
-        xdd: np.ndarray,
-        tau: float,
-        x0: np.ndarray,
-        g: np.ndarray,
-    ) -> np.ndarray:
+    def _forcing_target(self, k: _Kinematics) -> np.ndarray:
         # Eq. (3.17) solved for f.
-        rhs = tau**2 * xdd - self._kp * (g - x) + self._kd * tau * xd
-        return np.asarray(rhs / self._amplitude(x0, g))
+        rhs = k.tau**2 * k.xdd - self._kp * (k.g - k.x) + self._kd * k.tau * k.xd
+        return np.asarray(rhs / self._amplitude(k.x0, k.g))
 
     def _inputs(self, t: np.ndarray, s: np.ndarray, h: np.ndarray) -> np.ndarray:
-        assert self.weights_ is not None
-        f = (h @ self.weights_.T) * s[:, None]
+        f = self._shape(s, h)
         return np.asarray(self._kp * self.goal + self._amplitude(self.start, self.goal) * f)
 
 
@@ -1087,24 +1088,14 @@ class EnhancedDMP(_PrimitiveBase):
     _phase_kind = "linear"
     _default_decay = 1.0
 
-    def _forcing_target(
-        self,
-        t: np.ndarray,
-        x: np.ndarray,
-        xd: np.ndarray,
-        xdd: np.ndarray,
-        tau: float,
-        x0: np.ndarray,
-        g: np.ndarray,
-    ) -> np.ndarray:
+    def _forcing_target(self, k: _Kinematics) -> np.ndarray:
         # Eq. (3.24) with the time constant.
-        s = self.phase(t, tau)[:, None]
-        spring = self._kp * (g - x) - self._kd * tau * xd - self._kp * (g - x0) * s
-        return np.asarray((tau**2 * xdd - spring) / self._kp)
+        s = self.phase(k.t, k.tau)[:, None]
+        spring = self._kp * (k.g - k.x) - self._kd * k.tau * k.xd - self._kp * (k.g - k.x0) * s
+        return np.asarray((k.tau**2 * k.xdd - spring) / self._kp)
 
     def _inputs(self, t: np.ndarray, s: np.ndarray, h: np.ndarray) -> np.ndarray:
-        assert self.weights_ is not None
-        f = (h @ self.weights_.T) * s[:, None]
+        f = self._shape(s, h)
         g, x0 = self.goal, self.start
         return np.asarray(self._kp * g - self._kp * (g - x0) * s[:, None] + self._kp * f)
 
@@ -1244,21 +1235,11 @@ class GMMDMP(_PrimitiveBase):
         mean, _ = gmr(self.gmm_, [0], list(range(1, d + 1)), u[:, None])
         return mean
 
-    def _forcing_target(
-        self,
-        t: np.ndarray,
-        x: np.ndarray,
-        xd: np.ndarray,
-        xdd: np.ndarray,
-        tau: float,
-        x0: np.ndarray,
-        g: np.ndarray,
-    ) -> np.ndarray:
-        spring = self._kp * (self.attractor(t / tau) - x) - self._kd * tau * xd
-        return np.asarray(tau**2 * xdd - spring)
+    def _forcing_target(self, k: _Kinematics) -> np.ndarray:
+        spring = self._kp * (self.attractor(k.t / k.tau) - k.x) - self._kd * k.tau * k.xd
+        return np.asarray(k.tau**2 * k.xdd - spring)
 
     def _inputs(self, t: np.ndarray, s: np.ndarray, h: np.ndarray) -> np.ndarray:
-        assert self.weights_ is not None
         key = ("attractor", t.shape[0], float(t[-1]), self._tau)
         if key not in self._cache:
             for old in [k for k in self._cache if k[0] == "attractor"]:
@@ -1266,8 +1247,7 @@ class GMMDMP(_PrimitiveBase):
             self._cache[key] = self.attractor(t / self._tau)
         u = np.minimum(t / self._tau, 1.0)[:, None]
         path = self._cache[key] + (self.goal - self.goal_path_) * u
-        f = (h @ self.weights_.T) * s[:, None]
-        return np.asarray(self._kp * path + f)
+        return np.asarray(self._kp * path + self._shape(s, h))
 
 
 def reproduction_rms(model: _PrimitiveBase, demo: Demonstration, dt: float = 1e-3) -> float:

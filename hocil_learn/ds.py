@@ -996,15 +996,9 @@ class GMMDynamicalSystem:
             raise RuntimeError("GMMDynamicalSystem is not fitted; call fit(demos) first")
 
     def weights(self, x: np.ndarray) -> np.ndarray:
-        r"""Activation weights :math:`\omega_k(x)` of Eq. (4.6), training frame.
+        r"""Activation weights :math:`\omega_k(x)` of Eq. (4.6), shape (N, K), training frame.
 
-        Parameters
-        ----------
-        x : ndarray, shape (N, d)
-
-        Returns
-        -------
-        ndarray, shape (N, K)
+        ``x`` has shape (N, d).
         """
         self._check_fitted()
         with np.errstate(divide="ignore"):

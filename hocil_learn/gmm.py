@@ -494,16 +494,9 @@ class GaussianMixture:
         return float(self.score_samples(X).mean())
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
-        """Responsibilities :math:`p(k|s_j)` of Eq. (3.5).
+        """Responsibilities :math:`p(k|s_j)` of Eq. (3.5), shape (N, K), rows summing to 1.
 
-        Parameters
-        ----------
-        X : ndarray, shape (N, D)
-
-        Returns
-        -------
-        ndarray, shape (N, K)
-            Rows sum to 1.
+        ``X`` has shape (N, D).
         """
         self._check_fitted()
         X = self._check_dim(X)

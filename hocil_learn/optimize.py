@@ -61,15 +61,12 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Evaluation:
-    """What an objective may return: the costs, with what produced them.
+    """What an objective may return: the costs, with the roll-out and the terms behind them.
 
-    Attributes
-    ----------
-    costs : ndarray, shape (P,) or (P, K)
-    rollout : object, optional
-        The population's roll-out (e.g. a :class:`hocil_learn.policy.PolicyRollout`).
-    terms : object, optional
-        The terms of the cost (e.g. :class:`hocil_learn.tasks.BucketCost`).
+    ``costs`` has shape (P,) or (P, K); ``rollout`` is the population's
+    roll-out (e.g. a :class:`hocil_learn.policy.PolicyRollout`) and ``terms``
+    the cost's terms (e.g. a :class:`hocil_learn.tasks.BucketCost`), for the
+    loop's ``callback``.
     """
 
     costs: np.ndarray
@@ -382,25 +379,15 @@ def rollout_objective(
     cost: Callable[[Rollout], float | np.ndarray],
     dt: float,
     duration: float | None = None,
-    *,
     tol: float | None = None,
 ) -> Objective:
-    """An objective that rolls the model out once per candidate.
+    """An objective that sets each candidate's parameters and rolls the model out once.
 
-    Parameters
-    ----------
-    cost : callable
-        ``cost(rollout) ->`` a number or an array of shape (K,) of immediate
-        costs per time step (the terminal cost in the last entry).
-    dt, duration, tol
-        Passed to ``model.rollout`` (:mod:`hocil_learn.rollout`).
-
-    Returns
-    -------
-    callable
-        ``objective(model, thetas)``: sets each row of ``thetas`` as the
-        model's parameters, rolls it out and returns the costs, shape (P,)
-        or (P, K).
+    ``cost(rollout)`` returns a number, or an array of shape (K,) of immediate
+    costs per time step (the terminal cost in the last entry); ``dt``,
+    ``duration`` and ``tol`` are passed to ``model.rollout``
+    (:mod:`hocil_learn.rollout`). The objective's costs of ``thetas`` (P,
+    n_params) have shape (P,) or (P, K).
     """
 
     def objective(model: Any, thetas: np.ndarray) -> np.ndarray:

@@ -75,15 +75,8 @@ def expm_symmetric(A: np.ndarray) -> np.ndarray:
     ``scipy.linalg.expm`` and ``numpy.linalg.eigh`` call LAPACK routines that
     OpenBLAS runs on several threads even at m = 50; on a loaded 2-core
     machine a call then took 7-15 ms instead of 0.1 ms, and the spinning
-    worker threads slowed the single-threaded roll-outs that follow.
-
-    Parameters
-    ----------
-    A : ndarray, shape (m, m)
-
-    Returns
-    -------
-    ndarray, shape (m, m)
+    worker threads slowed the single-threaded roll-outs that follow. ``A`` and
+    the result have shape (m, m).
     """
     A = np.asarray(A, dtype=float)
     norm = float(np.abs(A).sum(axis=0).max()) if A.size else 0.0

@@ -30,10 +30,12 @@ def output_folder(args: argparse.Namespace) -> Path:
     return out
 
 
-def save_figure(fig: Any, path: Path) -> None:
-    """Lay out, write (120 dpi) and close a matplotlib figure."""
+def save_figure(fig: Any, path: Path, title: str | None = None) -> None:
+    """Title (optional), lay out, write (120 dpi) and close a matplotlib figure."""
     import matplotlib.pyplot as plt
 
+    if title is not None:
+        fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -215,8 +215,11 @@ def main(argv: list[str] | None = None) -> int:
         ax.set_xlabel("x [m]")
     axes[0].set_ylabel("y [m]")
     axes[0].legend(loc="lower right", fontsize=8)
-    fig.suptitle("Enhanced DMP with obstacle coupling, 2-D (cf. Figs. 3.11, 3.13)")
-    save_figure(fig, out / "obstacles_2d.png")
+    save_figure(
+        fig,
+        out / "obstacles_2d.png",
+        "Enhanced DMP with obstacle coupling, 2-D (cf. Figs. 3.11, 3.13)",
+    )
 
     fig = plt.figure(figsize=(11, 5))
     u, v = np.mgrid[0 : 2 * np.pi : 20j, 0 : np.pi : 10j]
@@ -242,8 +245,9 @@ def main(argv: list[str] | None = None) -> int:
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
     fig.axes[0].legend(loc="upper left", fontsize=8)
-    fig.suptitle("Enhanced DMP with obstacle coupling, 3-D (cf. Fig. 3.12)")
-    save_figure(fig, out / "obstacles_3d.png")
+    save_figure(
+        fig, out / "obstacles_3d.png", "Enhanced DMP with obstacle coupling, 3-D (cf. Fig. 3.12)"
+    )
     finish("exp3_dmp_obstacles.py", args, metrics)
     return 0
 

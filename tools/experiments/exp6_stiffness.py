@@ -140,21 +140,11 @@ def _stiffness_profile(K: np.ndarray, x_d: np.ndarray, task: ViaPointTask) -> di
 def main(argv: list[str] | None = None) -> int:
     ap = experiment_parser(__doc__, "out/exp6")
     ap.add_argument("--iterations", type=int, default=200, help="point-mass plant generations")
-    ap.add_argument(
-        "--mujoco-iterations",
-        type=int,
-        default=40,
-        help="further generations evaluated on the Panda in MuJoCo",
-    )
+    ap.add_argument("--mujoco-iterations", type=int, default=40, help="then generations on MuJoCo")
     ap.add_argument("--rollouts", type=int, default=10)
     ap.add_argument("--sigma0", type=float, default=0.3)
     ap.add_argument("--k0", type=float, default=200.0, help="initial stiffness, N/m")
-    ap.add_argument(
-        "--ds-scale",
-        type=float,
-        default=0.2,
-        help="exploration scale of the DS rows relative to sigma0",
-    )
+    ap.add_argument("--ds-scale", type=float, default=0.2, help="DS rows' exploration / sigma0")
     ap.add_argument("--components", type=int, default=4)
     ap.add_argument("--no-mujoco", action="store_true", help="point-mass plant only (no Panda)")
     ap.add_argument("--uniform-field", action="store_true", help="F_ext everywhere, not in a band")
