@@ -248,7 +248,8 @@ def optimize(
     n_iterations : int, optional
         Generations to run at most.
     max_evaluations : int, optional
-        Evaluations at most (a generation runs only if it fits).
+        Evaluations at most (a generation, with its noise-free evaluation,
+        runs only if it fits).
     target : float, optional
         Stop once a cost ``<= target`` has been evaluated.
     evaluate_mean : bool
@@ -308,8 +309,9 @@ def optimize(
         evaluate_noise_free()
     stop = "iterations"
     iteration = 0
+    per_generation = optimizer.popsize + (1 if evaluate_mean else 0)
     while n_iterations is None or iteration < n_iterations:
-        if max_evaluations is not None and evaluations + optimizer.popsize > max_evaluations:
+        if max_evaluations is not None and evaluations + per_generation > max_evaluations:
             stop = "evaluations"
             break
         candidates = optimizer.ask()

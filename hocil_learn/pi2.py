@@ -242,7 +242,10 @@ class PI2:
         delta_t = P.T @ eps  # (K, n_params), delta theta_{t_i}
         delta = (self._time_weight * delta_t).sum(axis=0)  # Eq. (3.15)
         self.theta = self.theta + delta  # Eq. (3.16)
-        log.debug("PI2 update: |delta theta| %.3g (sigma x%.3g)", np.linalg.norm(delta), self.scale)
+        if log.isEnabledFor(logging.DEBUG):
+            log.debug(
+                "PI2 update |delta theta| %.3g (sigma x%.3g)", np.linalg.norm(delta), self.scale
+            )
         self.scale *= self.config.decay
 
     def converged(self) -> bool:

@@ -146,9 +146,8 @@ def main(argv: list[str] | None = None) -> int:
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("y [m]")
     axes[0].legend(loc="lower left")
-    save_figure(
-        fig, out / "goal_adaptation.png", "Changed goals: original vs enhanced DMP (cf. Fig. 3.10)"
-    )
+    title = "Changed goals: original vs enhanced DMP (cf. Fig. 3.10)"
+    save_figure(fig, out / "goal_adaptation.png", title=title)
     finish("exp2_dmp_goal.py", args, metrics)
     return 0
 
