@@ -115,12 +115,11 @@ class LearnedSource:
             raise ValueError(f"LearnedSource.duration must be positive, got {self.duration}")
         if not (math.isfinite(self.hold) and self.hold >= 0):
             raise ValueError(f"LearnedSource.hold must be >= 0, got {self.hold}")
-        if not (
-            callable(getattr(self.model, "configure", None))
-            and callable(getattr(self.model, "rollout", None))
-        ):
+        if not isinstance(self.model, RolloutModel):  # an unfitted DS raises "not fitted" here
             raise TypeError(
-                f"LearnedSource.model ({type(self.model).__name__}) needs configure() and rollout()"
+                f"LearnedSource.model ({type(self.model).__name__}) must be a fitted "
+                "hocil_learn.rollout.RolloutModel: configure(), rollout(), start, goal, "
+                "n_dims_, time_invariant"
             )
 
     def report(self) -> dict[str, Any]:
