@@ -68,12 +68,12 @@ def test_panda_follows_the_point_mass_plant(
     assert 2.0 < mass < 5.0  # measured 3.48 kg at the home posture
     filt = StiffnessFilter(k_min=100.0)
     point = PointMassPlant(mass=mass, force=task.force_field, stiffness_filter=filt, timestep=1e-3)
-    ref = point.rollout(pol, pol.get_params()[None], task.start, task.dt, 250)
+    ref = point.rollout(pol, pol.get_params()[None], task.start, task.dt, 2.5)
     dev = {}
     for feedforward in (True, False):
         gains = ImpedanceGains(damping_mass=mass, velocity_product_feedforward=feedforward)
         panda = PandaPlant(PandaImpedanceSim(gains=gains), task.force_field, filt)
-        roll = panda.rollout(pol, pol.get_params()[None], task.start, task.dt, 250)
+        roll = panda.rollout(pol, pol.get_params()[None], task.start, task.dt, 2.5)
         assert roll.x.shape == ref.x.shape and panda.runs_[0].stable
         np.testing.assert_array_equal(roll.x_d, ref.x_d)  # same desired motion and stiffness
         np.testing.assert_array_equal(roll.K_p, ref.K_p)
