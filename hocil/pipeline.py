@@ -42,6 +42,7 @@ import numpy as np
 from hocil.errors import ControlError, DemonstrationError, ModelFileError, NoPlanError
 from hocil.io import atomic_write, write_json
 from hocil.registry import Registry
+from hocil.report import TrackingReport
 from hocil.robot import RobotModel, RobotSpec
 from hocil.trajectory import TaskTrajectory, TrajectorySource
 from hocil.world import World
@@ -49,9 +50,9 @@ from hocil_control.executors import EXECUTORS, make_executor
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.plotting import plot_tracking
 from hocil_control.references import CURVE_WARMUP, circle_source, figure8_source
-from hocil_control.solvers import SOLVERS, make_solver
-from hocil_control.tracker import Tracker, TrackerConfig
-from hocil_control.tracking import TrackingLog, track, tracking_metrics, write_tracking_csv
+from hocil_control.solvers import SOLVERS, SolverOptions, make_solver
+from hocil_control.tracker import TRACKER_SOLVER_CONFIG, Tracker, TrackerConfig
+from hocil_control.tracking import TrackingLog, track, tracking_report, write_tracking_csv
 from hocil_learn.demos import Demonstration, demos_from_trajectory, load_demonstrations
 from hocil_learn.io import MODEL_KINDS, fit_model, kind_of, load_model
 from hocil_learn.source import LearnedSource
@@ -159,6 +160,15 @@ class RunConfig:
                 )
         self._check_learned()
 
+    def solver_options(self) -> SolverOptions:
+        """The options of the tracker's solvers: the control period and the TNN's settings."""
+        tnn: dict[str, Any] = {"steps_per_period": int(self.tnn_steps)}
+        if self.tnn_eps_x is not None:
+            tnn["eps_x"] = float(self.tnn_eps_x)
+        return SolverOptions(
+            period=self.tracker.period, config={**TRACKER_SOLVER_CONFIG, "tnn": tnn}
+        )
+
     def _check_learned(self) -> None:
         """Validate the learned-source fields (all unset unless the source is learned)."""
         demos = (self.demos,) if isinstance(self.demos, (str, Path)) else tuple(self.demos)
@@ -224,6 +234,7 @@ class RunOutcome:
     executor_report: dict[str, Any] = field(default_factory=dict)
     error: ControlError | None = None
     mjcf_xml: str | None = None
+    tracking: TrackingReport | None = None
 
 
 # --------------------------------------------------------------------------- sources
@@ -483,11 +494,11 @@ def run_trajectory(
 ) -> RunOutcome:
     """Track a task reference with the configured solver and executor."""
     dt = config.tracker.period
-    solver = make_solver(config.solver, False, config.tnn_steps, config.tnn_eps_x)
+    options = config.solver_options()
+    solver = make_solver(config.solver, options)
     check = None
     if config.check_solver:
-        other = "reference" if config.solver == "tnn" else "tnn"
-        check = make_solver(other, False, config.tnn_steps, config.tnn_eps_x)
+        check = make_solver(SOLVERS.get(config.solver).check, options)
     tracker = Tracker(robot, solver, config.tracker, check=check)
     initial = robot.initial_state(trajectory.initial_configuration)
     executor = make_executor(config.executor, world, robot, initial, dt)
@@ -497,7 +508,8 @@ def run_trajectory(
     report = dict(executor.report())
     warmup = config.warmup if config.warmup is not None else SOURCES.get(config.source).warmup
     names = (config.source, config.solver, config.executor)
-    metrics = tracking_metrics(tracking_log, robot, names, warmup, report, tracker, fault)
+    tracking = tracking_report(tracking_log, robot, names, warmup, report, tracker, fault)
+    metrics = tracking.to_dict()
     metrics["reference"] = {"source": trajectory.source, **trajectory.parameters}
     if world is not None and tracking_log.t.shape[0]:
         metrics.update(executed_clearance(world, tracking_log))
@@ -510,6 +522,7 @@ def run_trajectory(
         executor_report=report,
         error=fault,
         mjcf_xml=getattr(executor, "mjcf_xml", None),
+        tracking=tracking,
     )
 
 

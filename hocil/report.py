@@ -96,8 +96,358 @@ def check_keys(data: Any) -> None:
 
 
 # --------------------------------------------------------------------------- tracking
-# (TrackingReport: the tracking part of metrics.json, filled by hocil_control.tracking)
+@dataclasses.dataclass
+class TrackerSettings(Report):
+    """The controller's parameters in ``metrics.json`` (``tracker``).
+
+    Attributes
+    ----------
+    k1, beta : float
+        Feedback gain of Eq. (2.103) and position-limit gain of Eq. (2.100), 1/s.
+    c0, c1, c2 : float
+        Weights of Eqs. (2.104) and (2.107).
+    infinity_norm, slack : bool
+        The variant switches.
+    """
+
+    k1: float
+    beta: float
+    c0: float
+    c1: float
+    c2: float
+    infinity_norm: bool
+    slack: bool
+
+
+@dataclasses.dataclass
+class TrackingReport(Report):
+    """The tracking part of ``metrics.json`` (``hocil run``).
+
+    Filled by :func:`hocil_control.tracking.tracking_report`. Statistics of
+    an empty window are None. ``tnn_*`` are set only for the TNN and the
+    ``solver_agreement_*`` only with ``--check-solver``; they are written as
+    ``null`` otherwise (the keys are the same for every run). The
+    executor's own figures (``executor_steps``, ``mujoco_*``) follow the
+    fields, then ``robot_obstacle_contacts`` (MuJoCo only, else ``null``).
+
+    Attributes
+    ----------
+    tracked : bool
+        No fault stopped the run.
+    fault : str or None
+        The fault's message.
+    source, solver, executor : str
+        The registered names used.
+    control_rate_hz : float
+        Control frequency.
+    periods : int
+        Control periods tracked.
+    ee_error_max_m, ee_error_rms_m, ee_error_final_m : float or None
+        End-effector error ``||r - r_d||`` over the run, m.
+    steady_state_from_s : float
+        Start of the steady-state window, s.
+    ee_error_steady_max_m, ee_error_steady_rms_m : float or None
+        The error in the steady-state window, m.
+    slack_active_fraction : float or None
+        Fraction of periods with ``||w|| > slack_threshold_m_s``.
+    slack_threshold_m_s, slack_max_m_s : float or None
+        That threshold and the largest ``||w||``, m/s.
+    joint_limit_violations : int
+        Periods with a joint outside its position or velocity limits.
+    varsigma_max_rad_s, joint_speed_max_rad_s : float or None
+        Largest ``varsigma`` and ``|theta_dot_i|``, rad/s.
+    solver_time_median_us, solver_time_p99_us : float or None
+        Both stages' solve time per period, us.
+    control_step_median_us, control_step_p99_us : float or None
+        The whole control step (Jacobian, build, solve), us.
+    solver_iterations_median : float or None
+        Iterations or network steps per period.
+    solver_warnings : int
+        Periods whose solver residual or KKT error exceeded the warning tolerance.
+    tnn_residual_max, tnn_kkt_error_max : float or None
+        The TNN's largest constraint violation and KKT error.
+    solver_agreement_max_rad_s, solver_agreement_steady_max_rad_s : float or None
+        Largest disagreement with the check solver, rad/s.
+    tracker : TrackerSettings
+        The controller's parameters.
+    executor_metrics : dict
+        The executor's figures, merged into the top level of the JSON.
+    robot_obstacle_contacts : int or None
+        Robot-obstacle contacts (MuJoCo executor only).
+    """
+
+    tracked: bool
+    fault: str | None
+    source: str
+    solver: str
+    executor: str
+    control_rate_hz: float
+    periods: int
+    ee_error_max_m: float | None
+    ee_error_rms_m: float | None
+    ee_error_final_m: float | None
+    steady_state_from_s: float
+    ee_error_steady_max_m: float | None
+    ee_error_steady_rms_m: float | None
+    slack_active_fraction: float | None
+    slack_threshold_m_s: float
+    slack_max_m_s: float | None
+    joint_limit_violations: int
+    varsigma_max_rad_s: float | None
+    joint_speed_max_rad_s: float | None
+    solver_time_median_us: float | None
+    solver_time_p99_us: float | None
+    control_step_median_us: float | None
+    control_step_p99_us: float | None
+    solver_iterations_median: float | None
+    solver_warnings: int
+    tnn_residual_max: float | None
+    tnn_kkt_error_max: float | None
+    solver_agreement_max_rad_s: float | None
+    solver_agreement_steady_max_rad_s: float | None
+    tracker: TrackerSettings
+    executor_metrics: dict[str, Any] = dataclasses.field(default_factory=dict)
+    robot_obstacle_contacts: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object: the fields, the executor's figures, then the contacts."""
+        out = super().to_dict()
+        contacts = out.pop("robot_obstacle_contacts")
+        out.update(out.pop("executor_metrics"))
+        out["robot_obstacle_contacts"] = contacts
+        return out
 
 
 # --------------------------------------------------------------------------- scenarios
 # (the scenario reports: written by hocil.scenarios.save_result)
+@dataclasses.dataclass
+class RamisControllerReport(Report):
+    """One controller's figures in a RAMIS scenario's ``metrics.json`` (``controllers.<name>``).
+
+    Filled by :func:`hocil_control.scenarios.ramis.controller_report`. The
+    steady state is ``t >= settle_time_s``.
+
+    Attributes
+    ----------
+    ee_error_steady_max_m, ee_error_steady_rms_m : float
+        Tool-tip error ``E_end`` in the steady state, m.
+    rcm_error_steady_max_m, rcm_error_steady_rms_m : float
+        ``||E_rcm||`` (Eq. 2.34) in the steady state, m.
+    ee_error_max_m, rcm_error_max_m : float
+        The same over the whole run, m.
+    mu_mean, mu_min, mu_final : float
+        Manipulability ``mu = sqrt(det(J_T J_T^T))`` (Eq. 2.38), m^3.
+    convergence_time_s : float or None
+        First time after which both errors stay within the bounds.
+    solve_time_median_us, solve_time_p95_us : float
+        Solver time per period (not the kinematics), us.
+    iterations_median : float
+        Solver iterations or network steps per period.
+    residual_median, residual_max : float or None
+        The solver's residual (:attr:`hocil_control.qp.SolverResult.residual`).
+    not_converged_periods, soft_periods, scaled_periods : int
+        Periods an online solver had not converged, the exact QP fell back to
+        the soft QP, the null-space command was scaled into the box.
+    max_velocity_ratio : float
+        Largest ``|q_dot_i| / q_dot_max_i``.
+    merged_bound_violation_rad_s : float
+        Largest excess of the command over the merged bounds, rad/s.
+    position_margin_min_rad : float
+        Smallest distance of a joint to its position limits, rad.
+    rcm_along_min_fraction, rcm_along_max_fraction : float
+        Position of the RCM along the shaft (0 at the tool base, 1 at the tip).
+    scene_collision_samples : int
+        Sampled periods with the arm touching the table or the patient.
+    first_collision : str
+        The first contact, or empty.
+    h0_max_min : float
+        Smallest convexity bound of ``h0`` seen (sampled).
+    limits_ok, rcm_inside_tool, errors_ok : bool
+        The criteria: joint limits and speeds held; the RCM stayed on the
+        shaft; both steady-state errors within the bounds.
+    solve_time_ratio : float or None
+        Median solver time over the reference's (when it ran).
+    passed : bool
+        Safe, and within the bounds if judged.
+    """
+
+    ee_error_steady_max_m: float
+    ee_error_steady_rms_m: float
+    rcm_error_steady_max_m: float
+    rcm_error_steady_rms_m: float
+    ee_error_max_m: float
+    rcm_error_max_m: float
+    mu_mean: float
+    mu_min: float
+    mu_final: float
+    convergence_time_s: float | None
+    solve_time_median_us: float
+    solve_time_p95_us: float
+    iterations_median: float
+    residual_median: float | None
+    residual_max: float | None
+    not_converged_periods: int
+    soft_periods: int
+    scaled_periods: int
+    max_velocity_ratio: float
+    merged_bound_violation_rad_s: float
+    position_margin_min_rad: float
+    rcm_along_min_fraction: float
+    rcm_along_max_fraction: float
+    scene_collision_samples: int
+    first_collision: str
+    h0_max_min: float
+    limits_ok: bool
+    rcm_inside_tool: bool
+    errors_ok: bool
+    solve_time_ratio: float | None = optional()
+    passed: bool = False
+
+
+@dataclasses.dataclass
+class RamisReport(Report):
+    """A RAMIS scenario's ``metrics.json`` (after the scenario's name, type, file and ok).
+
+    Attributes
+    ----------
+    task : str
+        ``"sinusoid"`` or ``"angle"``.
+    duration_s, dt_s, settle_time_s : float
+        Run length, control period and start of the steady state, s.
+    rcm_m : list of float
+        The incision, m.
+    ee_tolerance_m, rcm_tolerance_m : float
+        The steady-state bounds, m.
+    judged : list of str
+        Controllers whose errors decide the result.
+    q0_rad : list of float
+        The initial configuration, rad.
+    controllers : dict
+        Per controller, a :class:`RamisControllerReport`.
+    """
+
+    task: str
+    duration_s: float
+    dt_s: float
+    rcm_m: list[float]
+    settle_time_s: float
+    ee_tolerance_m: float
+    rcm_tolerance_m: float
+    judged: list[str]
+    q0_rad: list[float]
+    controllers: dict[str, RamisControllerReport]
+
+
+@dataclasses.dataclass
+class OpSwabControllerReport(Report):
+    """One controller's figures in the OP-swab scenario's ``metrics.json``.
+
+    Filled by :func:`hocil_control.scenarios.op_swab.run_report`. The steady
+    state starts at ``steady_state_start_s``. SI units throughout (the MPA's
+    pressure in Pa, the strain gauge's voltage in V, forces in N).
+
+    Attributes
+    ----------
+    ee_error_max_m, ee_error_steady_max_m, ee_error_steady_rms_m : float
+        Swab-tip error over the run and in the steady state, m.
+    occ_error_max_m, occ_error_steady_max_m : float
+        ``||E_occ||`` (Eq. 2.17), m.
+    convergence_time_s : float or None
+        First time the tip error stays below the convergence tolerance.
+    occ_along_min_fraction, occ_along_max_fraction : float
+        Position of the OCC point along the rod (0 at the servo, 1 at the MPA).
+    mouth_ratio_max : float
+        Where the rod crosses the mouth plane, relative to the opening (< 1: clear).
+    positions_within_limits, velocities_within_bounds : bool
+        The limits held at every period.
+    min_position_margin_fraction : float
+        Smallest distance to a position limit, relative to the range.
+    max_velocity_ratio : float
+        Largest ``|q_dot_i| / q_dot_max_i``.
+    bound_excess_max : float
+        Largest excess of the solver's raw output over the merged box,
+        in the joints' units per second.
+    pressure_min_pa, pressure_max_pa : float
+        MPA pressure range along the run, Pa.
+    no_load_voltage_range_v : list of float
+        The strain gauge's no-load voltage range ``U_{F=0}(P)``, V.
+    uncompensated_force_error_max_n : float
+        Largest force error a reading without pressure compensation would
+        report, N (Eq. 2.7).
+    solve_time_median_us, solve_time_p99_us : float
+        Solver time per period (settling excluded), us.
+    settle_time_s : float
+        Wall time of a network's settling from rest, s (0 without).
+    settle_iterations : int
+        Its network steps.
+    residual_median, residual_max : float or None
+        The solver's residual.
+    iterations_median : float
+        Solver iterations or network steps per period.
+    infeasible_periods : int
+        Periods the exact QP fell back to Eq. (2.22).
+    self_collisions : int
+        Self-collisions found on the checked periods.
+    wall_time_s : float
+        Wall time of the run, s.
+    """
+
+    ee_error_max_m: float
+    ee_error_steady_max_m: float
+    ee_error_steady_rms_m: float
+    occ_error_max_m: float
+    occ_error_steady_max_m: float
+    convergence_time_s: float | None
+    occ_along_min_fraction: float
+    occ_along_max_fraction: float
+    mouth_ratio_max: float
+    positions_within_limits: bool
+    velocities_within_bounds: bool
+    min_position_margin_fraction: float
+    max_velocity_ratio: float
+    bound_excess_max: float
+    pressure_min_pa: float
+    pressure_max_pa: float
+    no_load_voltage_range_v: list[float]
+    uncompensated_force_error_max_n: float
+    solve_time_median_us: float
+    solve_time_p99_us: float
+    settle_time_s: float
+    settle_iterations: int
+    residual_median: float | None
+    residual_max: float | None
+    iterations_median: float
+    infeasible_periods: int
+    self_collisions: int
+    wall_time_s: float
+
+
+@dataclasses.dataclass
+class OpSwabReport(Report):
+    """The OP-swab scenario's ``metrics.json`` (after the scenario's name, type, file and ok).
+
+    Attributes
+    ----------
+    controllers : dict
+        Per controller, an :class:`OpSwabControllerReport`.
+    dt_s, duration_s, steady_state_start_s : float
+        Control period, run length and start of the steady state, s.
+    ee_error_bound_m, occ_error_bound_m : float
+        The acceptance bounds, m.
+    waypoints_m : list
+        Palate, left and right tonsil, m.
+    occ_point_m : list of float
+        The oral cavity centre, m.
+    failures : list of str
+        The criteria that failed.
+    """
+
+    controllers: dict[str, OpSwabControllerReport]
+    dt_s: float
+    duration_s: float
+    steady_state_start_s: float
+    ee_error_bound_m: float
+    occ_error_bound_m: float
+    waypoints_m: list[list[float]]
+    occ_point_m: list[float]
+    failures: list[str] = dataclasses.field(default_factory=list)

@@ -1,4 +1,11 @@
-"""Executors: what turns the tracker's joint-velocity commands into robot motion."""
+"""Executors: what turns a controller's commands into robot motion, one period at a time.
+
+The executor side of the one control loop (:func:`hocil_control.loop.run_loop`):
+``state``, ``apply(u, duration) -> state`` and ``report()``. The main run's
+executors (:data:`EXECUTORS`: kinematic, MuJoCo) move the mobile
+manipulator's :class:`~hocil_control.kinematics.ControlState`; the scenarios'
+fixed-base arms use :class:`JointIntegrator`.
+"""
 
 from __future__ import annotations
 
@@ -83,6 +90,41 @@ def _mujoco(
     from hocil_control.mujoco_executor import MujocoExecutor
 
     return MujocoExecutor(scene or OpenFloor(), robot, initial, timestep=min(dt, 1e-3))
+
+
+class JointIntegrator:
+    """Velocity-resolved joints integrated exactly: ``q <- q + dt q_dot`` per period.
+
+    The kinematic execution of the RAMIS and OP-swab scenarios: the command
+    is held over the period, so with merged limits satisfying
+    ``alpha dt <= 1`` (Eq. 2.100, Eq. 2.12) no period steps over a limit.
+
+    Parameters
+    ----------
+    q0 : ndarray, shape (m,)
+        Initial joint positions (rad, m, kPa).
+    """
+
+    name = "joint_integrator"
+
+    def __init__(self, q0: np.ndarray) -> None:
+        self._q = np.asarray(q0, dtype=float).copy()
+        self.steps = 0
+
+    @property
+    def state(self) -> np.ndarray:
+        """The joint positions, shape (m,)."""
+        return self._q
+
+    def apply(self, u: np.ndarray, duration: float) -> np.ndarray:
+        """Hold the joint velocities ``u`` (shape (m,)) for ``duration`` seconds."""
+        self._q = self._q + duration * u
+        self.steps += 1
+        return self._q
+
+    def report(self) -> dict[str, Any]:
+        """The step count."""
+        return {"executor_steps": self.steps}
 
 
 def make_executor(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hocil.errors import ControlConfigError
 from hocil_control.qp import VelocityBounds
 
 
@@ -42,7 +43,7 @@ def merged_velocity_bounds(
         Lower and upper bounds, shape (n,) each, with ``lower <= upper``.
     """
     if not beta > 0.0:
-        raise ValueError(f"beta must be positive, got {beta}")
+        raise ControlConfigError(f"beta must be positive, got {beta}")
     vmax = np.asarray(velocity_limit, dtype=float)
     # An infinite limit gives an infinite term (q is finite), which the clip
     # below turns into the velocity limit.

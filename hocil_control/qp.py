@@ -1,53 +1,38 @@
-"""Quadratic programs of the tracking controller, built from small task objects.
+"""The contracts of the controllers' quadratic programs: tasks, one builder, solver results.
 
-Thesis Sec. 2.3.3, Eqs. (2.101)–(2.123). Building is separate from solving:
-:class:`TrackingQPBuilder` turns the current Jacobian, desired task velocity
-and merged joint-velocity bounds into :class:`QuadraticProgram` instances;
-a solver (:mod:`hocil_control.solvers`, :mod:`hocil_control.tnn`) never sees
-the tasks, only the matrices.
+Building is separate from solving (Pink and mink style). A *task*
+(:class:`Task`, :mod:`hocil_control.tasks`) is a small object that returns its
+contribution to one level of the hierarchy as typed tuples over a
+:class:`VariableLayout` (joint velocities plus extra variables such as
+``varsigma`` or ``psi``), or None when it has none:
 
-The decision vector of the infinity-norm problem is Eq. (2.114),
-``x = (theta_dot, varsigma)`` with shape (n + 1,); without the infinity norm it
-is ``theta_dot`` alone, shape (n,).
+* :class:`Objective` ``(H, c)``: ``1/2 x^T H x + c^T x`` on a block of ``x``;
+* :class:`Equality` ``(A, b)``: rows ``A x = b``;
+* :class:`Inequality` ``(G, h)``: rows ``G x <= h``;
+* :class:`Bounds` ``(lower, upper)``: a box on a block of ``x``.
 
-The slack hierarchy (Eqs. 2.119–2.123)
---------------------------------------
-Stage 1 (Eqs. 2.119–2.120) minimises ``||w||`` subject to
-``Lambda x + w = v_d`` and the bounds. Eliminating ``w = v_d - Lambda x``
-gives the bounded least-squares problem
-``min 1/2 ||J theta_dot - v_d||^2`` over the box of merged bounds, whose
-Hessian ``J^T J`` is only positive semidefinite; ``w`` is nevertheless unique
-(it is ``v_d`` minus the projection of ``v_d`` onto the convex set
-``J Omega``). Stage 1 never involves ``varsigma``: its bounds are chosen so
-that ``E x <= 0`` cannot restrict ``theta_dot``.
-
-Stage 2 (Eqs. 2.121–2.123) is the infinity-norm QP with the equality
-``Lambda x = v_d - w``. When the slack is active, ``v_d - w`` lies on the
-boundary of ``J Omega``: the feasible set is a face of the box, linear
-independence of the active constraints fails and active-set and
-interior-point solvers become unreliable (``shared/NOTES.md``). We therefore
-replace the equality by the band ``|Lambda x - (v_d - w)| <= delta`` with a
-small ``delta`` (1e-5 m/s by default, above the 1e-7–1e-6 m/s accuracy of
-the stage-1 slack) *only when the slack is active*; when it
-is not, the exact equality of Eq. (2.117) is kept. The band restores a
-feasible set with non-empty interior, so Slater's condition holds, and the
-task-velocity error it admits is at most ``sqrt(m) delta`` above the best
-achievable one. ``delta`` also grows with the slack (``QPOptions.band_relative``,
-1% of ``||w||``): the projection of an unreachable ``v_d`` onto ``J Omega``
-is bang-bang in the joints (a face of the box), and a strict band makes
-joints that barely contribute flip between their bounds from one period to
-the next; the relative band removes that chatter at a cost of 1% of an error
-that is there anyway.
+:func:`build_qp` stacks the contributions of a level's tasks, in order, into a
+:class:`QuadraticProgram`; the three problems of the thesis (the tracking
+hierarchy of Sec. 2.3.3, the RAMIS three-task QP of Sec. 2.2.3 and the
+OP-swab QP of Sec. 2.1.4) all come out of it, so a test can inspect any of
+them (shapes, which rows exist) without a solver. A solver
+(:mod:`hocil_control.solvers`) never sees the tasks, only the matrices, and
+returns a :class:`SolverResult`.
 """
 
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from hocil.errors import NonFiniteInputError, SolverConfigError
 
+
+# --------------------------------------------------------------------------- the problem
 @dataclass
 class QuadraticProgram:
     """``min 1/2 x^T P x + q^T x`` s.t. ``A x = b``, ``G x <= h``, ``lb <= x <= ub``.
@@ -73,7 +58,11 @@ class QuadraticProgram:
     variable_names : tuple of str
         Name of each decision variable, length N.
     label : str
-        Which problem this is (``"slack"``, ``"tracking"``), for messages.
+        Which problem this is (``"slack"``, ``"tracking"``, ``"ramis"``,
+        ``"op_swab"``), for messages.
+    singular : bool
+        Whether ``P`` may be singular (stage 1 of the slack hierarchy): the
+        exact solver then uses its proximal iterations.
     """
 
     P: np.ndarray
@@ -86,6 +75,7 @@ class QuadraticProgram:
     ub: np.ndarray
     variable_names: tuple[str, ...] = ()
     label: str = ""
+    singular: bool = False
 
     @property
     def n_variables(self) -> int:
@@ -113,7 +103,7 @@ class QuadraticProgram:
         x : ndarray, shape (N,)
             Primal point.
         y_eq : ndarray, shape (M_eq,)
-            Equality multipliers.
+            Equality multipliers (``P x + q + A^T y + ... = 0``).
         z_in : ndarray, shape (M_in,)
             Inequality multipliers (>= 0 at a KKT point).
         z_box : ndarray, shape (N,)
@@ -147,7 +137,10 @@ class QuadraticProgram:
         return float(parts.max())
 
     def check_finite(self) -> None:
-        """Raise ``ValueError`` naming the first non-finite block (bounds may be infinite)."""
+        """Raise :class:`NonFiniteInputError` naming the first non-finite block.
+
+        Bounds may be infinite, not NaN.
+        """
         if np.isfinite(self.P).all() and np.isfinite(self.q).all():
             if not (np.isnan(self.lb).any() or np.isnan(self.ub).any()):
                 if np.isfinite(self.A).all() and np.isfinite(self.G).all():
@@ -155,335 +148,352 @@ class QuadraticProgram:
                         return
         for name in ("P", "q", "A", "b", "G", "h"):
             if not np.all(np.isfinite(getattr(self, name))):
-                raise ValueError(f"{self.label or 'QP'}: {name} contains NaN or inf")
+                raise NonFiniteInputError(f"{self.label or 'QP'}: {name} contains NaN or inf")
         for name in ("lb", "ub"):
             if np.any(np.isnan(getattr(self, name))):
-                raise ValueError(f"{self.label or 'QP'}: {name} contains NaN")
-
-
-@dataclass(frozen=True)
-class TrackingWeights:
-    """Weights of the tracking objective, Eqs. (2.104) and (2.107).
-
-    Attributes
-    ----------
-    c0 : float
-        Joint-velocity regularisation ``c0/2 ||theta_dot||^2`` (thesis: 0.5).
-    c1 : float
-        Task-velocity error ``c1/2 ||J theta_dot - v_d||^2`` (thesis: 0.4).
-    c2 : float
-        Infinity norm ``c2/2 varsigma^2`` (thesis: 0.5).
-    """
-
-    c0: float = 0.5
-    c1: float = 0.4
-    c2: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name in ("c0", "c1", "c2"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0.0):
-                raise ValueError(f"TrackingWeights.{name} must be finite and >= 0, got {value}")
-        if self.c0 == 0.0 and self.c1 == 0.0:
-            raise ValueError("TrackingWeights: c0 and c1 cannot both be 0 (the QP is unbounded)")
-
-
-@dataclass(frozen=True)
-class QPOptions:
-    """Which of the thesis' variants the builder assembles.
-
-    Attributes
-    ----------
-    infinity_norm : bool
-        Add ``varsigma`` and ``E x <= 0`` (Eqs. 2.106–2.118).
-    slack : bool
-        Use the two-stage slack hierarchy (Eqs. 2.119–2.123). Without it the
-        equality ``J theta_dot = v_d`` is imposed directly and an infeasible
-        reference makes the QP infeasible.
-    slack_tolerance : float
-        ``||w||`` (m/s) below which the slack counts as inactive.
-    band : float
-        Half-width ``delta`` (m/s) of the stage-2 equality band used when the
-        slack is active (see the module docstring).
-    band_relative : float
-        The band is at least this fraction of ``||w||``: when the reference is
-        infeasible by ``||w||`` anyway, giving up another 1% of it lets stage 2
-        release the joints that stage 1 drove to a bound without needing them
-        (their column is nearly orthogonal to the unreachable direction),
-        which otherwise flip between their bounds every period.
-    """
-
-    infinity_norm: bool = True
-    slack: bool = True
-    slack_tolerance: float = 1e-6
-    band: float = 1e-5
-    band_relative: float = 0.01
+                raise NonFiniteInputError(f"{self.label or 'QP'}: {name} contains NaN")
 
 
 @dataclass
 class VelocityBounds:
-    """Merged joint-velocity bounds of Eq. (2.100), shape (n,) each, rad/s."""
+    """Merged joint-velocity bounds of Eq. (2.100) (Eq. 2.12), shape (n,) each, rad/s."""
 
     lower: np.ndarray
     upper: np.ndarray
 
 
-# --------------------------------------------------------------------------- tasks
-@dataclass
-class JointVelocityRegularization:
-    """``c0/2 ||theta_dot - theta_dot_ref||^2`` (Eq. 2.101 with ``W = c0 I``).
-
-    With ``reference = None`` this is the thesis' term ``c0/2 ||theta_dot||^2``.
-    A joint-space reference (the planned joint velocities with feedback, see
-    :class:`hocil_control.tracker.JointReference`) only changes the linear
-    cost; it resolves the redundancy towards the plan without touching the
-    task constraint.
-    """
-
-    weight: float
-    reference: np.ndarray | None = None
-    joint_weights: np.ndarray | None = None
-
-    def add_to(self, P: np.ndarray, q: np.ndarray, n: int) -> None:
-        """Add this term to the objective ``P``, ``q`` (first ``n`` entries: joints)."""
-        diagonal = P.reshape(-1)[:: P.shape[0] + 1]
-        w = self.weight if self.joint_weights is None else self.weight * self.joint_weights
-        diagonal[:n] += w
-        if self.reference is not None:
-            q[:n] -= w * self.reference
-
-
-@dataclass
-class TaskVelocityError:
-    """``c1/2 ||J theta_dot - v_d||^2`` (Eq. 2.104), shapes J (m, n), v_d (m,)."""
-
-    weight: float
-    jacobian: np.ndarray
-    target: np.ndarray
-
-    gram: np.ndarray | None = None
-
-    def add_to(self, P: np.ndarray, q: np.ndarray, n: int) -> None:
-        """Add this term to the objective ``P``, ``q`` (first ``n`` entries: joints)."""
-        J = self.jacobian
-        P[:n, :n] += self.weight * (J.T @ J if self.gram is None else self.gram)
-        q[:n] -= self.weight * (self.target @ J)
-
-
-@dataclass
-class InfinityNormTask:
-    """``c2/2 varsigma^2`` with ``varsigma >= |theta_dot_i|`` (Eqs. 2.106–2.110).
-
-    ``E = [[I, -1], [-I, -1]]`` (Eq. 2.110), shape (2n, n + 1).
-    """
-
-    weight: float
-
-    def add_to(self, P: np.ndarray, q: np.ndarray, n: int) -> None:
-        """Add this term to the objective ``P``, ``q`` (first ``n`` entries: joints)."""
-        P[n, n] += self.weight
-
-    @staticmethod
-    @functools.cache
-    def _constraint(n: int) -> tuple[np.ndarray, np.ndarray]:
-        E = np.zeros((2 * n, n + 1))
-        E[:n, :n] = np.eye(n)
-        E[n:, :n] = -np.eye(n)
-        E[:, n] = -1.0
-        E.flags.writeable = False
-        zeros = np.zeros(2 * n)
-        zeros.flags.writeable = False
-        return E, zeros
-
-    @staticmethod
-    def constraint(n: int) -> tuple[np.ndarray, np.ndarray]:
-        """``E`` (shape (2n, n + 1)) and ``0`` (shape (2n,)) of Eq. (2.118), read-only."""
-        return InfinityNormTask._constraint(n)
-
-
-@dataclass
-class TaskVelocityConstraint:
-    """``Lambda x = v_d - w`` (Eqs. 2.117/2.122), or its band when the slack is active."""
-
-    jacobian: np.ndarray
-    target: np.ndarray
-    band: float = 0.0
-
-    def rows(self, n_vars: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Equality (A, b) and inequality (G, h) rows; one pair is empty."""
-        m, n = self.jacobian.shape
-        Lam = np.zeros((m, n_vars))
-        Lam[:, :n] = self.jacobian  # Eq. (2.112)
-        if self.band <= 0.0:
-            return Lam, self.target.copy(), np.zeros((0, n_vars)), np.zeros(0)
-        G = np.vstack([Lam, -Lam])
-        h = np.concatenate([self.target + self.band, -(self.target - self.band)])
-        return np.zeros((0, n_vars)), np.zeros(0), G, h
-
-
-@dataclass
-class TrackingProblem:
-    """Everything one control period's QPs depend on.
-
-    Attributes
-    ----------
-    jacobian : ndarray, shape (m, n)
-        ``J_w`` (Eq. 2.98), m/rad.
-    desired_velocity : ndarray, shape (m,)
-        ``v_d`` of Eq. (2.103), m/s.
-    bounds : VelocityBounds
-        Merged joint-velocity bounds (Eq. 2.100), rad/s.
-    joint_names : tuple of str
-        Controlled joints, length n.
-    joint_velocity_reference : ndarray, shape (n,), optional
-        Preferred joint velocities for the ``c0`` term (None: zero, as in
-        the thesis).
-    joint_weights : ndarray, shape (n,), optional
-        Diagonal of ``W`` in Eq. (2.101), relative to ``c0`` (None: identity,
-        as in the thesis).
-    """
-
-    jacobian: np.ndarray
-    desired_velocity: np.ndarray
-    bounds: VelocityBounds
-    joint_names: tuple[str, ...] = field(default=())
-    joint_velocity_reference: np.ndarray | None = None
-    joint_weights: np.ndarray | None = None
-    _gram: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
-
-    @property
-    def gram(self) -> np.ndarray:
-        """``J^T J`` (shape (n, n)), computed once and shared by both stages."""
-        if self._gram is None:
-            self._gram = self.jacobian.T @ self.jacobian
-        return self._gram
-
-
-class TrackingQPBuilder:
-    """Assemble the two stages of the slack hierarchy (or the single QP).
+# --------------------------------------------------------------------------- layout
+class VariableLayout:
+    """Named, contiguous blocks of a level's decision vector ``x``.
 
     Parameters
     ----------
-    weights : TrackingWeights
-        ``c0, c1, c2``.
-    options : QPOptions
-        Variant switches and tolerances.
+    blocks : sequence of (str, int)
+        Block names and sizes, in order (``("qd", 9), ("varsigma", 1)``).
+    names : sequence of str, optional
+        A name per variable (length N); default ``<block>_<i>``.
+
+    Attributes
+    ----------
+    size : int
+        N, the number of variables.
+    names : tuple of str
+        Variable names, length N.
     """
 
-    def __init__(self, weights: TrackingWeights | None = None, options: QPOptions | None = None):
-        self.weights = weights or TrackingWeights()
-        self.options = options or QPOptions()
+    def __init__(self, blocks: Sequence[tuple[str, int]], names: Sequence[str] | None = None):
+        self._slices: dict[str, slice] = {}
+        start = 0
+        for block, size in blocks:
+            if size < 0 or block in self._slices:
+                raise SolverConfigError(f"VariableLayout: bad or repeated block {block!r}")
+            self._slices[block] = slice(start, start + int(size))
+            start += int(size)
+        self.size = start
+        if names is None:
+            names = [f"{b}_{i}" for b, s in blocks for i in range(int(s))]
+        self.names = tuple(names)
+        if len(self.names) != self.size:
+            raise SolverConfigError(
+                f"VariableLayout: {len(self.names)} names for {self.size} variables"
+            )
 
-    def variable_names(self, problem: TrackingProblem) -> tuple[str, ...]:
-        """Names of the decision variables: ``d_<joint>`` and ``varsigma``."""
-        return _variable_names(
-            problem.joint_names, problem.jacobian.shape[1], self.options.infinity_norm
-        )
+    def __getitem__(self, block: str) -> slice:
+        """The index range of ``block``."""
+        return self._slices[block]
 
-    def slack_stage(self, problem: TrackingProblem) -> QuadraticProgram:
-        """Stage 1 (Eqs. 2.119–2.120) with ``w`` eliminated: a bounded least squares.
+    def __contains__(self, block: object) -> bool:
+        return block in self._slices
 
-        Returns
-        -------
-        QuadraticProgram
-            Variables ``theta_dot`` (shape (n,)); ``P = J^T J`` is only
-            positive semidefinite, so the solver must tolerate a singular
-            Hessian (daqp's proximal mode, the TNN's proximal outer layer).
-        """
-        J, v = problem.jacobian, problem.desired_velocity
-        n = J.shape[1]
-        return QuadraticProgram(
-            P=problem.gram.copy(),
-            q=-(J.T @ v),
-            A=np.zeros((0, n)),
-            b=np.zeros(0),
-            G=np.zeros((0, n)),
-            h=np.zeros(0),
-            lb=problem.bounds.lower.astype(float).copy(),
-            ub=problem.bounds.upper.astype(float).copy(),
-            variable_names=self.variable_names(problem)[:n],
-            label="slack",
-        )
+    def block_size(self, block: str) -> int:
+        """Number of variables of ``block``."""
+        s = self._slices[block]
+        return s.stop - s.start
 
-    def tracking_stage(
-        self,
-        problem: TrackingProblem,
-        slack: np.ndarray | None = None,
-        band: float | None = None,
-        slack_tolerance: float | None = None,
-    ) -> QuadraticProgram:
-        """Stage 2 (Eqs. 2.121–2.123), or the single QP of Eq. (2.116) when ``slack`` is None.
+    @property
+    def blocks(self) -> tuple[str, ...]:
+        """Block names, in order."""
+        return tuple(self._slices)
 
-        Parameters
-        ----------
-        problem : TrackingProblem
-            Jacobian, ``v_d`` and bounds.
-        slack : ndarray, shape (m,), optional
-            ``w`` from stage 1. When ``||w||`` exceeds the slack tolerance the
-            equality becomes a band of half-width ``options.band``.
-        band : float, optional
-            Override of ``options.band`` (the tracker widens it when a solver
-            reports the banded problem infeasible, and an inexact solver
-            asks for at least its own accuracy).
-        slack_tolerance : float, optional
-            Override of ``options.slack_tolerance``: the slack norm above
-            which the band replaces the equality.
-
-        Returns
-        -------
-        QuadraticProgram
-            Variables ``(theta_dot, varsigma)`` or ``theta_dot``.
-        """
-        J, v = problem.jacobian, problem.desired_velocity
-        n = J.shape[1]
-        inf_norm = self.options.infinity_norm
-        n_vars = n + 1 if inf_norm else n
-        P = np.zeros((n_vars, n_vars))
-        q = np.zeros(n_vars)
-        w = self.weights
-        JointVelocityRegularization(
-            w.c0, problem.joint_velocity_reference, problem.joint_weights
-        ).add_to(P, q, n)
-        # Eq. (2.113) uses v_d in the c1 term; with the slack the reachable
-        # target is v_d - w and both agree when w = 0.
-        target = v if slack is None else v - slack
-        TaskVelocityError(w.c1, J, target, problem.gram).add_to(P, q, n)
-        half_width = 0.0
-        slack_norm = 0.0 if slack is None else float(np.linalg.norm(slack))
-        tolerance = self.options.slack_tolerance if slack_tolerance is None else slack_tolerance
-        if slack_norm > tolerance:
-            half_width = self.options.band if band is None else band
-            half_width = max(half_width, self.options.band_relative * slack_norm)
-        A, b, G, h = TaskVelocityConstraint(J, target, half_width).rows(n_vars)
-        lb = np.empty(n_vars)
-        ub = np.empty(n_vars)
-        lb[:n] = problem.bounds.lower
-        ub[:n] = problem.bounds.upper
-        if inf_norm:
-            InfinityNormTask(w.c2).add_to(P, q, n)
-            E, e0 = InfinityNormTask.constraint(n)
-            G = np.concatenate([G, E]) if G.shape[0] else E.copy()
-            h = np.concatenate([h, e0]) if h.shape[0] else e0.copy()
-            # varsigma never needs to exceed the largest admissible |theta_dot_i|,
-            # so this bound keeps E x <= 0 from restricting theta_dot (Eq. 2.115).
-            lb[n] = 0.0
-            ub[n] = max(-float(lb[:n].min()), float(ub[:n].max()))
-        return QuadraticProgram(
-            P=P,
-            q=q,
-            A=A,
-            b=b,
-            G=G,
-            h=h,
-            lb=lb,
-            ub=ub,
-            variable_names=self.variable_names(problem),
-            label="tracking",
-        )
+    def __repr__(self) -> str:
+        parts = ", ".join(f"{b}: {s.stop - s.start}" for b, s in self._slices.items())
+        return f"VariableLayout({parts})"
 
 
 @functools.lru_cache(maxsize=64)
-def _variable_names(joint_names: tuple[str, ...], n: int, infinity_norm: bool) -> tuple[str, ...]:
-    names = joint_names or tuple(f"theta_dot_{i}" for i in range(n))
-    out = tuple(f"d_{name}" for name in names)
-    return (*out, "varsigma") if infinity_norm else out
+def joint_layout(
+    joint_names: tuple[str, ...], n: int, extra: tuple[tuple[str, int], ...] = ()
+) -> VariableLayout:
+    """The layout ``(qd, *extra)`` with variables ``d_<joint>`` (cached: built every period)."""
+    joints = joint_names or tuple(f"theta_dot_{i}" for i in range(n))
+    names = [f"d_{name}" for name in joints]
+    for block, size in extra:
+        names += [block] if size == 1 else [f"{block}_{i}" for i in range(size)]
+    return VariableLayout((("qd", n), *extra), names)
+
+
+# --------------------------------------------------------------------------- contributions
+class Objective(NamedTuple):
+    """``1/2 x_I^T H x_I + c^T x_I`` on the variables ``I = block`` (all when None)."""
+
+    H: np.ndarray
+    c: np.ndarray
+    block: slice | None = None
+
+
+class Equality(NamedTuple):
+    """Rows ``A x = b`` over the whole layout, ``A`` shape (M, N)."""
+
+    A: np.ndarray
+    b: np.ndarray
+
+
+class Inequality(NamedTuple):
+    """Rows ``G x <= h`` over the whole layout, ``G`` shape (M, N)."""
+
+    G: np.ndarray
+    h: np.ndarray
+
+
+class Bounds(NamedTuple):
+    """``lower <= x_I <= upper`` on the variables ``I = block`` (all when None)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    block: slice | None = None
+
+
+class Task:
+    """A contributor to one level of the hierarchy; override what the task has.
+
+    Every method returns its contribution over ``layout`` or None when the
+    task has none (or is inactive). Adding a task (plan following, a
+    collision damper) is one subclass; :func:`build_qp` needs no change.
+    """
+
+    #: Short name for messages and inspection.
+    name = "task"
+
+    def objective(self, layout: VariableLayout) -> Objective | None:
+        """The task's cost term, or None."""
+        return None
+
+    def equality(self, layout: VariableLayout) -> Equality | None:
+        """The task's equality rows, or None."""
+        return None
+
+    def inequality(self, layout: VariableLayout) -> Inequality | None:
+        """The task's inequality rows, or None."""
+        return None
+
+    def bounds(self, layout: VariableLayout) -> Bounds | None:
+        """The task's box on some variables, or None."""
+        return None
+
+
+def build_qp(
+    layout: VariableLayout, tasks: Iterable[Task], label: str = "", singular: bool = False
+) -> QuadraticProgram:
+    """Stack the contributions of one level's ``tasks`` into a :class:`QuadraticProgram`.
+
+    Objectives are summed, equality and inequality rows stacked in the order
+    of the tasks (their multipliers follow that order), and boxes
+    intersected (variables without one are free).
+
+    Parameters
+    ----------
+    layout : VariableLayout
+        The level's variables.
+    tasks : iterable of Task
+        The level's tasks, in order.
+    label : str
+        The problem's name (:attr:`QuadraticProgram.label`).
+    singular : bool
+        Whether the Hessian may be singular (:attr:`QuadraticProgram.singular`).
+    """
+    N = layout.size
+    P = np.zeros((N, N))
+    q = np.zeros(N)
+    lb = np.full(N, -np.inf)
+    ub = np.full(N, np.inf)
+    eq_rows: list[np.ndarray] = []
+    eq_rhs: list[np.ndarray] = []
+    in_rows: list[np.ndarray] = []
+    in_rhs: list[np.ndarray] = []
+    for task in tasks:
+        objective = task.objective(layout)
+        if objective is not None:
+            i = objective.block
+            if i is None:
+                P += objective.H
+                q += objective.c
+            else:
+                P[i, i] += objective.H
+                q[i] += objective.c
+        equality = task.equality(layout)
+        if equality is not None:
+            eq_rows.append(equality.A)
+            eq_rhs.append(equality.b)
+        inequality = task.inequality(layout)
+        if inequality is not None:
+            in_rows.append(inequality.G)
+            in_rhs.append(inequality.h)
+        box = task.bounds(layout)
+        if box is not None:
+            i = slice(None) if box.block is None else box.block
+            lb[i] = np.maximum(lb[i], box.lower)
+            ub[i] = np.minimum(ub[i], box.upper)
+    return QuadraticProgram(
+        P=P,
+        q=q,
+        A=_stack(eq_rows, N),
+        b=_stack(eq_rhs, None),
+        G=_stack(in_rows, N),
+        h=_stack(in_rhs, None),
+        lb=lb,
+        ub=ub,
+        variable_names=layout.names,
+        label=label,
+        singular=singular,
+    )
+
+
+def _stack(parts: list[np.ndarray], width: int | None) -> np.ndarray:
+    if not parts:
+        return np.zeros((0, width)) if width is not None else np.zeros(0)
+    return np.concatenate(parts)
+
+
+def carry_multipliers(
+    y: np.ndarray, mu: np.ndarray, m_eq: int, m_in: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Map a warm start's multipliers onto a QP whose task rows changed form.
+
+    From one control period to the next the tracking QP may switch between
+    the task equality ``Lambda x = t`` and its band
+    (:meth:`hocil_control.tracking_qp.TrackingQPBuilder.band`), whose rows
+    ``[Lambda; -Lambda]`` come first in ``G``; the other inequality rows are
+    kept in order at the end. The equality multipliers ``y`` (qpsolvers'
+    sign, ``P x + q + A^T y + G^T mu = 0``) map to the band's pair of rows as
+    ``(y^+, y^-)`` and back as their difference, a KKT point of one form
+    mapping to a KKT point of the other when the band has zero width.
+
+    Parameters
+    ----------
+    y : ndarray, shape (M_eq_old,)
+        Equality multipliers of the previous QP.
+    mu : ndarray, shape (M_in_old,)
+        Inequality multipliers (>= 0) of the previous QP.
+    m_eq, m_in : int
+        Row counts of the new QP.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(y, mu)`` of shapes (m_eq,) and (m_in,).
+    """
+    new_y = np.zeros(m_eq)
+    new_mu = np.zeros(m_in)
+    old_eq = y.shape[0]
+    if old_eq == m_eq and mu.shape[0] == m_in:
+        return y.copy(), mu.copy()
+    if old_eq and not m_eq:  # equality -> band
+        task = np.concatenate([np.maximum(y, 0.0), np.maximum(-y, 0.0)])
+        rest = mu
+    elif m_eq and not old_eq:  # band -> equality
+        band = min(2 * m_eq, mu.shape[0])
+        upper, lower = mu[: band // 2], mu[band // 2 : band]
+        if upper.shape[0] == m_eq:
+            new_y = upper - lower
+        task, rest = np.zeros(0), mu[band:]
+    else:
+        task, rest = np.zeros(0), mu
+    keep = min(rest.shape[0], m_in - task.shape[0])
+    new_mu[: task.shape[0]] = task[:m_in]
+    if keep > 0:
+        new_mu[m_in - keep :] = rest[rest.shape[0] - keep :]
+    return new_y, new_mu
+
+
+# --------------------------------------------------------------------------- solving
+@dataclass
+class SolverResult:
+    """What every solver returns for one :class:`QuadraticProgram` (qpsolvers' ``Solution`` style).
+
+    Attributes
+    ----------
+    x : ndarray, shape (N,)
+        The solution (the best estimate if not converged).
+    converged : bool
+        Whether the solver met its own criterion: an exact solver found the
+        optimum; an iterative one reached its tolerance.
+    status : str
+        The solver's status text (``"optimal"``, ``"infeasible"``,
+        ``"converged"``, ``"not converged"``, ...).
+    solve_time_s : float
+        Wall time of the solve, without assembling the problem, s.
+    residual : float
+        The solver's residual: the largest constraint violation of ``x``
+        (exact solver, TNN) or the natural residual of the KKT system
+        (neural solvers); NaN when not computed.
+    iterations : int
+        Solver iterations or network steps.
+    kkt_error : float
+        Infinity norm of the QP's KKT residual at ``x`` with the solver's
+        multipliers; NaN where unavailable.
+    settled : bool
+        An online solver solved this call statically from rest (its first
+        call): the time is a start-up cost, not a control period's.
+    extras : dict
+        Solver-specific figures (the TNN's Euler gain, a network's clock).
+    """
+
+    x: np.ndarray
+    converged: bool
+    status: str
+    solve_time_s: float
+    residual: float = float("nan")
+    iterations: int = 0
+    kkt_error: float = float("nan")
+    settled: bool = False
+    extras: dict[str, float] = field(default_factory=dict)
+
+
+class QPSolver(Protocol):
+    """What every registered solver provides (:data:`hocil_control.solvers.SOLVERS`).
+
+    Attributes
+    ----------
+    name : str
+        The registered name.
+    exact : bool
+        An exact solver's failure to converge means the problem has no
+        solution (an infeasible period); an online solver's means it has not
+        caught up yet.
+    tolerance : float
+        The agreement with the exact solution this solver is stated to reach
+        on a static problem, in the units of ``x`` (``tests/test_solvers.py``).
+    task_accuracy : float
+        Task-velocity accuracy of its online output, m/s (0 for an exact
+        solver): the tracker treats a slack below it as zero and makes the
+        stage-2 band at least this wide.
+    """
+
+    name: str
+    exact: bool
+    tolerance: float
+    task_accuracy: float
+
+    def solve(
+        self, qp: QuadraticProgram, key: str = "", initial: np.ndarray | None = None
+    ) -> SolverResult:
+        """Solve ``qp``; ``key`` names the problem whose warm start an online solver keeps.
+
+        ``initial`` (shape (N,)) is a primal start for a cold start of an
+        iterative solver (ignored by exact solvers and on warm starts).
+        """
+        ...
+
+    def reset(self) -> None:
+        """Forget every warm start."""
+        ...

@@ -1,33 +1,58 @@
-"""Reference QP solver and the common solver interface of the tracker.
+"""Every QP solver of the controllers, in one registry, behind one protocol.
 
+A solver takes a :class:`~hocil_control.qp.QuadraticProgram` and returns a
+:class:`~hocil_control.qp.SolverResult` (:class:`~hocil_control.qp.QPSolver`);
+the ``key`` of a call names the problem whose warm start an online solver
+keeps (the tracker's ``"slack"`` and ``"tracking"`` levels, a scenario's
+single level). Registered names (:data:`SOLVERS`, ``hocil run --solver NAME``,
+the scenario files' controller lists):
+
+================  ===========================================================
+``reference``     daqp, a dual active-set solver, called natively: exact
+``tnn``           the two-timescale network of Sec. 2.3.4, online
+                  (:mod:`hocil_control.tnn_stage`)
+``vprnn``         the varying-parameter RNN of Sec. 2.2.3 (Eqs. 2.60–2.63)
+``vpznn``         the varying-parameter ZNN of Sec. 2.1.4 (Eqs. 2.27–2.30)
+``gradient_rnn``  the gradient-descent RNN of Eq. (2.31), the thesis' baseline
+================  ===========================================================
+
+The three networks of :mod:`hocil_control.multitask.neural` solve bounded
+linear systems; they reach every QP through the one KKT function
+:func:`hocil_control.kkt.kkt_system` (:class:`hocil_control.kkt.NeuralQPSolver`).
+
+The reference solver
+--------------------
 The tracker solves two small QPs per control period (10 variables, up to 24
 inequality rows). Measured on this machine (``shared/NOTES.md`` and
-``tools/bench_control.py``): daqp, a dual active-set solver, is exact
-(active set, no tolerance-driven error in the null space of ``J``) and the
-fastest candidate, 30–45 us per call through :func:`qpsolvers.solve_qp` and
-about 20 us called natively; piqp takes 90–110 us and needs tight
-tolerances to agree at 1e-6. The reference solver therefore calls daqp
-natively by default; any other qpsolvers backend can be chosen by name and
-goes through :func:`qpsolvers.solve_qp`.
-
-Stage 1 of the slack hierarchy has a singular Hessian ``J^T J``; daqp handles
-it with its proximal-point iterations (``eps_prox``), which converge to an
-exact minimiser.
+``tools/bench_control.py``): daqp is exact (active set, no tolerance-driven
+error in the null space of ``J``) and the fastest candidate, 30–45 us per
+call through :func:`qpsolvers.solve_qp` and about 20 us called natively;
+piqp takes 90–110 us and needs tight tolerances to agree at 1e-6. The
+reference solver therefore calls daqp natively by default; any other
+qpsolvers backend can be chosen by name and goes through
+:func:`qpsolvers.solve_problem`. A QP whose Hessian is singular (stage 1 of
+the slack hierarchy, :attr:`~hocil_control.qp.QuadraticProgram.singular`) is
+solved with daqp's proximal-point iterations (``eps_prox``), which converge to
+an exact minimiser.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any
 
 import numpy as np
 
+from hocil.errors import SolverConfigError
 from hocil.registry import Registry
-from hocil_control.qp import QuadraticProgram
+from hocil_control.kkt import NeuralQPSolver
+from hocil_control.multitask import neural
+from hocil_control.qp import QPSolver, QuadraticProgram, SolverResult
+from hocil_control.tnn import TNNConfig
+from hocil_control.tnn_stage import TNNStageSolver
 
 #: daqp's representation of an infinite bound.
 _DAQP_INF = 1e30
@@ -42,52 +67,8 @@ _DAQP_EXIT = {
     -5: "non-convex",
     -6: "initial point infeasible",
 }
-
-
-@dataclass
-class QPSolution:
-    """Result of one QP solve.
-
-    Attributes
-    ----------
-    x : ndarray, shape (N,)
-        Primal solution (best estimate if not optimal).
-    success : bool
-        True if the solver reports an optimal solution.
-    status : str
-        Solver status text.
-    solve_time_s : float
-        Wall time of the call, s.
-    residual : float
-        Largest constraint violation of ``x``.
-    kkt_error : float
-        Infinity norm of the KKT residual, NaN if multipliers are unavailable.
-    iterations : int
-        Solver iterations or network steps.
-    """
-
-    x: np.ndarray
-    success: bool
-    status: str
-    solve_time_s: float
-    residual: float
-    kkt_error: float = float("nan")
-    iterations: int = 0
-    extras: dict[str, float] = field(default_factory=dict)
-
-
-class StageSolver(Protocol):
-    """What the tracker needs from a solver: solve one QP of a named stage."""
-
-    name: str
-
-    def solve(self, qp: QuadraticProgram, stage: str) -> QPSolution:
-        """Solve ``qp``; ``stage`` keys the warm start of online solvers."""
-        ...
-
-    def reset(self) -> None:
-        """Forget warm-start state."""
-        ...
+#: The status of a QP whose Hessian is not positive semidefinite.
+NONCONVEX = _DAQP_EXIT[-5]
 
 
 class ReferenceSolver:
@@ -106,6 +87,12 @@ class ReferenceSolver:
     """
 
     name = "reference"
+    exact = True
+    #: daqp meets the KKT conditions to rounding (measured: 1e-15 on the
+    #: tracking QPs); the agreement of two exact solutions is set by the
+    #: problem's conditioning, so the stated tolerance is that of the tests.
+    tolerance = 1e-9
+    task_accuracy = 0.0
 
     def __init__(
         self, backend: str = "daqp", singular_proximal: float = 1e-6, diagnostics: bool = True
@@ -114,7 +101,7 @@ class ReferenceSolver:
             import qpsolvers
 
             if backend not in qpsolvers.available_solvers:
-                raise ValueError(
+                raise SolverConfigError(
                     f"QP solver '{backend}' is not available; "
                     f"installed: {', '.join(qpsolvers.available_solvers)}"
                 )
@@ -125,15 +112,17 @@ class ReferenceSolver:
     def reset(self) -> None:
         """Nothing to forget: every call solves from scratch."""
 
-    def solve(self, qp: QuadraticProgram, stage: str = "") -> QPSolution:
-        """Solve ``qp`` exactly; see :class:`QPSolution`."""
+    def solve(
+        self, qp: QuadraticProgram, key: str = "", initial: np.ndarray | None = None
+    ) -> SolverResult:
+        """Solve ``qp`` exactly (``key`` and ``initial`` do not apply)."""
         if self.diagnostics:
             qp.check_finite()
         if self.backend == "daqp":
-            return self._solve_daqp(qp, stage)
+            return self._solve_daqp(qp)
         return self._solve_qpsolvers(qp)
 
-    def _solve_daqp(self, qp: QuadraticProgram, stage: str) -> QPSolution:
+    def _solve_daqp(self, qp: QuadraticProgram) -> SolverResult:
         import daqp
 
         n = qp.n_variables
@@ -146,11 +135,9 @@ class ReferenceSolver:
         lower = np.concatenate((np.maximum(qp.lb, -_DAQP_INF), qp.b, _minus_inf(m_in)))
         # daqp stores its working set in ``sense``, so it gets a fresh copy.
         sense = _daqp_sense(n, m_eq, m_in).copy()
-        # Stage 1 (label "slack") is the one QP whose Hessian J^T J is singular.
-        singular = qp.label == "slack" or stage == "slack"
         # eta_prox is the proximal iterations' stopping tolerance; daqp's
         # automatic choice left errors of up to 4e-6 m/s in the slack.
-        settings = {"eps_prox": self.singular_proximal, "eta_prox": 1e-12} if singular else {}
+        settings = {"eps_prox": self.singular_proximal, "eta_prox": 1e-12} if qp.singular else {}
         start = time.perf_counter()
         x, _, flag, info = daqp.solve(qp.P, qp.q, rows, upper, lower, sense, **settings)
         elapsed = time.perf_counter() - start
@@ -158,12 +145,11 @@ class ReferenceSolver:
         residual = kkt = float("nan")
         if self.diagnostics:
             lam = np.asarray(info.get("lam", np.zeros(upper.shape[0])), dtype=float)
-            m_eq = qp.A.shape[0]
             kkt = qp.kkt_error(x, lam[n : n + m_eq], lam[n + m_eq :], lam[:n])
             residual = qp.violation(x)
-        return QPSolution(
+        return SolverResult(
             x=x,
-            success=flag in (1, 2),
+            converged=flag in (1, 2),
             status=_DAQP_EXIT.get(int(flag), f"daqp exit flag {flag}"),
             solve_time_s=elapsed,
             residual=residual,
@@ -171,7 +157,7 @@ class ReferenceSolver:
             iterations=int(info.get("iterations", 0)),
         )
 
-    def _solve_qpsolvers(self, qp: QuadraticProgram) -> QPSolution:
+    def _solve_qpsolvers(self, qp: QuadraticProgram) -> SolverResult:
         import qpsolvers
 
         problem = qpsolvers.Problem(
@@ -194,9 +180,9 @@ class ReferenceSolver:
             y = solution.y if qp.A.shape[0] else np.zeros(0)
             z = solution.z if qp.G.shape[0] else np.zeros(0)
             kkt = qp.kkt_error(x, y, z, solution.z_box)
-        return QPSolution(
+        return SolverResult(
             x=x,
-            success=ok,
+            converged=ok,
             status="optimal" if ok else "not solved",
             solve_time_s=elapsed,
             residual=qp.violation(x),
@@ -216,36 +202,162 @@ def _minus_inf(m: int) -> np.ndarray:
     return np.full(m, -_DAQP_INF)
 
 
-#: ``factory(steps_per_period=..., eps_x=..., diagnostics=...) -> StageSolver``.
-SolverFactory = Callable[..., StageSolver]
-#: The tracker's stage solvers by name (``hocil run --solver NAME``).
-SOLVERS: Registry[SolverFactory] = Registry("solver")
+# --------------------------------------------------------------------------- registry
+@dataclass(frozen=True)
+class SolverOptions:
+    """What a solver factory gets.
+
+    Attributes
+    ----------
+    period : float
+        The control period, s: an online network integrates this much
+        network time per call (or ``network_time``) and estimates the
+        problem's rate of change over it.
+    config : mapping
+        Per solver name, fields of its configuration class
+        (:attr:`SolverEntry.config_class`) over the class's defaults, e.g.
+        ``{"tnn": {"steps_per_period": 200}, "vprnn": {"proximal": 1e-4}}``;
+        entries for other solvers are ignored, so one mapping serves a
+        solver and its check solver.
+    diagnostics : bool
+        The reference solver's NaN checks and KKT figures.
+    network_time : float, optional
+        Network seconds per call of a neural solver (None: ``period``).
+    settle : bool
+        Let a neural solver settle on its first call (solve that system
+        statically from rest) before running online; the TNN always settles.
+    """
+
+    period: float = 1e-3
+    config: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    diagnostics: bool = False
+    network_time: float | None = None
+    settle: bool = True
+
+    def for_solver(self, name: str) -> dict[str, Any]:
+        """The configuration fields given for solver ``name``."""
+        return dict(self.config.get(name, {}))
 
 
-@SOLVERS.register("tnn")
-def _tnn(
-    steps_per_period: int = 60, eps_x: float | None = None, diagnostics: bool = False
-) -> StageSolver:
-    """The two-timescale network of Sec. 2.3.4, run online (``steps_per_period`` per period)."""
-    from hocil_control.tnn import TNNConfig
-    from hocil_control.tnn_stage import TNNStageSolver
+@dataclass(frozen=True)
+class SolverEntry:
+    """A registered solver.
 
-    config = TNNConfig(steps_per_period=int(steps_per_period))
-    if eps_x is not None:
-        config = dataclasses.replace(config, eps_x=float(eps_x))
+    Attributes
+    ----------
+    factory : callable
+        ``factory(options, config) -> QPSolver``, ``config`` the merged
+        fields of :attr:`config_class`.
+    config_class : type or None
+        The dataclass of the solver's parameters (None: none), which the
+        scenario files' solver sections are validated against.
+    check : str
+        The solver ``--check-solver`` compares this one with.
+    description : str
+        One line for messages and ``--help``.
+    """
+
+    factory: Callable[[SolverOptions, dict[str, Any]], QPSolver]
+    config_class: type | None = None
+    check: str = "reference"
+    description: str = ""
+
+    def config(self, name: str, options: SolverOptions) -> Any:
+        """The solver's configuration object for ``options`` (None without a class).
+
+        Raises
+        ------
+        SolverConfigError
+            If a field is unknown or its value invalid.
+        """
+        if self.config_class is None:
+            return None
+        try:
+            return self.config_class(**options.for_solver(name))
+        except TypeError as exc:
+            raise SolverConfigError(f"solver {name!r}: {exc}") from exc
+
+
+#: Every solver by name (``hocil run --solver NAME``, scenario controllers).
+SOLVERS: Registry[SolverEntry] = Registry("solver")
+
+
+def _reference(options: SolverOptions, config: Any) -> QPSolver:
+    return ReferenceSolver(diagnostics=options.diagnostics)
+
+
+def _tnn(options: SolverOptions, config: Any) -> QPSolver:
     return TNNStageSolver(config)
 
 
-@SOLVERS.register("reference")
-def _reference(
-    steps_per_period: int = 60, eps_x: float | None = None, diagnostics: bool = False
-) -> StageSolver:
-    """The exact reference solver (native daqp); the network options do not apply."""
-    return ReferenceSolver(diagnostics=diagnostics)
+def _network(
+    name: str, network: Callable[[Any], neural.NetworkSolver], tolerance: float, accuracy: float
+) -> Callable[[SolverOptions, Any], QPSolver]:
+    def factory(options: SolverOptions, config: Any) -> QPSolver:
+        return NeuralQPSolver(
+            name,
+            lambda: network(config),
+            period=options.period,
+            network_time=options.network_time,
+            settle=options.settle,
+            tolerance=tolerance,
+            task_accuracy=accuracy,
+        )
+
+    return factory
 
 
-def make_solver(
-    name: str, diagnostics: bool = False, tnn_steps: int = 60, tnn_eps_x: float | None = None
-) -> StageSolver:
-    """A stage solver by registered name (``tnn_steps`` network steps per period)."""
-    return SOLVERS.get(name)(steps_per_period=tnn_steps, eps_x=tnn_eps_x, diagnostics=diagnostics)
+SOLVERS.add("reference", SolverEntry(_reference, check="tnn", description="daqp, exact"))
+SOLVERS.add(
+    "tnn",
+    SolverEntry(_tnn, TNNConfig, description="the two-timescale network of Sec. 2.3.4, online"),
+)
+SOLVERS.add(
+    "vprnn",
+    SolverEntry(
+        _network("vprnn", neural.VPRNNSolver, 1e-6, 0.0),
+        neural.VPRNNConfig,
+        description="the varying-parameter RNN of Eqs. (2.60)-(2.63), online",
+    ),
+)
+SOLVERS.add(
+    "vpznn",
+    SolverEntry(
+        _network("vpznn", neural.VPZNNSolver, 1e-6, 0.0),
+        neural.VPZNNConfig,
+        description="the varying-parameter ZNN of Eqs. (2.27)-(2.30), online",
+    ),
+)
+SOLVERS.add(
+    "gradient_rnn",
+    SolverEntry(
+        _network("gradient_rnn", neural.GradientRNNSolver, 1e-5, 0.0),
+        neural.GradientRNNConfig,
+        description="the gradient-descent RNN of Eq. (2.31), online",
+    ),
+)
+
+
+def make_solver(name: str, options: SolverOptions | None = None) -> QPSolver:
+    """The solver registered as ``name``, configured by ``options``.
+
+    Raises
+    ------
+    UnknownNameError
+        If ``name`` is not registered (the message lists the known names).
+    SolverConfigError
+        If a configuration field of ``options`` is invalid.
+    """
+    options = options or SolverOptions()
+    entry = SOLVERS.get(name)
+    return entry.factory(options, entry.config(name, options))
+
+
+__all__ = [
+    "NONCONVEX",
+    "SOLVERS",
+    "ReferenceSolver",
+    "SolverEntry",
+    "SolverOptions",
+    "make_solver",
+]

@@ -116,7 +116,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hocil.errors import SolverConfigError, SolverDivergedError
+from hocil.errors import NonFiniteInputError, SolverConfigError, SolverDivergedError
 from hocil_control.qp import QuadraticProgram
 
 
@@ -445,7 +445,7 @@ class TNNSolver:
         start = time.perf_counter()
         try:
             qp.check_finite()
-        except ValueError as exc:
+        except NonFiniteInputError as exc:
             raise SolverConfigError(f"TNN: {exc}") from exc
         n = qp.n_variables
         if state is None:

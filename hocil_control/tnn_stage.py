@@ -39,22 +39,27 @@ from __future__ import annotations
 import numpy as np
 
 from hocil.errors import SolverDivergedError
-from hocil_control.qp import QuadraticProgram
-from hocil_control.solvers import QPSolution
+from hocil_control.qp import QuadraticProgram, SolverResult, carry_multipliers
 from hocil_control.tnn import TNNConfig, TNNResult, TNNSolver, TNNState
 
 
 class TNNStageSolver:
-    """:class:`~hocil_control.solvers.StageSolver` running the TNN online.
+    """The TNN as an online :class:`~hocil_control.qp.QPSolver` (registered as ``tnn``).
 
     Parameters
     ----------
     config : TNNConfig, optional
     settle_tolerance : float
         KKT tolerance of the cold start (first period of a stage).
+    predict : bool
+        Safeguarded first-order prediction of the warm start (module docstring).
     """
 
     name = "tnn"
+    exact = False
+    #: Solved from rest to ``settle_tolerance`` (1e-9), the network agrees
+    #: with daqp to 1e-6 on the 208 random tracking QPs of tests/test_tnn.py.
+    tolerance = 1e-6
     #: Task-velocity accuracy of the online network, m/s: the tracker treats a
     #: slack below it as zero and makes the stage-2 band at least this wide
     #: (a band of 1e-5 m/s, fine for daqp, has two nearly coincident rows
@@ -85,35 +90,46 @@ class TNNStageSolver:
         self._previous.clear()
         self.last = None
 
-    def solve(self, qp: QuadraticProgram, stage: str) -> QPSolution:
-        """One control period of the network of ``stage`` on ``qp``."""
-        current = self._states.get(stage)
+    def solve(
+        self, qp: QuadraticProgram, key: str = "", initial: np.ndarray | None = None
+    ) -> SolverResult:
+        """One control period of the network of ``key`` on ``qp``.
+
+        The first period of a key settles from rest (or from ``initial``,
+        shape (N,), with zero multipliers) to ``settle_tolerance``.
+        """
+        current = self._states.get(key)
         try:
             if current is None:
-                result = self.network.solve(qp, None, tolerance=self.settle_tolerance)
+                start = None
+                if initial is not None:
+                    start = TNNState.zeros(qp.n_variables, qp.A.shape[0], qp.G.shape[0])
+                    start.x = np.array(initial, dtype=float)
+                result = self.network.solve(qp, start, tolerance=self.settle_tolerance)
             else:
                 start = carry_over(current, qp)
-                older = self._previous.get(stage)
+                older = self._previous.get(key)
                 candidates: tuple[TNNState, ...] = (start,)
                 if self.predict and older is not None and older.fits(qp):
                     candidates = (extrapolate(older, start), start)
                 result = self.network.step_online(qp, *candidates)
         except SolverDivergedError as exc:
-            raise SolverDivergedError(f"{stage} stage: {exc}") from exc
+            raise SolverDivergedError(f"{key or qp.label} stage: {exc}") from exc
         if current is not None and current.fits(qp):
-            self._previous[stage] = current
+            self._previous[key] = current
         else:
-            self._previous.pop(stage, None)
-        self._states[stage] = result.state
+            self._previous.pop(key, None)
+        self._states[key] = result.state
         self.last = result
-        return QPSolution(
+        return SolverResult(
             x=result.x,
-            success=bool(np.isfinite(result.x).all()),
-            status="converged" if result.converged else "online",
+            converged=result.converged,
+            status="converged" if result.converged else "not converged",
             solve_time_s=result.solve_time_s,
             residual=result.residual,
             kkt_error=result.kkt_error,
             iterations=result.steps,
+            settled=current is None,
             extras={"step_gain": result.step_gain},
         )
 
@@ -140,28 +156,10 @@ def carry_over(state: TNNState, qp: QuadraticProgram) -> TNNState:
     n, m_eq, m_in = qp.n_variables, qp.A.shape[0], qp.G.shape[0]
     if state.x.shape[0] != n:
         return TNNState.zeros(n, m_eq, m_in)
-    new = TNNState.zeros(n, m_eq, m_in)
-    new.x, new.y = state.x.copy(), state.y.copy()
-    new.mu_upper, new.mu_lower = state.mu_upper.copy(), state.mu_lower.copy()
-    old_eq, old_in = state.nu.shape[0], state.mu.shape[0]
-    if old_eq and not m_eq:
-        # Equality -> band: the band rows come first in G.
-        task = np.concatenate([np.maximum(state.nu, 0.0), np.maximum(-state.nu, 0.0)])
-        rest = state.mu
-    elif m_eq and not old_eq:
-        # Band -> equality.
-        band = min(2 * m_eq, old_in)
-        upper, lower = state.mu[: band // 2], state.mu[band // 2 : band]
-        if upper.shape[0] == m_eq:
-            new.nu = upper - lower
-        task, rest = np.zeros(0), state.mu[band:]
-    else:
-        task, rest = np.zeros(0), state.mu
-    keep = min(rest.shape[0], m_in - task.shape[0])
-    new.mu[: task.shape[0]] = task[:m_in]
-    if keep > 0:
-        new.mu[m_in - keep :] = rest[rest.shape[0] - keep :]
-    return new
+    nu, mu = carry_multipliers(state.nu, state.mu, m_eq, m_in)
+    return TNNState(
+        state.x.copy(), state.y.copy(), nu, mu, state.mu_upper.copy(), state.mu_lower.copy()
+    )
 
 
 def extrapolate(older: TNNState, current: TNNState) -> TNNState:

@@ -9,10 +9,12 @@ Thesis Sec. 2.3.3: per period the tracker
    infinity-norm QP with that slack (Eqs. 2.121–2.123), or the single QP of
    Eq. (2.116) when the slack is switched off,
 
-and returns the joint-velocity command. Solving is delegated to a
-:class:`~hocil_control.solvers.StageSolver` (the reference solver or the TNN);
+and returns the joint-velocity command. Solving is delegated to any
+registered :class:`~hocil_control.qp.QPSolver` (the reference solver, the
+TNN, the neural networks), keyed by the level (``"slack"``, ``"tracking"``);
 with ``check`` a second solver solves the same QPs every period and the
-largest disagreement is recorded.
+largest disagreement is recorded. The tracker is the main run's
+:class:`~hocil_control.loop.Controller`: ``step(state, reference, t)``.
 """
 
 from __future__ import annotations
@@ -20,24 +22,32 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-from hocil.errors import InfeasibleQPError, NonFiniteInputError, SingularJacobianError
+from hocil.errors import (
+    ControlConfigError,
+    InfeasibleQPError,
+    NonFiniteInputError,
+    SingularJacobianError,
+)
 from hocil_control.kinematics import ControlledRobot, ControlState
 from hocil_control.limits import merged_velocity_bounds
-from hocil_control.qp import (
-    QPOptions,
-    QuadraticProgram,
-    TrackingProblem,
-    TrackingQPBuilder,
-    TrackingWeights,
-)
-from hocil_control.solvers import QPSolution, StageSolver
+from hocil_control.qp import QPSolver, QuadraticProgram, SolverResult
+from hocil_control.tracking_qp import QPOptions, TrackingProblem, TrackingQPBuilder, TrackingWeights
 
 log = logging.getLogger(__name__)
 #: Widest stage-2 band the tracker tries before reporting a failure, m/s.
 MAX_BAND = 1e-3
+#: Solver settings of the tracker that differ from the solvers' own (the
+#: ``config`` of :class:`hocil_control.solvers.SolverOptions`). The gradient
+#: RNN has no feed-forward, so it lags the moving solution by about
+#: ``x_dot / (mu * rate)``: at its default ``mu = 1e3`` (5 Euler steps per
+#: 1 ms period) the circle's steady-state error is 21 mm, at 2e3 0.80 mm,
+#: at 3e3 0.53 mm and at 4e3 0.40 mm (``hocil run --source circle --duration 8
+#: --solver gradient_rnn``), each step of the gain costing its steps' time.
+TRACKER_SOLVER_CONFIG: dict[str, dict[str, float]] = {"gradient_rnn": {"mu": 3e3}}
 
 
 @dataclass(frozen=True)
@@ -95,12 +105,31 @@ class TrackerConfig:
         for name in ("control_rate", "k1", "beta", "singular_patience"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"TrackerConfig.{name} must be positive and finite, got {value}")
+                raise ControlConfigError(
+                    f"TrackerConfig.{name} must be positive and finite, got {value}"
+                )
 
     @property
     def period(self) -> float:
         """Control period, s."""
         return 1.0 / self.control_rate
+
+
+class TaskSample(NamedTuple):
+    """The reference of one control period.
+
+    Attributes
+    ----------
+    position, velocity : ndarray, shape (3,)
+        ``r_d`` (m) and ``r_dot_d`` (m/s).
+    joints : tuple of ndarray, optional
+        The planned ``(q, q_dot)`` (shape (n_q,) each) that steers the
+        redundancy (:meth:`Tracker.joint_velocity_reference`).
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    joints: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -154,20 +183,20 @@ class Tracker:
     ----------
     robot : ControlledRobot
         Kinematics of the controlled joints.
-    solver : StageSolver
+    solver : QPSolver
         Solver whose output drives the robot.
     config : TrackerConfig, optional
         Controller parameters.
-    check : StageSolver, optional
+    check : QPSolver, optional
         A second solver run on the same QPs for comparison (``--check-solver``).
     """
 
     def __init__(
         self,
         robot: ControlledRobot,
-        solver: StageSolver,
+        solver: QPSolver,
         config: TrackerConfig | None = None,
-        check: StageSolver | None = None,
+        check: QPSolver | None = None,
     ) -> None:
         self.robot = robot
         self.solver = solver
@@ -177,6 +206,7 @@ class Tracker:
         self._singular_since: float | None = None
         self.warnings = 0
         self.band_widenings = 0
+        self.name = solver.name
         self._reference_weights = np.ones(robot.n)
         self._reference_weights[: robot.n_base] = self.config.base_reference_weight
 
@@ -273,19 +303,8 @@ class Tracker:
             weights = self._reference_weights
         return TrackingProblem(J, v_d, bounds, robot.joint_names, preferred, weights), ee
 
-    def step(
-        self,
-        state: ControlState,
-        position: np.ndarray,
-        velocity: np.ndarray,
-        t: float,
-        joint_reference: tuple[np.ndarray, np.ndarray] | None = None,
-    ) -> StepResult:
-        """Compute one period's command.
-
-        ``position`` and ``velocity`` (shape (3,)) are ``r_d`` and
-        ``r_dot_d``; ``joint_reference`` optionally gives the planned
-        ``(q, q_dot)`` (shape (n_q,) each) for the redundancy.
+    def step(self, state: ControlState, reference: TaskSample, t: float) -> StepResult:
+        """Compute one period's command for the reference sample ``reference`` at ``t`` (s).
 
         Raises
         ------
@@ -299,27 +318,15 @@ class Tracker:
             while the slack is active.
         """
         start = time.perf_counter()
-        check_data = np.concatenate([state.q, position, velocity])
-        if not np.isfinite(check_data).all():
+        position, velocity = reference.position, reference.velocity
+        if not np.isfinite(np.concatenate([state.q, position, velocity])).all():
             raise NonFiniteInputError(_nonfinite_message(state, position, velocity), time=t)
-        problem, ee = self.problem(state, position, velocity, joint_reference)
+        problem, ee = self.problem(state, position, velocity, reference.joints)
         if not np.isfinite(problem.jacobian).all():
             raise NonFiniteInputError("the Jacobian is NaN or infinite", time=t)
-        solve_time = 0.0
-        iterations = 0
-        slack = np.zeros(problem.desired_velocity.shape[0])
-        stage1: QPSolution | None = None
         options = self.config.options
-        if options.slack:
-            qp1 = self.builder.slack_stage(problem)
-            stage1 = self._solve(self.solver, qp1, "slack", t)
-            solve_time += stage1.solve_time_s
-            iterations += stage1.iterations
-            slack = self._slack(problem, stage1.x)
-            self._watch_singularity(problem.jacobian, slack, t)
+        stage1, slack = self._slack_stage(problem, t)
         _, stage2 = self._tracking_stage(problem, slack if options.slack else None, t)
-        solve_time += stage2.solve_time_s
-        iterations += stage2.iterations
         n = problem.jacobian.shape[1]
         # Solvers meet the bounds to their tolerance (daqp: 1e-6); the bounds
         # are physical limits, so the command is clipped into them exactly.
@@ -330,9 +337,37 @@ class Tracker:
         if self.check is not None:
             agreement = self._agreement(problem, stage2, t)
         residual = stage2.residual
-        kkt = stage2.kkt_error
         if stage1 is not None and np.isfinite(stage1.residual):
             residual = max(residual, stage1.residual)
+        self._watch_solver(residual, stage2.kkt_error, t)
+        stages = (stage2,) if stage1 is None else (stage1, stage2)
+        return StepResult(
+            command=command,
+            varsigma=varsigma,
+            slack=slack,
+            desired_velocity=problem.desired_velocity,
+            ee_position=ee,
+            solve_time_s=sum(s.solve_time_s for s in stages),
+            step_time_s=step_time,
+            residual=residual,
+            kkt_error=stage2.kkt_error,
+            agreement=agreement,
+            iterations=sum(s.iterations for s in stages),
+        )
+
+    def _slack_stage(
+        self, problem: TrackingProblem, t: float
+    ) -> tuple[SolverResult | None, np.ndarray]:
+        """Stage 1 and its slack ``w`` (zeros, no result, without the slack stage)."""
+        if not self.config.options.slack:
+            return None, np.zeros(problem.desired_velocity.shape[0])
+        stage1 = self._solve(self.solver, self.builder.slack_stage(problem), "slack", t)
+        slack = self._slack(problem, stage1.x)
+        self._watch_singularity(problem.jacobian, slack, t)
+        return stage1, slack
+
+    def _watch_solver(self, residual: float, kkt: float, t: float) -> None:
+        """Log an inexact solver's first residual above the warning tolerance; count the rest."""
         tolerance = self.config.solver_warn_tolerance
         if residual > tolerance or kkt > tolerance:
             if self.warnings == 0:
@@ -346,24 +381,11 @@ class Tracker:
                     tolerance,
                 )
             self.warnings += 1
-        return StepResult(
-            command=command,
-            varsigma=varsigma,
-            slack=slack,
-            desired_velocity=problem.desired_velocity,
-            ee_position=ee,
-            solve_time_s=solve_time,
-            step_time_s=step_time,
-            residual=residual,
-            kkt_error=kkt,
-            agreement=agreement,
-            iterations=iterations,
-        )
 
     def _tracking_stage(
         self, problem: TrackingProblem, slack: np.ndarray | None, t: float
-    ) -> tuple[QuadraticProgram, QPSolution]:
-        """Stage 2; if the banded problem is reported infeasible, widen the band.
+    ) -> tuple[QuadraticProgram, SolverResult]:
+        """Stage 2; if an exact solver reports the banded problem infeasible, widen the band.
 
         The band only exists when the slack is active, and its feasible set
         always contains the stage-1 solution; a failure there is numerical
@@ -376,7 +398,7 @@ class Tracker:
         while True:
             last_try = not banded or band >= MAX_BAND
             solution = self._solve(self.solver, qp, "tracking", t, raise_on_failure=last_try)
-            if solution.success or last_try:
+            if solution.converged or not self.solver.exact or last_try:
                 return qp, solution
             band *= 10.0
             self.band_widenings += 1
@@ -384,18 +406,20 @@ class Tracker:
 
     def _solve(
         self,
-        solver: StageSolver,
+        solver: QPSolver,
         qp: QuadraticProgram,
         stage: str,
         t: float,
         raise_on_failure: bool = True,
-    ) -> QPSolution:
+    ) -> SolverResult:
         solution = solver.solve(qp, stage)
         if not np.isfinite(solution.x).all():
             raise InfeasibleQPError(
                 f"{solver.name} solver returned a non-finite solution for the {stage} QP", time=t
             )
-        if not solution.success and solver.name == "reference" and raise_on_failure:
+        # An online solver that has not converged has not caught up yet; an
+        # exact one that has not has found the QP infeasible.
+        if not solution.converged and solver.exact and raise_on_failure:
             hint = (
                 " (the reference is infeasible for the joint limits; enable the slack stage)"
                 if stage == "tracking" and not self.config.options.slack
@@ -406,13 +430,12 @@ class Tracker:
             )
         return solution
 
-    def _agreement(self, problem: TrackingProblem, stage2: QPSolution, t: float) -> float:
-        assert self.check is not None
-        options = self.config.options
+    def _agreement(self, problem: TrackingProblem, stage2: SolverResult, t: float) -> float:
+        if self.check is None:
+            return float("nan")
         slack = None
-        if options.slack:
-            qp1 = self.builder.slack_stage(problem)
-            first = self._solve(self.check, qp1, "slack", t)
+        if self.config.options.slack:
+            first = self._solve(self.check, self.builder.slack_stage(problem), "slack", t)
             slack = self._slack(problem, first.x)
         # The check solves the QP the tracked solver solved (same band choice).
         qp_check = self.builder.tracking_stage(problem, slack, *self._band_and_tolerance())
@@ -427,7 +450,7 @@ class Tracker:
         (``task_accuracy``, m/s): a slack below it cannot be told from zero,
         and a band thinner than it would make its rows nearly coincide.
         """
-        accuracy = float(getattr(self.solver, "task_accuracy", 0.0))
+        accuracy = self.solver.task_accuracy
         options = self.config.options
         return max(options.band, accuracy), max(options.slack_tolerance, accuracy)
 
@@ -446,7 +469,7 @@ class Tracker:
         J = problem.jacobian
         x1 = np.clip(stage1_x[: J.shape[1]], problem.bounds.lower, problem.bounds.upper)
         slack = problem.desired_velocity - J @ x1
-        accuracy = float(getattr(self.solver, "task_accuracy", 0.0))
+        accuracy = self.solver.task_accuracy
         if accuracy > 0.0 and float(np.linalg.norm(slack)) <= accuracy:
             slack[:] = 0.0
         return slack

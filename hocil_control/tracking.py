@@ -1,12 +1,14 @@
-"""The track loop: one control period after another, tracker then executor.
+"""The main run: the tracker along a task trajectory, through the one control loop.
 
 Thesis Sec. 2.3.5. :func:`track` runs a :class:`~hocil_control.tracker.Tracker`
 along a :class:`~hocil.trajectory.TaskTrajectory` and hands each command to an
-:class:`~hocil_control.executors.Executor` (kinematic or MuJoCo), recording a
-:class:`TrackingLog`; :func:`tracking_metrics` summarises the log for the
-report, and :func:`write_tracking_csv` writes it. The composition root
+:class:`~hocil_control.executors.Executor` (kinematic or MuJoCo) through
+:func:`hocil_control.loop.run_loop`, recording a :class:`TrackingLog`;
+:func:`tracking_report` summarises the log as the typed
+:class:`hocil.report.TrackingReport` of ``metrics.json``, and
+:func:`write_tracking_csv` writes it. The composition root
 (:func:`hocil.pipeline.run_trajectory`) wires a source, a tracker and an
-executor through this loop.
+executor through this module.
 """
 
 from __future__ import annotations
@@ -14,18 +16,20 @@ from __future__ import annotations
 import csv
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hocil.errors import ControlError
+from hocil.errors import ControlConfigError, ControlError
+from hocil.report import TrackerSettings, TrackingReport
 from hocil.trajectory import TaskTrajectory
 from hocil_control.executors import Executor
-from hocil_control.kinematics import ControlledRobot
-from hocil_control.tracker import Tracker
+from hocil_control.kinematics import ControlledRobot, ControlState
+from hocil_control.loop import Recorder, run_loop
+from hocil_control.tracker import StepResult, TaskSample, Tracker
 
 
 @dataclass
@@ -95,6 +99,7 @@ def track(
 
     If the trajectory carries a joint-space reference (the planner's) and
     ``use_joint_reference`` is set, the redundancy is steered towards it.
+    ``progress(t, error)`` is called at most once per second of wall time.
 
     Returns the log (truncated at a fault) and the fault, if any; a fault is
     not raised so the partial log can still be saved and inspected.
@@ -102,83 +107,97 @@ def track(
     robot = tracker.robot
     K = trajectory.t.shape[0]
     n = robot.n
-    n_q = robot.robot.n
     dt = trajectory.period
     if abs(dt - tracker.config.period) > 1e-12:
-        raise ValueError(
+        raise ControlConfigError(
             f"reference sampled every {dt} s but the tracker runs every {tracker.config.period} s"
         )
-    arrays = {
-        "ee_actual": np.full((K, 3), np.nan),
-        "joint_positions": np.full((K, n), np.nan),
-        "configuration": np.full((K, n_q), np.nan),
-        "command": np.full((K, n), np.nan),
-        "varsigma": np.full(K, np.nan),
-        "slack_norm": np.full(K, np.nan),
-        "solve_time": np.full(K, np.nan),
-        "step_time": np.full(K, np.nan),
-        "residual": np.full(K, np.nan),
-        "kkt_error": np.full(K, np.nan),
-        "agreement": np.full(K, np.nan),
-        "iterations": np.zeros(K, dtype=np.int64),
-    }
-    fault: ControlError | None = None
-    done = K
-    last_report = time.perf_counter()
-    state = executor.state
-    q_ref, qd_ref = trajectory.q, trajectory.qd
-    use_joints = use_joint_reference and q_ref is not None and qd_ref is not None
-    for k in range(K):
-        t = float(trajectory.t[k])
-        joint_ref = (q_ref[k], qd_ref[k]) if use_joints else None  # type: ignore[index]
-        try:
-            step = tracker.step(state, trajectory.position[k], trajectory.velocity[k], t, joint_ref)
-        except ControlError as exc:
-            fault = exc
-            done = k
-            break
-        arrays["ee_actual"][k] = step.ee_position
-        arrays["joint_positions"][k] = robot.joint_positions(state)
-        arrays["configuration"][k] = state.q
-        arrays["command"][k] = step.command
-        arrays["varsigma"][k] = step.varsigma
-        arrays["slack_norm"][k] = math.sqrt(float(step.slack @ step.slack))
-        arrays["solve_time"][k] = step.solve_time_s
-        arrays["step_time"][k] = step.step_time_s
-        arrays["residual"][k] = step.residual
-        arrays["kkt_error"][k] = step.kkt_error
-        arrays["agreement"][k] = step.agreement
-        arrays["iterations"][k] = step.iterations
-        try:
-            state = executor.apply(step.command, dt)
-        except ControlError as exc:
-            fault = exc
-            done = k + 1
-            break
-        if progress is not None and time.perf_counter() - last_report >= 1.0:
-            last_report = time.perf_counter()
-            progress(t, float(np.linalg.norm(step.ee_position - trajectory.position[k])))
-    sl = slice(0, done)
-    trimmed = {key: value[sl] for key, value in arrays.items()}
-    tracking_log = TrackingLog(
-        t=trajectory.t[sl],
-        ee_reference=trajectory.position[sl],
-        joint_names=robot.joint_names,
-        **trimmed,
+    log = Recorder(
+        K,
+        {
+            "ee_actual": (3,),
+            "joint_positions": (n,),
+            "configuration": (robot.robot.n,),
+            "command": (n,),
+            "varsigma": (),
+            "slack_norm": (),
+            "solve_time": (),
+            "step_time": (),
+            "residual": (),
+            "kkt_error": (),
+            "agreement": (),
+            "iterations": (),
+        },
+        {"iterations": np.int64},
     )
-    return tracking_log, fault
+    q_ref, qd_ref = trajectory.q, trajectory.qd
+    joints = use_joint_reference and q_ref is not None and qd_ref is not None
+
+    def reference(k: int, t: float) -> TaskSample:
+        joint_ref = (q_ref[k], qd_ref[k]) if joints else None  # type: ignore[index]
+        return TaskSample(trajectory.position[k], trajectory.velocity[k], joint_ref)
+
+    last_report = [time.perf_counter()]
+
+    def record(k: int, t: float, state: ControlState, step: StepResult) -> None:
+        log["ee_actual"][k] = step.ee_position
+        log["joint_positions"][k] = robot.joint_positions(state)
+        log["configuration"][k] = state.q
+        log["command"][k] = step.command
+        log["varsigma"][k] = step.varsigma
+        log["slack_norm"][k] = math.sqrt(float(step.slack @ step.slack))
+        log["solve_time"][k] = step.solve_time_s
+        log["step_time"][k] = step.step_time_s
+        log["residual"][k] = step.residual
+        log["kkt_error"][k] = step.kkt_error
+        log["agreement"][k] = step.agreement
+        log["iterations"][k] = step.iterations
+        if progress is not None and time.perf_counter() - last_report[0] >= 1.0:
+            last_report[0] = time.perf_counter()
+            progress(t, float(np.linalg.norm(step.ee_position - trajectory.position[k])))
+
+    outcome = run_loop(tracker, executor, trajectory.t, dt, reference, record, reset=False)
+    done = outcome.periods
+    tracking_log = TrackingLog(
+        t=trajectory.t[:done],
+        ee_reference=trajectory.position[:done],
+        joint_names=robot.joint_names,
+        **log.trimmed(done),
+    )
+    return tracking_log, outcome.fault
 
 
-def tracking_metrics(
+def _stat(values: np.ndarray, fn: Callable[[np.ndarray], Any]) -> float | None:
+    """``fn(values)`` as a float, None for an empty window."""
+    return float(fn(values)) if values.size else None
+
+
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(values**2)))
+
+
+def limit_violations(
+    tracking_log: TrackingLog, robot: ControlledRobot, tolerance: float = 1e-6
+) -> int:
+    """Periods with a joint outside its position limits or its speed limit."""
+    joints = tracking_log.joint_positions
+    over_position = (joints < robot.position_lower - tolerance) | (
+        joints > robot.position_upper + tolerance
+    )
+    over_velocity = np.abs(tracking_log.command) > robot.velocity_limit * (1 + 1e-6) + 1e-9
+    return int(np.count_nonzero(over_position.any(axis=1) | over_velocity.any(axis=1)))
+
+
+def tracking_report(
     tracking_log: TrackingLog,
     robot: ControlledRobot,
     names: tuple[str, str, str],
     warmup: float,
-    executor_report: dict[str, Any],
+    executor_report: Mapping[str, Any],
     tracker: Tracker,
     fault: ControlError | None,
     slack_report_threshold: float = 1e-4,
-) -> dict[str, Any]:
+) -> TrackingReport:
     """The tracking part of ``metrics.json``.
 
     Parameters
@@ -191,7 +210,7 @@ def tracking_metrics(
         ``(source, solver, executor)`` names, for the report.
     warmup : float
         Start of the steady-state window, s.
-    executor_report : dict
+    executor_report : mapping
         The executor's own metrics (merged in).
     tracker : Tracker
         Its configuration and warning count.
@@ -201,70 +220,57 @@ def tracking_metrics(
         ``||w||`` (m/s) above which a period counts as slack-active.
     """
     source, solver, executor = names
-    err = tracking_log.ee_error
-    steady = tracking_log.t >= warmup
-    joints = tracking_log.joint_positions
-    tol = 1e-6
-    over_position = (joints < robot.position_lower - tol) | (joints > robot.position_upper + tol)
-    over_velocity = np.abs(tracking_log.command) > robot.velocity_limit * (1 + 1e-6) + 1e-9
-    violations = int(np.count_nonzero(over_position.any(axis=1) | over_velocity.any(axis=1)))
-    residual = tracking_log.residual[np.isfinite(tracking_log.residual)]
-    agreement = tracking_log.agreement[np.isfinite(tracking_log.agreement)]
-    agreement_steady = tracking_log.agreement[steady & np.isfinite(tracking_log.agreement)]
-    step_us = tracking_log.step_time * 1e6
-    solve_us = tracking_log.solve_time * 1e6
-
-    def stat(values: np.ndarray, fn: Callable[[np.ndarray], Any]) -> float | None:
-        return float(fn(values)) if values.size else None
-
-    metrics: dict[str, Any] = {
-        "tracked": fault is None,
-        "fault": str(fault) if fault is not None else None,
-        "source": source,
-        "solver": solver,
-        "executor": executor,
-        "control_rate_hz": tracker.config.control_rate,
-        "periods": int(tracking_log.t.shape[0]),
-        "ee_error_max_m": stat(err, np.max),
-        "ee_error_rms_m": stat(err, lambda e: np.sqrt(np.mean(e**2))),
-        "ee_error_final_m": float(err[-1]) if err.size else None,
-        "steady_state_from_s": warmup,
-        "ee_error_steady_max_m": stat(err[steady], np.max),
-        "ee_error_steady_rms_m": stat(err[steady], lambda e: np.sqrt(np.mean(e**2))),
-        "slack_active_fraction": stat(tracking_log.slack_norm > slack_report_threshold, np.mean),
-        "slack_threshold_m_s": slack_report_threshold,
-        "slack_max_m_s": stat(tracking_log.slack_norm, np.max),
-        "joint_limit_violations": violations,
-        "varsigma_max_rad_s": stat(tracking_log.varsigma, np.max),
-        "joint_speed_max_rad_s": stat(np.abs(tracking_log.command), np.max),
-        "solver_time_median_us": stat(solve_us, np.median),
-        "solver_time_p99_us": stat(solve_us, lambda s: np.percentile(s, 99)),
-        "control_step_median_us": stat(step_us, np.median),
-        "control_step_p99_us": stat(step_us, lambda s: np.percentile(s, 99)),
-        "solver_iterations_median": stat(tracking_log.iterations, np.median),
-        "solver_warnings": tracker.warnings,
-        "tnn_residual_max": stat(residual, np.max) if solver == "tnn" else None,
-        "tnn_kkt_error_max": (
-            stat(tracking_log.kkt_error[np.isfinite(tracking_log.kkt_error)], np.max)
-            if solver == "tnn"
-            else None
+    lg = tracking_log
+    err = lg.ee_error
+    steady = lg.t >= warmup
+    finite_agreement = np.isfinite(lg.agreement)
+    step_us = lg.step_time * 1e6
+    solve_us = lg.solve_time * 1e6
+    tnn = solver == "tnn"
+    config = tracker.config
+    return TrackingReport(
+        tracked=fault is None,
+        fault=str(fault) if fault is not None else None,
+        source=source,
+        solver=solver,
+        executor=executor,
+        control_rate_hz=config.control_rate,
+        periods=int(lg.t.shape[0]),
+        ee_error_max_m=_stat(err, np.max),
+        ee_error_rms_m=_stat(err, _rms),
+        ee_error_final_m=float(err[-1]) if err.size else None,
+        steady_state_from_s=warmup,
+        ee_error_steady_max_m=_stat(err[steady], np.max),
+        ee_error_steady_rms_m=_stat(err[steady], _rms),
+        slack_active_fraction=_stat(lg.slack_norm > slack_report_threshold, np.mean),
+        slack_threshold_m_s=slack_report_threshold,
+        slack_max_m_s=_stat(lg.slack_norm, np.max),
+        joint_limit_violations=limit_violations(lg, robot),
+        varsigma_max_rad_s=_stat(lg.varsigma, np.max),
+        joint_speed_max_rad_s=_stat(np.abs(lg.command), np.max),
+        solver_time_median_us=_stat(solve_us, np.median),
+        solver_time_p99_us=_stat(solve_us, lambda s: np.percentile(s, 99)),
+        control_step_median_us=_stat(step_us, np.median),
+        control_step_p99_us=_stat(step_us, lambda s: np.percentile(s, 99)),
+        solver_iterations_median=_stat(lg.iterations, np.median),
+        solver_warnings=tracker.warnings,
+        tnn_residual_max=_stat(lg.residual[np.isfinite(lg.residual)], np.max) if tnn else None,
+        tnn_kkt_error_max=(_stat(lg.kkt_error[np.isfinite(lg.kkt_error)], np.max) if tnn else None),
+        solver_agreement_max_rad_s=_stat(lg.agreement[finite_agreement], np.max),
+        solver_agreement_steady_max_rad_s=_stat(lg.agreement[steady & finite_agreement], np.max),
+        tracker=TrackerSettings(
+            k1=config.k1,
+            beta=config.beta,
+            c0=config.weights.c0,
+            c1=config.weights.c1,
+            c2=config.weights.c2,
+            infinity_norm=config.options.infinity_norm,
+            slack=config.options.slack,
         ),
-        "solver_agreement_max_rad_s": stat(agreement, np.max),
-        "solver_agreement_steady_max_rad_s": stat(agreement_steady, np.max),
-        "tracker": {
-            "k1": tracker.config.k1,
-            "beta": tracker.config.beta,
-            "c0": tracker.config.weights.c0,
-            "c1": tracker.config.weights.c1,
-            "c2": tracker.config.weights.c2,
-            "infinity_norm": tracker.config.options.infinity_norm,
-            "slack": tracker.config.options.slack,
-        },
-    }
-    metrics.update(executor_report)
-    # Contacts between robot and obstacles exist only in the physics executor.
-    metrics["robot_obstacle_contacts"] = executor_report.get("mujoco_robot_obstacle_contacts")
-    return metrics
+        executor_metrics=dict(executor_report),
+        # Contacts between robot and obstacles exist only in the physics executor.
+        robot_obstacle_contacts=executor_report.get("mujoco_robot_obstacle_contacts"),
+    )
 
 
 def write_tracking_csv(tracking_log: TrackingLog, path: str | Path) -> Path:
@@ -308,4 +314,4 @@ def write_tracking_csv(tracking_log: TrackingLog, path: str | Path) -> Path:
     return csv_path
 
 
-__all__ = ["TrackingLog", "track", "tracking_metrics", "write_tracking_csv"]
+__all__ = ["TrackingLog", "limit_violations", "track", "tracking_report", "write_tracking_csv"]

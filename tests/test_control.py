@@ -13,18 +13,13 @@ from hocil.robot import RobotModel, RobotSpec, example_robot_data_dir
 from hocil_control.executors import KinematicExecutor
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.limits import merged_velocity_bounds
-from hocil_control.qp import (
-    InfinityNormTask,
-    QPOptions,
-    TrackingProblem,
-    TrackingQPBuilder,
-    TrackingWeights,
-    VelocityBounds,
-)
+from hocil_control.qp import VelocityBounds
 from hocil_control.references import circle_curve, figure8_curve
 from hocil_control.solvers import ReferenceSolver
-from hocil_control.tracker import Tracker, TrackerConfig
+from hocil_control.tasks import InfinityNorm
+from hocil_control.tracker import TaskSample, Tracker, TrackerConfig
 from hocil_control.tracking import track
+from hocil_control.tracking_qp import QPOptions, TrackingProblem, TrackingQPBuilder, TrackingWeights
 
 
 @pytest.fixture(scope="module")
@@ -191,7 +186,7 @@ def test_slack_stage_and_band_structure() -> None:
     np.testing.assert_allclose(qp2.h[:3], v - w + 1e-5)
     np.testing.assert_allclose(qp2.G[3:6], -Lam)
     np.testing.assert_allclose(qp2.h[3:6], -(v - w - 1e-5))
-    np.testing.assert_allclose(qp2.G[6:], InfinityNormTask.constraint(9)[0])
+    np.testing.assert_allclose(qp2.G[6:], InfinityNorm.constraint(9)[0])
     inactive = builder.tracking_stage(problem, slack=np.zeros(3))
     assert inactive.A.shape == (3, 10)  # exact equality when the slack is zero
     relative = TrackingQPBuilder(options=QPOptions(band=1e-5, band_relative=0.01))
@@ -221,7 +216,7 @@ def test_slack_zero_when_feasible_and_nonzero_when_not() -> None:
         assert np.linalg.norm(w) > 0.5 * np.linalg.norm(reach)
         qp2 = builder.tracking_stage(problem, slack=w)
         solution = solver.solve(qp2, "tracking")
-        assert solution.success
+        assert solution.converged
         # Stage 2 keeps the task velocity within the band around v_d - w.
         band = max(1e-5, 0.01 * np.linalg.norm(w))
         gap = problem.jacobian @ solution.x[:9] - (problem.desired_velocity - w)
@@ -239,7 +234,7 @@ def test_infinity_norm_lowers_the_peak_joint_speed() -> None:
         problem.bounds = VelocityBounds(np.full(9, -5.0), np.full(9, 5.0))
         a = solver.solve(plain.tracking_stage(problem), "tracking")
         b = solver.solve(inf.tracking_stage(problem), "tracking")
-        assert a.success and b.success
+        assert a.converged and b.converged
         peak_a, peak_b = np.abs(a.x).max(), np.abs(b.x[:9]).max()
         assert peak_b <= peak_a + 1e-9
         assert b.x[9] == pytest.approx(peak_b, abs=1e-8)  # varsigma = ||theta_dot||_inf
@@ -309,10 +304,10 @@ def test_nan_reference_stops_with_a_clear_error(mobile: ControlledRobot) -> None
     tracker = Tracker(mobile, ReferenceSolver())
     state = mobile.initial_state(np.zeros(10))
     with pytest.raises(NonFiniteInputError, match="reference position"):
-        tracker.step(state, np.array([0.0, np.nan, 1.0]), np.zeros(3), 0.0)
+        tracker.step(state, TaskSample(np.array([0.0, np.nan, 1.0]), np.zeros(3)), 0.0)
     state.q[4] = np.inf
     with pytest.raises(NonFiniteInputError, match="robot state"):
-        tracker.step(state, np.zeros(3), np.zeros(3), 0.0)
+        tracker.step(state, TaskSample(np.zeros(3), np.zeros(3)), 0.0)
 
 
 def test_persistent_singularity_stops_with_a_clear_error(mobile: ControlledRobot) -> None:

@@ -74,7 +74,7 @@ class KKTProblem:
             self.Q, self.c, self.A, self.b, np.zeros((0, n)), np.zeros(0), self.lb, self.ub
         )
         solution = REFERENCE.solve(qp)
-        assert solution.success, solution.status
+        assert solution.converged, solution.status
         return solution.x
 
     def active(self, x: np.ndarray) -> int:

@@ -10,6 +10,8 @@ import pytest
 
 from hocil.errors import WorldFileError
 from hocil.scenarios import load_scenario
+from hocil_control.kkt import kkt_system
+from hocil_control.multitask.controller import QPController, TipReference, scale_into_box
 from hocil_control.multitask.line_constraint import LinkThroughPoint
 from hocil_control.multitask.manipulability import (
     PointManipulability,
@@ -19,18 +21,25 @@ from hocil_control.multitask.manipulability import (
 )
 from hocil_control.multitask.ramis import (
     JointLimits,
-    NeuralController,
     NullspaceController,
-    QPController,
     RamisWeights,
     ThreeTaskBuilder,
-    TipReference,
     place_tool,
-    scale_into_box,
 )
 from hocil_control.robots import surgical_iiwa
 from hocil_control.scenarios import ramis as scenario
-from hocil_control.solvers import ReferenceSolver
+from hocil_control.solvers import ReferenceSolver, make_solver
+
+
+def _exact(builder: ThreeTaskBuilder) -> QPController:
+    return QPController(builder, ReferenceSolver())
+
+
+def _initial_z(builder: ThreeTaskBuilder, problem) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The networks' start: q_dot = 0, psi = vec((J J^T)^-1), zero multipliers."""
+    extra = builder.n_system - builder.n_variables
+    return np.concatenate([builder.initial_guess(problem), np.zeros(extra)])
+
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -172,7 +181,7 @@ def test_full_and_reduced_qp_agree_and_psi_is_the_inverse_gram(
         problem = _random_problem(builder, rng)
         full = solver.solve(builder.qp(problem))
         reduced = solver.solve(builder.reduced_qp(problem))
-        assert full.success and reduced.success
+        assert full.converged and reduced.converged
         assert full.kkt_error < 1e-9
         np.testing.assert_allclose(full.x[:7], reduced.x, atol=1e-9)
         np.testing.assert_allclose(full.x[7:], problem.tip.psi, atol=1e-9)
@@ -196,12 +205,12 @@ def test_nullspace_controller_equals_the_qp_when_no_bound_is_active(
     builder: ThreeTaskBuilder,
 ) -> None:
     rng = np.random.default_rng(17)
-    qp_controller = QPController(builder)
+    qp_controller = _exact(builder)
     nullspace = NullspaceController(builder)
     for _ in range(5):
         problem = _random_problem(builder, rng)
-        a = qp_controller.step(problem, 1e-3)
-        b = nullspace.step(problem, 1e-3)
+        a = qp_controller.solve(problem)
+        b = nullspace.solve(problem)
         assert a.status == "optimal" and b.status == "optimal"
         np.testing.assert_allclose(a.q_dot, b.q_dot, atol=1e-8)
         assert a.residual < 1e-9
@@ -227,7 +236,7 @@ def test_w_system_is_the_kkt_of_the_qp(
     problem = _random_problem(builder, rng)
     if active_bound:
         # Cap the fastest joint below its unconstrained rate: the box is active.
-        x_free, _, _ = QPController(builder).solve(problem)
+        x_free = _exact(builder).solve(problem).q_dot
         velocity = robot.velocity.copy()
         joint = int(np.argmax(np.abs(x_free)))
         velocity[joint] = 0.8 * abs(x_free[joint])
@@ -236,10 +245,10 @@ def test_w_system_is_the_kkt_of_the_qp(
         problem = builder.problem(problem.q, problem.reference)
     qp = builder.qp(problem)
     sol = ReferenceSolver().solve(qp)
-    assert sol.success
+    assert sol.converged
     at_bound = np.isclose(sol.x[:7], qp.lb[:7]) | np.isclose(sol.x[:7], qp.ub[:7])
     assert at_bound.any() == active_bound
-    system = builder.linear_system(problem)
+    system = kkt_system(qp)
     assert isinstance(system, neural.BoundedLinearSystem)
     N = builder.n_system
     assert system.W.shape == (N, N) and N == 7 + 2 * 9 + 3 + 2
@@ -254,7 +263,7 @@ def test_w_system_is_the_kkt_of_the_qp(
         np.concatenate([np.zeros(16, dtype=np.int32), np.full(m_eq, 5, dtype=np.int32)]),
     )
     y = np.asarray(info["lam"])[16:]
-    z = builder.z_from_qp(problem, sol.x, y)
+    z = np.concatenate([sol.x, -y])  # the Lagrangian's lambda = -y (Eq. 2.57)
     # z solves "W z = l, z in Omega" as the projection equation (the VI).
     assert system.residual(z) < 1e-9
     if active_bound:
@@ -287,9 +296,7 @@ def test_manipulability_term_raises_mean_mu_on_the_scenario() -> None:
     for h0 in (0.0, 0.1, 5.0):
         config = _short_config(weights=RamisWeights(h0=h0))
         env = scenario.setup(config)
-        log = scenario.simulate(
-            QPController(env.builder), env.builder, env.trajectory, env.q0, config.dt
-        )
+        log = scenario.simulate(_exact(env.builder), env.builder, env.trajectory, env.q0, config.dt)
         assert log.ee_error[log.t >= config.settle_time].max() < config.ee_tolerance
         means[h0] = float(log.mu.mean())
     # h0 = 0.1 (Table 2.3) barely moves mu (drift gain h0/h1 = 0.01; about
@@ -317,16 +324,12 @@ def test_joint_limits_hold_when_sampled_with_tight_limits(
     builder = ThreeTaskBuilder(
         robot.model, "tool_tip", "tool_base", robot.rcm_point, limits, RamisWeights()
     )
-    controllers: list = [QPController(builder), NullspaceController(builder)]
-    try:
-        from hocil_control.multitask import neural
-    except ImportError:  # pragma: no cover - the neural solvers are part of the package
-        pass
-    else:
-        options = scenario.RamisConfig().solver_options("vprnn")
-        controllers.append(
-            NeuralController(builder, neural.VPRNNSolver(neural.VPRNNConfig(**options)))
-        )
+    options = scenario.solver_options(config)
+    controllers: list = [
+        _exact(builder),
+        NullspaceController(builder),
+        QPController(builder, make_solver("vprnn", options)),
+    ]
     for controller in controllers:
         log = scenario.simulate(controller, builder, env.trajectory, q0, config.dt)
         assert np.all(log.q >= lower - 1e-12) and np.all(log.q <= upper + 1e-12)
@@ -378,10 +381,11 @@ def test_scenario_run_writes_outputs_and_meets_its_bounds(tmp_path: Path) -> Non
     assert result.ok, result.summary
     figures = result.metrics["controllers"]
     for name in ("vprnn", "nullspace", "reference"):
-        assert figures[name]["ee_error_ss_max_mm"] < 0.2, name
-        assert figures[name]["rcm_error_ss_max_mm"] < 0.5, name
+        assert figures[name]["ee_error_steady_max_m"] < 2e-4, name
+        assert figures[name]["rcm_error_steady_max_m"] < 5e-4, name
     for name in controllers:
-        assert figures[name]["limits_ok"] and figures[name]["merged_bound_violation"] == 0.0
+        assert figures[name]["limits_ok"]
+        assert figures[name]["merged_bound_violation_rad_s"] == 0.0
         assert figures[name]["scene_collision_samples"] == 0
         assert (tmp_path / f"ramis_{name}.csv").stat().st_size > 0
     assert figures["reference"]["solve_time_ratio"] == 1.0
@@ -415,9 +419,9 @@ def test_angle_trajectory_stops_at_the_corner() -> None:
 def _interior_problems(builder: ThreeTaskBuilder, seeds: range):
     for seed in seeds:
         problem = _random_problem(builder, np.random.default_rng(100 + seed))
-        x, status, _ = QPController(builder).solve(problem)
-        assert status == "optimal"
-        yield problem, x
+        step = _exact(builder).solve(problem)
+        assert step.status == "optimal"
+        yield problem, step.q_dot
 
 
 def test_neural_solvers_converge_to_the_reference_solution(
@@ -439,9 +443,9 @@ def test_neural_solvers_converge_to_the_reference_solution(
     ]
     for case_builder, solver in cases:
         for problem, x_ref in _interior_problems(case_builder, range(3)):
-            system = case_builder.linear_system(problem)
+            system = kkt_system(case_builder.qp(problem))
             solver.reset()
-            out = solver.solve(system, z0=case_builder.initial_z(problem))
+            out = solver.solve(system, z0=_initial_z(case_builder, problem))
             assert out.converged, (solver.name, out.residual, out.iterations)
             np.testing.assert_allclose(out.z[:7], x_ref, atol=1e-6, err_msg=solver.name)
             np.testing.assert_allclose(out.z[7:16], problem.tip.psi, atol=1e-6)
@@ -458,13 +462,14 @@ def test_vprnn_matches_the_reference_with_an_active_joint_bound(
     limits = JointLimits(robot.lower, robot.upper, velocity)
     tight = ThreeTaskBuilder(robot.model, "tool_tip", "tool_base", robot.rcm_point, limits)
     problem = tight.problem(problem.q, problem.reference)
-    x_ref, status, _ = QPController(tight).solve(problem)
-    assert status == "optimal"
+    step = _exact(tight).solve(problem)
+    assert step.status == "optimal"
+    x_ref = step.q_dot
     assert abs(abs(x_ref[joint]) - velocity[joint]) < 1e-12  # the bound is active
     solver = neural.VPRNNSolver(
         neural.VPRNNConfig(**scenario.RamisConfig().solver_options("vprnn"))
     )
-    out = solver.solve(tight.linear_system(problem), z0=tight.initial_z(problem))
+    out = solver.solve(kkt_system(tight.qp(problem)), z0=_initial_z(tight, problem))
     assert out.converged
     # The box multiplier's row makes the problem worse conditioned: 1e-5 rad/s.
     np.testing.assert_allclose(out.z[:7], x_ref, atol=1e-5)

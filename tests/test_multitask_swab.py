@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 
 from hocil.errors import WorldFileError
+from hocil.registry import UnknownNameError
 from hocil.scenarios import load_scenario
+from hocil_control.kkt import kkt_system
 from hocil_control.multitask import mpa
+from hocil_control.multitask.controller import QPController, TipReference
 from hocil_control.multitask.op_swab import (
-    OpSwabController,
     OpSwabQPBuilder,
     OpSwabWeights,
     SwabKinematics,
@@ -20,7 +22,7 @@ from hocil_control.multitask.op_swab import (
 )
 from hocil_control.robots.rfc_swab import JOINT_NAMES, build_rfc_swab
 from hocil_control.scenarios import op_swab as scenario
-from hocil_control.solvers import ReferenceSolver
+from hocil_control.solvers import ReferenceSolver, SolverOptions, make_solver
 
 OCC = np.array([0.52, 0.11, 0.80])
 REPO = Path(__file__).resolve().parents[1]
@@ -214,7 +216,7 @@ def test_op_swab_qp_solution_meets_the_equalities_and_ignores_the_penalties(
         qp = builder.qp(problem)
         assert qp.A.shape == (5, 9) and qp.P.shape == (9, 9)
         solution = solver.solve(qp)
-        assert solution.success, solution.status
+        assert solution.converged, solution.status
         x = solution.x
         np.testing.assert_allclose(
             problem.constraint_matrix @ x, problem.constraint_target, atol=1e-10
@@ -230,15 +232,15 @@ def test_op_swab_qp_solution_meets_the_equalities_and_ignores_the_penalties(
 def test_reference_controller_falls_back_to_the_penalty_qp_when_infeasible(
     kinematics: SwabKinematics, start: np.ndarray
 ) -> None:
-    controller = OpSwabController(kinematics, OpSwabQPBuilder(kinematics), "reference", 0.002)
+    controller = QPController(OpSwabQPBuilder(kinematics), ReferenceSolver())
     state = kinematics.evaluate(start)
     far = state.tip + np.array([0.0, 0.05, 0.0])  # 5 cm: 0.5 m/s of feedback
-    step = controller.step(start, far, np.zeros(3))
-    assert step.fallback
+    step = controller.step(start, TipReference(far, np.zeros(3)))
+    assert step.soft and step.status == "soft"
     lo, hi = step.problem.bounds.lower, step.problem.bounds.upper
     assert np.all(step.q_dot >= lo) and np.all(step.q_dot <= hi)
     # The penalty QP still moves the tip towards the target.
-    assert (step.state.tip_jacobian @ step.q_dot) @ (far - state.tip) > 0.0
+    assert (step.problem.state.tip_jacobian @ step.q_dot) @ (far - state.tip) > 0.0
 
 
 def test_kkt_system_is_monotone_and_solved_by_the_reference_solution(
@@ -247,7 +249,8 @@ def test_kkt_system_is_monotone_and_solved_by_the_reference_solution(
     import daqp
 
     for builder, problem in _problems(kinematics, start, 10, seed=8):
-        W, rhs = builder.kkt_matrices(problem)
+        system = kkt_system(builder.qp(problem))
+        W, rhs = system.W, system.l
         assert W.shape == (14, 14) and rhs.shape == (14,)
         assert np.linalg.eigvalsh(W + W.T).min() > -1e-12
         qp = builder.qp(problem)
@@ -283,17 +286,18 @@ def test_neural_solvers_converge_to_the_reference_solution_and_vpznn_tracks_it()
     # the settling of mu exp(t) (about 8 s of network time) then takes 800 steps.
     vpznn = {**scenario.VPZNN_DEFAULTS, "mu": 0.01, "dt": 0.01}
     for kind, options in (("vpznn", vpznn), ("gradient_rnn", {})):
-        network = OpSwabController(env.kinematics, env.builder, kind, config.dt, options)
-        reference = OpSwabController(env.kinematics, env.builder, "reference", config.dt)
+        solver = make_solver(kind, SolverOptions(period=config.dt, config={kind: options}))
+        network = QPController(env.builder, solver)
+        reference = QPController(env.builder, ReferenceSolver())
         q = env.q0.copy()
         worst[kind] = 0.0
         for k in range(150):
-            target, velocity = env.trajectory(k * config.dt)
-            ours = network.step(q, target, velocity)
-            exact = reference.step(q, target, velocity)
+            tip = TipReference(*env.trajectory(k * config.dt))
+            ours = network.step(q, tip)
+            exact = reference.step(q, tip)
             gap = float(np.abs(ours.q_dot - exact.q_dot).max())
             if k == 0:
-                assert ours.settling and gap < 1e-6, (kind, gap)
+                assert ours.settled and gap < 1e-6, (kind, gap)
             else:
                 worst[kind] = max(worst[kind], gap)
             q = q + config.dt * ours.q_dot
@@ -355,7 +359,8 @@ def test_short_scenario_tracks_with_the_occ_constraint(tmp_path: Path) -> None:
     m = result.metrics["controllers"]["reference"]
     assert m["ee_error_steady_max_m"] < 2e-4 and m["occ_error_steady_max_m"] < 5e-4
     assert m["positions_within_limits"] and m["velocities_within_bounds"]
-    assert 0.0 < m["along_min"] <= m["along_max"] < 1.0 and m["mouth_ratio_max"] < 1.0
+    assert 0.0 < m["occ_along_min_fraction"] <= m["occ_along_max_fraction"] < 1.0
+    assert m["mouth_ratio_max"] < 1.0
     assert (tmp_path / "op_swab.png").is_file()
     header = (tmp_path / "op_swab_reference.csv").read_text().splitlines()[0].split(",")
     assert header[:3] == ["t", "x_d", "y_d"] and "d_mpa_pressure" in header
@@ -422,6 +427,6 @@ def test_unreachable_target_is_reported(kinematics: SwabKinematics) -> None:
         scenario.setup(config)
 
 
-def test_controller_kind_is_validated(kinematics: SwabKinematics) -> None:
-    with pytest.raises(ValueError, match="pinv"):
-        OpSwabController(kinematics, OpSwabQPBuilder(kinematics), "pinv", 0.002)
+def test_controller_kind_is_validated() -> None:
+    with pytest.raises(UnknownNameError, match="pinv"):
+        make_solver("pinv")

@@ -9,19 +9,14 @@ from hocil.errors import SolverConfigError
 from hocil.robot import RobotModel, RobotSpec
 from hocil_control.executors import KinematicExecutor
 from hocil_control.kinematics import ControlledRobot
-from hocil_control.qp import (
-    QPOptions,
-    QuadraticProgram,
-    TrackingProblem,
-    TrackingQPBuilder,
-    VelocityBounds,
-)
+from hocil_control.qp import QuadraticProgram, VelocityBounds
 from hocil_control.references import circle_source
 from hocil_control.solvers import ReferenceSolver
 from hocil_control.tnn import TNNConfig, TNNSolver, TNNState
 from hocil_control.tnn_stage import TNNStageSolver, carry_over, extrapolate
 from hocil_control.tracker import Tracker
 from hocil_control.tracking import track
+from hocil_control.tracking_qp import QPOptions, TrackingProblem, TrackingQPBuilder
 
 NAMES = tuple(f"j{i}" for i in range(9))
 REFERENCE = ReferenceSolver()
@@ -70,7 +65,7 @@ def test_converges_to_the_reference_on_random_qps(seed: int) -> None:
         assert np.abs((v - J @ first.x) - slack).max() <= 1e-6, (seed, k, "slack")
         second = network.solve(qp2, tolerance=1e-9)
         exact = REFERENCE.solve(qp2, "tracking")
-        assert exact.success
+        assert exact.converged
         assert np.abs(second.x - exact.x).max() <= 1e-6, (seed, k, "tracking")
         assert second.residual <= 1e-6 and second.kkt_error <= 1e-6
 

@@ -52,10 +52,6 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     return out
 
 
-def _builder_for(name: str, env: scenario.RamisSetup):  # type: ignore[no-untyped-def]
-    return env.rnn_builder if name == "gradient_rnn" else env.builder
-
-
 def _random_start(
     env: scenario.RamisSetup, rng: np.random.Generator, tip_offset: float, joint_noise: float
 ) -> np.ndarray:
@@ -132,43 +128,43 @@ def main(argv: list[str] | None = None) -> int:
             controller = scenario.make_controller(name, config, env)
             wall = time.perf_counter()
             logs[name] = scenario.simulate(
-                controller, _builder_for(name, env), env.trajectory, env.q0, config.dt,
+                controller, env.builder_for(name), env.trajectory, env.q0, config.dt,
                 robot=env.robot, collision_every=config.collision_every,
             )  # fmt: skip
             logs[name].wall = time.perf_counter() - wall  # type: ignore[attr-defined]
         reference_median = (
-            float(np.median(logs["reference"].solve_time)) if "reference" in logs else math.nan
+            float(np.nanmedian(logs["reference"].solve_time)) if "reference" in logs else math.nan
         )
         for name, entry in logs.items():
-            f = scenario.controller_metrics(
+            f = scenario.controller_report(
                 entry, config, env.robot.velocity, (env.robot.lower, env.robot.upper)
             )
-            ok_ee = f["ee_error_ss_max_mm"] <= 0.2
-            ok_rcm = f["rcm_error_ss_max_mm"] <= 0.5
+            ok_ee = f.ee_error_steady_max_m <= 2e-4
+            ok_rcm = f.rcm_error_steady_max_m <= 5e-4
             accuracy_rows.append(
                 [
                     task,
                     name,
-                    f"{f['ee_error_ss_max_mm']:.4f}",
-                    f"{f['ee_error_ss_rms_mm']:.4f}",
-                    f"{f['rcm_error_ss_max_mm']:.4f}",
-                    f"{f['rcm_error_ss_rms_mm']:.4f}",
+                    f"{1e3 * f.ee_error_steady_max_m:.4f}",
+                    f"{1e3 * f.ee_error_steady_rms_m:.4f}",
+                    f"{1e3 * f.rcm_error_steady_max_m:.4f}",
+                    f"{1e3 * f.rcm_error_steady_rms_m:.4f}",
                     "yes" if ok_ee and ok_rcm else "NO",
-                    f"{f['mu_mean']:.5f}",
-                    f"{f['max_velocity_ratio']:.2f}",
-                    "yes" if f["limits_ok"] and not f["scene_collision_samples"] else "NO",
+                    f"{f.mu_mean:.5f}",
+                    f"{f.max_velocity_ratio:.2f}",
+                    "yes" if f.limits_ok and not f.scene_collision_samples else "NO",
                 ]
             )
-            median = float(np.median(entry.solve_time))
+            median = float(np.nanmedian(entry.solve_time))
             cost_rows.append(
                 [
                     task,
                     name,
                     f"{1e6 * median:.1f}",
-                    f"{1e6 * float(np.percentile(entry.solve_time, 95)):.1f}",
+                    f"{1e6 * float(np.nanpercentile(entry.solve_time, 95)):.1f}",
                     f"{median / reference_median:.2f}" if reference_median > 0 else "-",
                     f"{float(np.median(entry.iterations)):.0f}",
-                    f"{f['residual_median']:.2e}",
+                    f"{f.residual_median:.2e}",
                     f"{entry.wall:.1f}",  # type: ignore[attr-defined]
                 ]
             )
@@ -185,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
             for q0 in starts:
                 controller = scenario.make_controller(name, config, env)
                 entry = scenario.simulate(
-                    controller, _builder_for(name, env), env.trajectory, q0, config.dt
+                    controller, env.builder_for(name), env.trajectory, q0, config.dt
                 )
                 times.append(scenario.convergence_time(entry, 2e-4, 5e-4))
                 settle.append(_settle_time(entry.t, entry.residual, args.residual))

@@ -34,7 +34,6 @@ import time
 
 import numpy as np
 
-from hocil_control.multitask.op_swab import CONTROLLERS
 from hocil_control.scenarios import op_swab as scenario
 
 
@@ -60,7 +59,12 @@ def _settled_time(t: np.ndarray, ee: np.ndarray, occ: np.ndarray, tol: float) ->
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    parser.add_argument(
+        "--controllers",
+        nargs="+",
+        default=["vpznn", "gradient_rnn", "reference"],
+        choices=scenario.CONTROLLERS,
+    )
     parser.add_argument("--dt", type=float, default=0.002, help="control period, s")
     parser.add_argument("--seeds", type=int, default=10, help="random initial configurations")
     parser.add_argument("--tolerance", type=float, default=2e-5, help="convergence tolerance, m")
@@ -80,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         log = scenario.simulate(config, env, kind)
         logs[kind] = log
-        tracking[kind] = scenario.run_metrics(config, env, log)
+        tracking[kind] = scenario.run_report(config, env, log).to_dict()
         print(f"  tracking {kind}: {time.perf_counter() - start:.1f} s", file=sys.stderr)
 
     rng = np.random.default_rng(0)

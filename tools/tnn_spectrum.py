@@ -25,9 +25,9 @@ import numpy as np
 from hocil.robot import RobotModel, RobotSpec
 from hocil_control.executors import KinematicExecutor
 from hocil_control.kinematics import ControlledRobot
-from hocil_control.qp import QuadraticProgram
+from hocil_control.qp import QuadraticProgram, SolverResult
 from hocil_control.references import circle_source
-from hocil_control.solvers import QPSolution, ReferenceSolver
+from hocil_control.solvers import ReferenceSolver
 from hocil_control.tnn import TNNConfig, TNNSolver, _Scaled
 from hocil_control.tracker import Tracker
 from hocil_control.tracking import track
@@ -40,9 +40,11 @@ class _Capture(ReferenceSolver):
         super().__init__(diagnostics=False)
         self.last: dict[str, QuadraticProgram] = {}
 
-    def solve(self, qp: QuadraticProgram, stage: str = "") -> QPSolution:
-        self.last[stage] = qp
-        return super().solve(qp, stage)
+    def solve(
+        self, qp: QuadraticProgram, key: str = "", initial: np.ndarray | None = None
+    ) -> SolverResult:
+        self.last[key] = qp
+        return super().solve(qp, key)
 
 
 def circle_qp(duration: float) -> QuadraticProgram:

@@ -30,9 +30,9 @@ from hocil.pipeline import SOURCES, RunConfig, learned_sources, run_world, save_
 from hocil.scenarios import is_scenario_file, load_scenario, run_scenario
 from hocil.world import load_world
 from hocil_control.executors import EXECUTORS
-from hocil_control.qp import QPOptions
 from hocil_control.solvers import SOLVERS
 from hocil_control.tracker import TrackerConfig
+from hocil_control.tracking_qp import QPOptions
 from hocil_learn.io import MODEL_KINDS
 from hocil_plan.pipeline import save_outputs
 from hocil_plan.planning import PLANNERS, PlanStatus

@@ -673,8 +673,13 @@ class _Data:
         return out if self.l_dot is None else out - self.l_dot
 
 
-class _NetworkSolver:
-    """Clock, warm start, derivative estimates and bookkeeping shared by the networks."""
+class NetworkSolver:
+    """Clock, warm start, derivative estimates and bookkeeping shared by the networks.
+
+    The base of :class:`VPRNNSolver`, :class:`VPZNNSolver` and
+    :class:`GradientRNNSolver`; :class:`hocil_control.kkt.NeuralQPSolver`
+    runs any of them on a :class:`~hocil_control.qp.QuadraticProgram`.
+    """
 
     name = "network"
     _tolerance: float
@@ -805,7 +810,7 @@ class _NetworkSolver:
         raise NotImplementedError
 
 
-class _ZeroingSolver(_NetworkSolver):
+class _ZeroingSolver(NetworkSolver):
     """The proximal zeroing network of the module docstring; subclasses pick gain and activation."""
 
     def __init__(
@@ -977,7 +982,7 @@ class VPZNNSolver(_ZeroingSolver):
         super().__init__(cfg, VaryingGain(cfg.mu, cfg.gain_cap), BipolarSigmoidActivation(cfg.xi))
 
 
-class GradientRNNSolver(_NetworkSolver):
+class GradientRNNSolver(NetworkSolver):
     """The gradient-descent (projection) RNN of Eq. (2.31), the thesis' baseline.
 
     ``z_dot = mu (P_Omega(z - (W z - l)) - z)``, forward Euler with the step
@@ -1111,6 +1116,7 @@ __all__ = [
     "BoundedLinearSystem",
     "GradientRNNConfig",
     "GradientRNNSolver",
+    "NetworkSolver",
     "NeuralSolution",
     "SaturationActivation",
     "VPRNNConfig",

@@ -64,9 +64,15 @@ Eq. (2.19) with ``W = eps0 I``: the penalties change the Hessian
 ``H = eps0 W + eps1 J^T J + eps2 J_o^T J_o`` (and thereby the neural
 networks' dynamics), not the answer. When the box makes the equalities
 infeasible (a large initial error with ``k1 = 10``), Eq. (2.23) has no
-solution; :meth:`OpSwabQPBuilder.qp` with ``hard=False`` is then Eq. (2.22)
+solution; :meth:`OpSwabQPBuilder.qp` with ``soft=True`` is then Eq. (2.22)
 alone, whose weights set the priorities as the thesis intends, and the
-reference controller falls back to it.
+controller falls back to it with an exact solver
+(:class:`hocil_control.multitask.controller.QPController`). The terms are the
+task objects :class:`~hocil_control.tasks.VelocityTask` (``eps1``, the tip),
+:class:`~hocil_control.tasks.LineConstraintTask` (``eps2``, the OCC),
+:class:`~hocil_control.tasks.JointRegularization` (``eps0``, ``W``) and
+:class:`~hocil_control.tasks.JointVelocityBounds`, stacked by
+:func:`hocil_control.qp.build_qp` (:meth:`OpSwabQPBuilder.tasks`).
 
 Neural form (Eqs. 2.24–2.26), sign convention
 ---------------------------------------------
@@ -83,24 +89,25 @@ makes ``W + W^T = diag(2H, 0)`` positive semidefinite, i.e. ``W`` monotone,
 which the projection networks (Eq. 2.31) need to converge (with the
 symmetric ``B`` of the literal Eq. 2.25 the multipliers follow a gradient
 *descent* on ``L`` and diverge). With the box it is the variational
-inequality whose natural residual is ``||z - P_Omega(z - (W z - l))||``.
+inequality whose natural residual is ``||z - P_Omega(z - (W z - l))||``:
+:func:`hocil_control.kkt.kkt_system` of :meth:`OpSwabQPBuilder.qp`, the one
+KKT function through which every neural solver reaches every QP.
 """
 
 from __future__ import annotations
 
-import logging
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from hocil.errors import ModelParameterError
 from hocil_control.limits import merged_velocity_bounds
+from hocil_control.multitask.controller import QPController, TipReference
 from hocil_control.multitask.line_constraint import LineConstraintValue, point_line_error, skew
 from hocil_control.multitask.mpa import MPAModel, MPAParameters
-from hocil_control.qp import QuadraticProgram, VelocityBounds
+from hocil_control.qp import QuadraticProgram, Task, VelocityBounds, build_qp, joint_layout
 from hocil_control.robots.rfc_swab import (
     JOINT_NAMES,
     MPA_BASE_FRAME,
@@ -109,11 +116,13 @@ from hocil_control.robots.rfc_swab import (
     build_rfc_swab,
 )
 from hocil_control.solvers import ReferenceSolver
-
-if TYPE_CHECKING:
-    from hocil_control.multitask.neural import BoundedLinearSystem
-
-logger = logging.getLogger(__name__)
+from hocil_control.tasks import (
+    Constraint,
+    JointRegularization,
+    JointVelocityBounds,
+    LineConstraintTask,
+    VelocityTask,
+)
 
 #: Number of coordinates of the RFC robot.
 N_JOINTS = 9
@@ -121,8 +130,6 @@ N_JOINTS = 9
 M_TASK = 3
 #: Rows of the OCC task after the projection of the module docstring.
 M_OCC = 2
-#: Controller names: the exact QP, and the two neural solvers of Sec. 2.1.4.
-CONTROLLERS = ("reference", "vpznn", "gradient_rnn")
 
 
 def _positive(owner: str, name: str, value: float) -> None:
@@ -367,6 +374,8 @@ class OpSwabProblem:
         ``v_occ = -k2 N^T E_occ`` (Eq. 2.21 corrected), m/s.
     bounds : VelocityBounds
         ``rho^-``, ``rho^+`` of Eq. (2.12), shape (9,) each.
+    state : SwabState
+        The kinematics the problem was evaluated at.
     """
 
     jacobian: np.ndarray
@@ -374,6 +383,7 @@ class OpSwabProblem:
     occ_jacobian: np.ndarray
     occ_velocity: np.ndarray
     bounds: VelocityBounds
+    state: SwabState
 
     @property
     def constraint_matrix(self) -> np.ndarray:
@@ -387,7 +397,11 @@ class OpSwabProblem:
 
 
 class OpSwabQPBuilder:
-    """Builds the OP-swab QP (for the reference solver) and its KKT system (for the networks).
+    """Builds the OP-swab QP from task objects (the OP-swab controller's formulation).
+
+    The :class:`~hocil_control.multitask.controller.Formulation` of the
+    OP-swab robot; its KKT system (Eqs. 2.24–2.26) is
+    :func:`hocil_control.kkt.kkt_system` of :meth:`qp`.
 
     Parameters
     ----------
@@ -409,17 +423,8 @@ class OpSwabQPBuilder:
         self.weights = weights or OpSwabWeights()
         self.gains = gains or OpSwabGains()
         w = self.weights
-        diag = np.ones(N_JOINTS) if w.joint_weights is None else np.array(w.joint_weights)
-        self._regularisation = w.eps0 * diag
-        names = kinematics.joint_names
-        self.labels = (
-            *(f"d_{name}" for name in names),
-            "xi_1_x",
-            "xi_1_y",
-            "xi_1_z",
-            "xi_2_1",
-            "xi_2_2",
-        )
+        self._joint_weights = None if w.joint_weights is None else np.array(w.joint_weights)
+        self.layout = joint_layout(tuple(kinematics.joint_names), N_JOINTS)
 
     def problem(
         self, state: SwabState, target: np.ndarray, target_velocity: np.ndarray
@@ -435,258 +440,53 @@ class OpSwabQPBuilder:
         """
         g = self.gains
         v_d = -g.k1 * (state.tip - target) + target_velocity
-        v_occ = -g.k2 * state.occ_error
+        occ_jacobian, v_occ = LineConstraintTask.rows(state.occ, state.occ_basis, g.k2)
         kin = self.kinematics
         bounds = merged_velocity_bounds(state.q, kin.lower, kin.upper, kin.velocity, g.sigma)
-        return OpSwabProblem(state.tip_jacobian, v_d, state.occ_jacobian, v_occ, bounds)
+        return OpSwabProblem(state.tip_jacobian, v_d, occ_jacobian, v_occ, bounds, state)
 
-    def hessian_and_gradient(self, problem: OpSwabProblem) -> tuple[np.ndarray, np.ndarray]:
-        """``H`` (shape (9, 9)) and ``g`` (shape (9,)) with ``F = 1/2 x^T H x - g^T x + const``."""
+    def evaluate(self, q: np.ndarray, reference: TipReference) -> OpSwabProblem:
+        """The problem at the configuration ``q`` (shape (9,)) for the tip reference."""
+        return self.problem(self.kinematics.evaluate(q), reference.position, reference.velocity)
+
+    def bounds(self, problem: OpSwabProblem) -> VelocityBounds:
+        """The period's merged bounds."""
+        return problem.bounds
+
+    def initial_guess(self, problem: OpSwabProblem) -> None:
+        """The networks start from rest."""
+        return None
+
+    def tasks(self, problem: OpSwabProblem, soft: bool = False) -> list[Task]:
+        """The tip and OCC tasks of Eq. (2.22), the regularisation and the box.
+
+        Eq. (2.23) (hard) keeps the equalities ``J q_dot = v_d`` and
+        ``N^T J_occ q_dot = v_occ`` with their penalties; ``soft`` is
+        Eq. (2.22) alone over the box.
+        """
         w = self.weights
-        J, Jo = problem.jacobian, problem.occ_jacobian
-        H = w.eps1 * (J.T @ J) + w.eps2 * (Jo.T @ Jo)
-        H[np.diag_indices(N_JOINTS)] += self._regularisation
-        g = w.eps1 * (J.T @ problem.desired_velocity) + w.eps2 * (Jo.T @ problem.occ_velocity)
-        return H, g
+        constraint: Constraint = "none" if soft else "equality"
+        return [
+            VelocityTask(w.eps1, problem.jacobian, problem.desired_velocity, constraint),
+            LineConstraintTask(w.eps2, problem.occ_jacobian, problem.occ_velocity, constraint),
+            JointRegularization(w.eps0, joint_weights=self._joint_weights),
+            JointVelocityBounds(problem.bounds),
+        ]
 
-    def qp(self, problem: OpSwabProblem, hard: bool = True) -> QuadraticProgram:
-        """The QP of Eq. (2.23) (``hard``) or Eq. (2.22) over the box (``hard=False``).
+    def qp(
+        self, problem: OpSwabProblem, soft: bool = False, reduced: bool = False
+    ) -> QuadraticProgram:
+        """The QP of Eq. (2.23), or of Eq. (2.22) over the box (``soft``).
+
+        ``reduced`` does not apply (no auxiliary variables).
 
         Returns
         -------
         QuadraticProgram
-            Variables ``q_dot`` (shape (9,)); 5 equality rows when ``hard``.
+            Variables ``q_dot`` (shape (9,)); 5 equality rows unless ``soft``.
         """
-        H, g = self.hessian_and_gradient(problem)
-        n = N_JOINTS
-        if hard:
-            A, b = problem.constraint_matrix, problem.constraint_target
-        else:
-            A, b = np.zeros((0, n)), np.zeros(0)
-        return QuadraticProgram(
-            P=H,
-            q=-g,
-            A=A,
-            b=b,
-            G=np.zeros((0, n)),
-            h=np.zeros(0),
-            lb=problem.bounds.lower.copy(),
-            ub=problem.bounds.upper.copy(),
-            variable_names=self.labels[:n],
-            label="op_swab" if hard else "op_swab_soft",
-        )
-
-    def kkt_matrices(self, problem: OpSwabProblem) -> tuple[np.ndarray, np.ndarray]:
-        """``W`` (shape (14, 14)) and ``l`` (shape (14,)) of the module docstring."""
-        H, g = self.hessian_and_gradient(problem)
-        A, b = problem.constraint_matrix, problem.constraint_target
-        n, m = N_JOINTS, A.shape[0]
-        W = np.zeros((n + m, n + m))
-        W[:n, :n] = H
-        W[:n, n:] = -A.T
-        W[n:, :n] = A
-        return W, np.concatenate([g, b])
-
-    def kkt_system(
-        self,
-        problem: OpSwabProblem,
-        previous: tuple[np.ndarray, np.ndarray] | None = None,
-        dt: float | None = None,
-    ) -> BoundedLinearSystem:
-        """The bounded linear system of Eqs. (2.24)–(2.26) for the neural solvers.
-
-        Parameters
-        ----------
-        problem : OpSwabProblem
-            This period's data.
-        previous : tuple of ndarray, optional
-            ``(W, l)`` of the previous period; with ``dt`` it gives the time
-            derivatives ``W_dot``, ``l_dot`` of Eq. (2.29) by a backward
-            difference (the quantities a real controller has; an exact
-            derivative would need the kinematic Hessian and the jerk of the
-            reference, for the same first-order term).
-        dt : float, optional
-            Control period, s.
-        """
-        from hocil_control.multitask.neural import BoundedLinearSystem
-
-        W, rhs = self.kkt_matrices(problem)
-        m = W.shape[0] - N_JOINTS
-        lower = np.concatenate([problem.bounds.lower, np.full(m, -np.inf)])
-        upper = np.concatenate([problem.bounds.upper, np.full(m, np.inf)])
-        W_dot = l_dot = None
-        if previous is not None and dt is not None and dt > 0:
-            W_dot = (W - previous[0]) / dt
-            l_dot = (rhs - previous[1]) / dt
-        return BoundedLinearSystem(
-            W=W, l=rhs, lower=lower, upper=upper, W_dot=W_dot, l_dot=l_dot, labels=self.labels
-        )
-
-
-@dataclass
-class ControlStep:
-    """Result of one control period.
-
-    Attributes
-    ----------
-    q_dot : ndarray, shape (9,)
-        Commanded velocities, inside the merged bounds (rad/s, m/s, kPa/s).
-    state : SwabState
-        Kinematics at the period's start.
-    problem : OpSwabProblem
-        The period's QP data.
-    solve_time_s : float
-        Wall time of the solver alone (daqp's call, or the network's
-        integration), without building the problem, s.
-    residual : float
-        Solver residual: natural residual of the KKT system for the neural
-        solvers, KKT error for the reference solver.
-    iterations : int
-        Solver iterations or network steps.
-    fallback : bool
-        The hard QP (Eq. 2.23) was infeasible and Eq. (2.22) was solved.
-    bound_excess : float
-        How far the solver's raw output left the box before it was clipped
-        (0 for the reference solver), in the joints' units per second.
-    settling : bool
-        This period's network settled from rest (its time is the settling's).
-    """
-
-    q_dot: np.ndarray
-    state: SwabState
-    problem: OpSwabProblem
-    solve_time_s: float
-    residual: float
-    iterations: int
-    fallback: bool = False
-    bound_excess: float = 0.0
-    settling: bool = False
-
-
-@dataclass
-class OpSwabController:
-    """One of the three controllers of the scenario, run period by period.
-
-    The neural networks run alongside the robot (thesis Sec. 2.1.4): every
-    period they integrate ``network_time`` seconds of their dynamics,
-    warm-started from the previous period's state. Before the first period
-    (and after :meth:`reset`) a network may first *settle*: it solves that
-    period's system statically, from rest, while the robot waits, as the
-    TNN of the tracker does (:mod:`hocil_control.tnn_stage`). This matters
-    for the VP-ZNN with the thesis' ``mu = 0.01``: its gain ``mu exp(t)`` is
-    below 1/s for the first 4.6 s of network time, so a network started
-    together with the robot leaves the robot standing for seconds (measured:
-    the 3 mm initial error is still 2.9 mm at t = 1 s); settled, its clock
-    has passed that phase and it tracks the moving solution with the
-    feed-forward of Eq. (2.29).
-
-    Parameters
-    ----------
-    kinematics : SwabKinematics
-    builder : OpSwabQPBuilder
-    kind : str
-        ``"reference"`` (daqp on Eq. 2.23), ``"vpznn"`` (Eqs. 2.27–2.30) or
-        ``"gradient_rnn"`` (Eq. 2.31).
-    dt : float
-        Control period, s.
-    solver_options : dict
-        Keyword arguments of the neural solver's config class.
-    network_time : float, optional
-        Network seconds per period (None: ``dt``, the thesis' online mode).
-    settle : bool
-        Let a network settle on the first period's system (see above).
-    """
-
-    kinematics: SwabKinematics
-    builder: OpSwabQPBuilder
-    kind: str
-    dt: float
-    solver_options: dict[str, Any] = field(default_factory=dict)
-    network_time: float | None = None
-    settle: bool = True
-
-    def __post_init__(self) -> None:
-        if self.kind not in CONTROLLERS:
-            raise ModelParameterError(
-                f"controller kind must be one of {', '.join(CONTROLLERS)}, got {self.kind!r}"
-            )
-        _positive("OpSwabController", "dt", self.dt)
-        if self.network_time is not None:
-            _positive("OpSwabController", "network_time", self.network_time)
-        self._reference = ReferenceSolver()
-        self._network: Any = None
-        if self.kind != "reference":
-            from hocil_control.multitask import neural
-
-            if self.kind == "vpznn":
-                config: Any = neural.VPZNNConfig(**self.solver_options)
-                self._network = neural.VPZNNSolver(config)
-            else:
-                config = neural.GradientRNNConfig(**self.solver_options)
-                self._network = neural.GradientRNNSolver(config)
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the warm start, the previous period's system and the network's clock."""
-        self._z: np.ndarray | None = None
-        self._previous: tuple[np.ndarray, np.ndarray] | None = None
-        #: Wall time (s) and network steps of the last settling, 0 if none.
-        self.settle_time_s = 0.0
-        self.settle_iterations = 0
-        if self._network is not None:
-            self._network.reset()
-
-    def step(self, q: np.ndarray, target: np.ndarray, target_velocity: np.ndarray) -> ControlStep:
-        """Compute the joint velocities of one period at configuration ``q`` (shape (9,))."""
-        state = self.kinematics.evaluate(q)
-        problem = self.builder.problem(state, target, target_velocity)
-        if self._network is None:
-            return self._step_reference(state, problem)
-        system = self.builder.kkt_system(problem, self._previous, self.dt)
-        first = self._previous is None
-        self._previous = (system.W, system.l)
-        if first and self.settle:
-            solution = self._network.solve(system)
-            self.settle_time_s = float(solution.solve_time_s)
-            self.settle_iterations = int(solution.iterations)
-        else:
-            solution = self._network.solve(
-                system, z0=self._z, duration=self.network_time or self.dt
-            )
-        z = np.asarray(solution.z, dtype=float)
-        self._z = z.copy()
-        raw = z[:N_JOINTS]
-        lo, hi = problem.bounds.lower, problem.bounds.upper
-        excess = float(max(0.0, np.max(lo - raw), np.max(raw - hi)))
-        return ControlStep(
-            q_dot=np.clip(raw, lo, hi),
-            state=state,
-            problem=problem,
-            solve_time_s=float(solution.solve_time_s),
-            residual=float(solution.residual),
-            iterations=int(solution.iterations),
-            bound_excess=excess,
-            settling=first and self.settle,
-        )
-
-    def _step_reference(self, state: SwabState, problem: OpSwabProblem) -> ControlStep:
-        solution = self._reference.solve(self.builder.qp(problem, hard=True))
-        elapsed = solution.solve_time_s
-        fallback = not solution.success
-        if fallback:
-            logger.debug("OP-swab QP infeasible (%s); solving Eq. (2.22)", solution.status)
-            solution = self._reference.solve(self.builder.qp(problem, hard=False))
-            elapsed += solution.solve_time_s
-        lo, hi = problem.bounds.lower, problem.bounds.upper
-        return ControlStep(
-            q_dot=np.clip(solution.x, lo, hi),
-            state=state,
-            problem=problem,
-            solve_time_s=elapsed,
-            residual=float(solution.kkt_error),
-            iterations=int(solution.iterations),
-            fallback=fallback,
-        )
+        label = "op_swab_soft" if soft else "op_swab"
+        return build_qp(self.layout, self.tasks(problem, soft), label)
 
 
 @dataclass
@@ -751,17 +551,17 @@ def solve_configuration(
         may be out of reach).
     """
     builder = OpSwabQPBuilder(kinematics, weights, OpSwabGains(sigma=min(10.0, 1.0 / step)))
-    controller = OpSwabController(kinematics, builder, "reference", step)
+    controller = QPController(builder, ReferenceSolver())
     q = np.clip(np.asarray(seed, dtype=float), kinematics.lower, kinematics.upper)
-    target = np.asarray(target, dtype=float)
-    zero = np.zeros(3)
+    reference = TipReference(np.asarray(target, dtype=float), np.zeros(3))
     tip_error = occ_error = math.inf
     iterations = 0
     while iterations < max_iterations:
         iterations += 1
-        result = controller.step(q, target, zero)
-        tip_error = float(np.linalg.norm(result.state.tip - target))
-        occ_error = result.state.occ.distance
+        result = controller.step(q, reference)
+        state = result.problem.state
+        tip_error = float(np.linalg.norm(state.tip - reference.position))
+        occ_error = state.occ.distance
         if tip_error < tolerance and occ_error < tolerance:
             break
         q = q + step * result.q_dot

@@ -44,11 +44,15 @@ Decision vector ``x = (q_dot, psi)`` (shape (m + n^2,)), with ``D = J_T diamond 
 
 i.e. ``P = [[h1 I + h2 J_T^T J_T + h3 J_rcm^T J_rcm, -h0 D], [-h0 D^T, h4 K^2]]``
 and ``q = [-(h2 J_T^T v_d + h3 J_rcm^T v_rcm), -h4 K vec(I_n)]`` in the
-convention ``1/2 x^T P x + q^T x``. Each term is a small object below
-(:class:`JointVelocityDamping`, :class:`TipTrackingTask`, :class:`RCMTask`,
-:class:`ManipulabilityTerm`, :class:`InverseGramTask`) and
-:class:`ThreeTaskBuilder` stacks them, as the tracking QP of
-:mod:`hocil_control.qp` does.
+convention ``1/2 x^T P x + q^T x``. Each term is a task object of
+:mod:`hocil_control.tasks` (:class:`~hocil_control.tasks.JointRegularization`,
+:class:`~hocil_control.tasks.VelocityTask`,
+:class:`~hocil_control.tasks.LineConstraintTask`,
+:class:`~hocil_control.tasks.InverseGramTask`,
+:class:`~hocil_control.tasks.ManipulabilityTask`,
+:class:`~hocil_control.tasks.JointVelocityBounds`;
+:meth:`ThreeTaskBuilder.tasks`), and :func:`hocil_control.qp.build_qp`
+stacks them, as it does the tracking QP's.
 
 Convexity of the bilinear term. The thesis says the objective is convex
 "to guarantee that the problem is convex". That holds only for small h0:
@@ -76,12 +80,13 @@ proportional to h0 (``tests/test_multitask_ramis.py``).
 
 Infeasible periods. The hard equalities of Eq. (2.56) have no solution when
 the merged joint bounds cannot deliver ``v_d`` and ``v_rcm``; the thesis does
-not say what happens then. :class:`QPController` falls back to the *soft*
-QP (:meth:`ThreeTaskBuilder.qp` with ``soft=True``): the task equalities
-become penalties weighted 1e3 times h2 and h3, so the command is the
-box-constrained least-squares task velocity, and the period is counted as
-``"soft"``. The neural networks keep solving the hard system; their output
-is projected onto the box (:class:`NeuralController`).
+not say what happens then. With an exact solver the controller
+(:class:`hocil_control.multitask.controller.QPController`) falls back to the
+*soft* QP (:meth:`ThreeTaskBuilder.qp` with ``soft=True``): the task
+equalities become penalties weighted 1e3 times h2 and h3, so the command is
+the box-constrained least-squares task velocity, and the period is counted
+as ``"soft"``. The online solvers (the networks, the TNN) keep solving the
+hard problem; their output is projected onto the box.
 
 The linear system W z = l (Eqs. 2.57-2.59)
 ------------------------------------------
@@ -101,11 +106,11 @@ the system cannot hold literally when a bound is active; "W z = l, z in
 Omega" means the projection equation ``z = P_Omega(z - (W z - l))``, the KKT
 conditions of the box-constrained QP (the box multipliers are absorbed by
 the projection), which is what the neural solvers' residual measures.
-:meth:`ThreeTaskBuilder.linear_system` returns it as a
-:class:`~hocil_control.multitask.neural.BoundedLinearSystem` (box on
-``q_dot``, the rest unbounded), with ``W_dot`` and ``l_dot`` estimated by a
-backward difference over the control period when the previous system is
-given.
+:func:`hocil_control.kkt.kkt_system` of :meth:`ThreeTaskBuilder.qp` is this
+system as a :class:`~hocil_control.multitask.neural.BoundedLinearSystem`
+(box on ``q_dot``, the rest unbounded; the one KKT function of every QP),
+and the neural solvers estimate ``W_dot`` and ``l_dot`` by a backward
+difference over the control period (:class:`hocil_control.kkt.NeuralQPSolver`).
 
 Null-space baseline
 -------------------
@@ -117,7 +122,7 @@ scheme (Siciliano and Slotine 1991)::
             + N12 (h0/h1) grad(mu)/mu,         N12 = N1 (I - (J_rcm N1)^+ J_rcm N1)
 
 (with the two-row ``J_rcm = B^T J_rcm`` of above), whose third term is the
-QP's manipulability drift ``(h0/h1) D psi`` (see :class:`ManipulabilityTerm`)
+QP's manipulability drift ``(h0/h1) D psi`` (see :class:`~hocil_control.tasks.ManipulabilityTask`)
 projected into the null space of both tasks, so both controllers push the
 manipulability with the same strength. It knows
 no joint limits: its command is scaled down uniformly into the merged box
@@ -137,24 +142,26 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
+from hocil.errors import ControlConfigError, ModelParameterError
 from hocil_control.limits import merged_velocity_bounds
+from hocil_control.multitask.controller import ControlStep, TipReference, scale_into_box
 from hocil_control.multitask.line_constraint import LineConstraintValue, LinkThroughPoint
-from hocil_control.multitask.manipulability import (
-    ManipulabilityValue,
-    PointManipulability,
-    vec,
+from hocil_control.multitask.manipulability import ManipulabilityValue, PointManipulability
+from hocil_control.qp import QuadraticProgram, Task, VariableLayout, VelocityBounds, build_qp
+from hocil_control.tasks import (
+    Constraint,
+    InverseGramTask,
+    JointRegularization,
+    JointVelocityBounds,
+    LineConstraintTask,
+    ManipulabilityTask,
+    VelocityTask,
 )
-from hocil_control.qp import QuadraticProgram, VelocityBounds
-from hocil_control.solvers import ReferenceSolver
-
-if TYPE_CHECKING:
-    from hocil_control.multitask.neural import BoundedLinearSystem, NeuralSolution
 
 log = logging.getLogger(__name__)
 
@@ -197,10 +204,14 @@ class RamisWeights:
         for name in ("h0", "h1", "h2", "h3", "h4", "k1", "k2"):
             value = getattr(self, name)
             if isinstance(value, bool) or not np.isfinite(value) or value < 0.0:
-                raise ValueError(f"RamisWeights.{name} must be finite and >= 0, got {value!r}")
+                raise ModelParameterError(
+                    f"RamisWeights.{name} must be finite and >= 0, got {value!r}"
+                )
         for name in ("h1", "k1", "k2"):
             if getattr(self, name) <= 0.0:
-                raise ValueError(f"RamisWeights.{name} must be positive, got {getattr(self, name)}")
+                raise ModelParameterError(
+                    f"RamisWeights.{name} must be positive, got {getattr(self, name)}"
+                )
 
 
 #: Table 2.3's row for the RNN baseline of [69]: h0 = h1 = 0.01, h2 = h4 = 1, k1 = 5.
@@ -233,28 +244,20 @@ class JointLimits:
         m = np.asarray(self.lower).shape
         for name in ("upper", "velocity"):
             if np.asarray(getattr(self, name)).shape != m:
-                raise ValueError(
+                raise ModelParameterError(
                     f"JointLimits.{name} has shape {np.asarray(getattr(self, name)).shape}, "
                     f"lower has {m}"
                 )
         if not np.all(np.asarray(self.velocity) > 0.0):
-            raise ValueError(f"JointLimits.velocity must be positive, got {self.velocity}")
+            raise ModelParameterError(f"JointLimits.velocity must be positive, got {self.velocity}")
         if not np.all(np.asarray(self.lower) < np.asarray(self.upper)):
-            raise ValueError("JointLimits.lower must be below JointLimits.upper")
+            raise ModelParameterError("JointLimits.lower must be below JointLimits.upper")
         if not (np.isfinite(self.alpha) and self.alpha > 0.0):
-            raise ValueError(f"JointLimits.alpha must be positive, got {self.alpha}")
+            raise ModelParameterError(f"JointLimits.alpha must be positive, got {self.alpha}")
 
     def bounds(self, q: np.ndarray) -> VelocityBounds:
         """Merged bounds ``max(-v, alpha (q_min - q)) <= q_dot <= min(v, alpha (q_max - q))``."""
         return merged_velocity_bounds(q, self.lower, self.upper, self.velocity, self.alpha)
-
-
-@dataclass
-class TipReference:
-    """The tool-tip reference of one instant: ``X_d`` (m) and ``X_d_dot`` (m/s), shape (3,)."""
-
-    position: np.ndarray
-    velocity: np.ndarray
 
 
 # --------------------------------------------------------------------------- problem
@@ -312,127 +315,12 @@ class ThreeTaskProblem:
         return self.tip.position - self.reference.position
 
 
-# --------------------------------------------------------------------------- tasks
-class _Layout:
-    """Index ranges of ``q_dot`` and ``psi`` in ``x`` (and of the multipliers in ``z``)."""
-
-    def __init__(self, m: int, n: int) -> None:
-        self.m, self.n = m, n
-        self.qd = slice(0, m)
-        self.psi = slice(m, m + n * n)
-        self.size = m + n * n
-
-
-@dataclass
-class JointVelocityDamping:
-    """``h1/2 |q_dot|^2`` of Eq. (2.54)."""
-
-    weight: float
-
-    def add_objective(self, P: np.ndarray, q: np.ndarray, layout: _Layout) -> None:
-        """Add this term to ``P`` and ``q``."""
-        idx = np.arange(layout.m)
-        P[idx, idx] += self.weight
-
-    def equality(self, layout: _Layout) -> tuple[np.ndarray, np.ndarray] | None:
-        """No constraint."""
-        return None
-
-
-@dataclass
-class TipTrackingTask:
-    """T1: ``h2/2 |J_T q_dot - v_d|^2`` (Eq. 2.54) and ``J_T q_dot = v_d`` (Eq. 2.56).
-
-    ``jacobian`` shape (n, m), ``target`` = ``v_d`` shape (n,).
-    """
-
-    weight: float
-    jacobian: np.ndarray
-    target: np.ndarray
-
-    def add_objective(self, P: np.ndarray, q: np.ndarray, layout: _Layout) -> None:
-        """Add this term to ``P`` and ``q``."""
-        J = self.jacobian
-        P[layout.qd, layout.qd] += self.weight * (J.T @ J)
-        q[layout.qd] -= self.weight * (J.T @ self.target)
-
-    def equality(self, layout: _Layout) -> tuple[np.ndarray, np.ndarray] | None:
-        """Rows ``[J_T, 0] x = v_d``."""
-        rows = np.zeros((self.jacobian.shape[0], layout.size))
-        rows[:, layout.qd] = self.jacobian
-        return rows, self.target.copy()
-
-
-@dataclass
-class RCMTask(TipTrackingTask):
-    """T2: ``h3/2 |J_rcm q_dot - v_rcm|^2`` (Eq. 2.55) and ``J_rcm q_dot = v_rcm``.
-
-    Same algebra as :class:`TipTrackingTask` with the RCM Jacobian of Eq. (2.37).
-    """
-
-
-@dataclass
-class ManipulabilityTerm:
-    """T3: ``-h0 q_dot^T D psi`` (Eq. 2.54), ``D = J_T diamond h`` of shape (m, n^2).
-
-    At ``psi = vec((J J^T)^-1)`` it equals ``-h0 mu_dot / mu`` (Eq. 2.50), so
-    the QP trades ``h1/2 |q_dot|^2`` for manipulability growth: with both
-    task equalities active its stationary point adds the drift
-    ``(h0/h1) D psi = (h0/h1) grad(mu)/mu`` in the tasks' null space.
-    """
-
-    weight: float
-    diamond: np.ndarray
-
-    def add_objective(self, P: np.ndarray, q: np.ndarray, layout: _Layout) -> None:
-        """Add the symmetric bilinear block ``-h0 D`` / ``-h0 D^T`` to ``P``."""
-        P[layout.qd, layout.psi] -= self.weight * self.diamond
-        P[layout.psi, layout.qd] -= self.weight * self.diamond.T
-
-    def equality(self, layout: _Layout) -> tuple[np.ndarray, np.ndarray] | None:
-        """No constraint."""
-        return None
-
-
-@dataclass
-class InverseGramTask:
-    """``h4/2 |K psi - vec(I_n)|^2`` (Eq. 2.55) and ``K psi = vec(I_n)`` (Eq. 2.52).
-
-    ``kron`` = ``K = I_n kron J_T J_T^T``, shape (n^2, n^2); the constraint makes
-    ``psi = vec((J_T J_T^T)^-1)``.
-    """
-
-    weight: float
-    kron: np.ndarray
-
-    def add_objective(self, P: np.ndarray, q: np.ndarray, layout: _Layout) -> None:
-        """Add this term to ``P`` and ``q`` (``K`` is symmetric)."""
-        K = self.kron
-        P[layout.psi, layout.psi] += self.weight * (K @ K)
-        q[layout.psi] -= self.weight * (K @ vec(np.eye(layout.n)))
-
-    def equality(self, layout: _Layout) -> tuple[np.ndarray, np.ndarray] | None:
-        """Rows ``[0, K] x = vec(I_n)``."""
-        rows = np.zeros((self.kron.shape[0], layout.size))
-        rows[:, layout.psi] = self.kron
-        return rows, vec(np.eye(layout.n))
-
-
-class ObjectiveTerm(Protocol):
-    """A contributor to the three-task QP."""
-
-    def add_objective(self, P: np.ndarray, q: np.ndarray, layout: _Layout) -> None:
-        """Add to ``P`` (shape (N, N)) and ``q`` (shape (N,))."""
-        ...
-
-    def equality(self, layout: _Layout) -> tuple[np.ndarray, np.ndarray] | None:
-        """Equality rows ``(A, b)`` or None."""
-        ...
-
-
 # --------------------------------------------------------------------------- builder
 class ThreeTaskBuilder:
-    """Evaluate the tasks at ``q`` and assemble the QP (Eqs. 2.54-2.56) or ``W z = l`` (2.59).
+    """Evaluate the tasks at ``q`` and build the QP of Eqs. (2.54)-(2.56) from task objects.
+
+    The RAMIS :class:`~hocil_control.multitask.controller.Formulation`;
+    ``W z = l`` of Eq. (2.59) is :func:`hocil_control.kkt.kkt_system` of its QP.
 
     Parameters
     ----------
@@ -467,12 +355,13 @@ class ThreeTaskBuilder:
         self.rcm_constraint = LinkThroughPoint(model, base_frame, tip_frame, self.rcm_point)
         m = model.nv
         if np.asarray(limits.lower).shape != (m,):
-            raise ValueError(
+            raise ModelParameterError(
                 f"JointLimits are for {np.asarray(limits.lower).shape[0]} joints, the model has {m}"
             )
-        self.layout = _Layout(m, TASK_DIM)
         self.joint_names = tuple(str(name) for name in model.names[1:])
-        self._names = _names(self.joint_names, self.layout.n)
+        self.layout = VariableLayout(
+            (("qd", m), ("psi", TASK_DIM * TASK_DIM)), _names(self.joint_names, TASK_DIM)
+        )
 
     @property
     def n_variables(self) -> int:
@@ -482,8 +371,7 @@ class ThreeTaskBuilder:
     @property
     def n_system(self) -> int:
         """Size of ``z`` in Eq. (2.59): m + 2n^2 + n + 2 (the thesis' m + 2n^2 + 2n, corrected)."""
-        n = self.layout.n
-        return self.layout.m + 2 * n * n + n + RCM_ROWS
+        return self.layout.size + TASK_DIM * TASK_DIM + TASK_DIM + RCM_ROWS
 
     def with_weights(self, weights: RamisWeights) -> ThreeTaskBuilder:
         """A builder for the same robot and limits with other weights."""
@@ -501,41 +389,66 @@ class ThreeTaskBuilder:
         w = self.weights
         v_d = -w.k1 * (tip.position - reference.position) + reference.velocity
         basis = normal_basis(rcm.b - rcm.a, self._tip_x_axis())
+        rcm_jacobian, v_rcm = LineConstraintTask.rows(rcm, basis, w.k2)
         return ThreeTaskProblem(
             q=q,
             reference=reference,
             tip=tip,
             rcm=rcm,
             rcm_basis=basis,
-            rcm_jacobian=basis.T @ rcm.jacobian,
+            rcm_jacobian=rcm_jacobian,
             v_d=v_d,
-            v_rcm=-w.k2 * (basis.T @ rcm.error),
+            v_rcm=v_rcm,
             bounds=self.limits.bounds(q),
         )
+
+    def evaluate(self, q: np.ndarray, reference: TipReference) -> ThreeTaskProblem:
+        """The controller's view of :meth:`problem`."""
+        return self.problem(q, reference)
+
+    def bounds(self, problem: ThreeTaskProblem) -> VelocityBounds:
+        """The period's merged joint-velocity bounds."""
+        return problem.bounds
+
+    def initial_guess(self, problem: ThreeTaskProblem) -> np.ndarray:
+        """The networks' start: ``q_dot = 0``, ``psi = vec((J J^T)^-1)``."""
+        x = np.zeros(self.layout.size)
+        x[self.layout["psi"]] = problem.tip.psi
+        return x
 
     def _tip_x_axis(self) -> np.ndarray:
         """World x axis of the tip frame at the last evaluated ``q`` (normal to the shaft)."""
         pm = self.manipulability
         return np.asarray(pm.data.oMf[pm.frame_id].rotation[:, 0])
 
-    def terms(self, problem: ThreeTaskProblem, task_scale: float = 1.0) -> list[ObjectiveTerm]:
-        """The contributors of Eqs. (2.54)-(2.56), in the multipliers' order of Eq. (2.59).
+    def tasks(
+        self, problem: ThreeTaskProblem, soft: bool = False, soft_scale: float = 1e3
+    ) -> list[Task]:
+        """The tasks of Eqs. (2.54)-(2.56), in the multipliers' order of Eq. (2.59).
 
         The order of the equality rows is ``lambda1`` (T1), ``lambda2`` (T2),
-        ``lambda3`` (``K psi = vec(I)``), as in ``z`` of Eq. (2.59).
-        ``task_scale`` multiplies h2 and h3 (the soft fallback's weighting).
+        ``lambda3`` (``K psi = vec(I)``), as in ``z`` of Eq. (2.59). ``soft``
+        drops the two task equalities and multiplies h2 and h3 by
+        ``soft_scale`` (the fallback of the module docstring).
         """
         w = self.weights
+        scale = soft_scale if soft else 1.0
+        constraint: Constraint = "none" if soft else "equality"
         return [
-            JointVelocityDamping(w.h1),
-            TipTrackingTask(task_scale * w.h2, problem.tip.jacobian, problem.v_d),
-            RCMTask(task_scale * w.h3, problem.rcm_jacobian, problem.v_rcm),
+            JointRegularization(w.h1),
+            VelocityTask(scale * w.h2, problem.tip.jacobian, problem.v_d, constraint),
+            LineConstraintTask(scale * w.h3, problem.rcm_jacobian, problem.v_rcm, constraint),
             InverseGramTask(w.h4, problem.tip.kron),
-            ManipulabilityTerm(w.h0, problem.tip.diamond),
+            ManipulabilityTask(w.h0, problem.tip.diamond),
+            JointVelocityBounds(problem.bounds),
         ]
 
     def qp(
-        self, problem: ThreeTaskProblem, soft: bool = False, soft_scale: float = 1e3
+        self,
+        problem: ThreeTaskProblem,
+        soft: bool = False,
+        reduced: bool = False,
+        soft_scale: float = 1e3,
     ) -> QuadraticProgram:
         """The QP of Eqs. (2.54)-(2.56) over ``x = (q_dot, psi)``.
 
@@ -552,6 +465,8 @@ class ThreeTaskBuilder:
             well inside its limits; scaled up, the solution is (nearly) the
             box-constrained least-squares task velocity, regularised by the
             damping and the manipulability term.
+        reduced : bool
+            :meth:`reduced_qp` instead (``psi`` eliminated).
         soft_scale : float
             Factor on h2 and h3 in the soft problem.
 
@@ -561,34 +476,10 @@ class ThreeTaskBuilder:
             ``P`` shape (m + n^2, m + n^2); equalities ``A`` shape (n + 2 + n^2, m + n^2)
             (``n^2`` rows when ``soft``); box on ``q_dot``, ``psi`` free.
         """
-        layout = self.layout
-        N = layout.size
-        P = np.zeros((N, N))
-        q = np.zeros(N)
-        rows: list[np.ndarray] = []
-        rhs: list[np.ndarray] = []
-        for term in self.terms(problem, soft_scale if soft else 1.0):
-            term.add_objective(P, q, layout)
-            eq = term.equality(layout)
-            if eq is not None and not (soft and isinstance(term, TipTrackingTask)):
-                rows.append(eq[0])
-                rhs.append(eq[1])
-        lb = np.full(N, -np.inf)
-        ub = np.full(N, np.inf)
-        lb[layout.qd] = problem.bounds.lower
-        ub[layout.qd] = problem.bounds.upper
-        return QuadraticProgram(
-            P=P,
-            q=q,
-            A=np.concatenate(rows),
-            b=np.concatenate(rhs),
-            G=np.zeros((0, N)),
-            h=np.zeros(0),
-            lb=lb,
-            ub=ub,
-            variable_names=self.variable_names()[:N],
-            label="ramis_soft" if soft else "ramis",
-        )
+        if reduced:
+            return self.reduced_qp(problem, soft)
+        tasks = self.tasks(problem, soft, soft_scale)
+        return build_qp(self.layout, tasks, "ramis_soft" if soft else "ramis")
 
     def reduced_qp(self, problem: ThreeTaskProblem, soft: bool = False) -> QuadraticProgram:
         """The QP of Eq. (2.56) with ``psi = vec((J J^T)^-1)`` substituted, over ``q_dot``.
@@ -598,20 +489,19 @@ class ThreeTaskBuilder:
         ``h0`` (see the module docstring).
         """
         full = self.qp(problem, soft=soft)
-        layout = self.layout
-        qd = layout.qd
-        psi = problem.tip.psi
+        qd, psi = self.layout["qd"], self.layout["psi"]
+        m = self.layout.block_size("qd")
         n_task = 0 if soft else problem.v_d.shape[0] + problem.v_rcm.shape[0]
         return QuadraticProgram(
             P=full.P[qd, qd].copy(),
-            q=full.q[qd] + full.P[qd, layout.psi] @ psi,
+            q=full.q[qd] + full.P[qd, psi] @ problem.tip.psi,
             A=full.A[:n_task, qd].copy(),
             b=full.b[:n_task].copy(),
-            G=np.zeros((0, layout.m)),
+            G=np.zeros((0, m)),
             h=np.zeros(0),
             lb=full.lb[qd].copy(),
             ub=full.ub[qd].copy(),
-            variable_names=full.variable_names[: layout.m],
+            variable_names=full.variable_names[:m],
             label="ramis_reduced",
         )
 
@@ -629,324 +519,25 @@ class ThreeTaskBuilder:
         w = self.weights
         if w.h4 == 0.0:
             return 0.0
-        layout = self.layout
-        P = self.with_weights(_with_h0(w, 0.0)).qp(problem).P
-        L = np.linalg.cholesky(P[layout.qd, layout.qd])
+        qd = self.layout["qd"]
+        P = self.with_weights(replace(w, h0=0.0)).qp(problem).P
+        L = np.linalg.cholesky(P[qd, qd])
         M = np.linalg.solve(L, problem.tip.diamond) @ np.linalg.inv(problem.tip.kron)
         norm = float(np.linalg.norm(M, 2)) / np.sqrt(w.h4)
         return np.inf if norm == 0.0 else 1.0 / norm
 
-    def linear_system(
-        self,
-        problem: ThreeTaskProblem,
-        previous: BoundedLinearSystem | None = None,
-        dt: float | None = None,
-    ) -> BoundedLinearSystem:
-        """``W z = l`` of Eq. (2.59), ``z = (q_dot, psi, lambda1, lambda2, lambda3)``.
-
-        Parameters
-        ----------
-        problem : ThreeTaskProblem
-            The evaluated tasks.
-        previous : BoundedLinearSystem, optional
-            The previous control period's system; with ``dt`` it gives the
-            backward-difference estimates ``W_dot = (W - W_prev)/dt`` and
-            ``l_dot`` used by the VPRNN's Eq. (2.63).
-        dt : float, optional
-            Time since ``previous``, s.
-
-        Returns
-        -------
-        BoundedLinearSystem
-            ``W`` shape (N, N), ``l`` shape (N,), box on ``q_dot`` (merged
-            limits), unbounded ``psi`` and multipliers.
-        """
-        from hocil_control.multitask.neural import BoundedLinearSystem
-
-        qp = self.qp(problem)
-        nx, ne = qp.n_variables, qp.A.shape[0]
-        N = nx + ne
-        W = np.zeros((N, N))
-        W[:nx, :nx] = qp.P
-        W[:nx, nx:] = -qp.A.T
-        W[nx:, :nx] = qp.A
-        l_vec = np.concatenate([-qp.q, qp.b])
-        lower = np.concatenate([qp.lb, np.full(ne, -np.inf)])
-        upper = np.concatenate([qp.ub, np.full(ne, np.inf)])
-        W_dot = l_dot = None
-        if previous is not None and dt is not None and dt > 0.0:
-            W_dot = (W - previous.W) / dt
-            l_dot = (l_vec - previous.l) / dt
-        return BoundedLinearSystem(
-            W=W,
-            l=l_vec,
-            lower=lower,
-            upper=upper,
-            W_dot=W_dot,
-            l_dot=l_dot,
-            labels=self.variable_names(),
-        )
-
     def variable_names(self) -> tuple[str, ...]:
-        """Names of the entries of ``z`` (the QP's ``x`` is the first m + n^2)."""
-        return self._names
-
-    def initial_z(self, problem: ThreeTaskProblem) -> np.ndarray:
-        """Neural solvers' start: ``q_dot = 0``, ``psi = vec((JJ^T)^-1)``, zero multipliers."""
-        z = np.zeros(self.n_system)
-        z[self.layout.psi] = problem.tip.psi
-        return z
-
-    def z_from_qp(
-        self, problem: ThreeTaskProblem, x: np.ndarray, equality_multipliers: np.ndarray
-    ) -> np.ndarray:
-        """The exact ``z`` of Eq. (2.59) from a QP solution.
-
-        Parameters
-        ----------
-        problem : ThreeTaskProblem
-            Unused except for sizes (kept for symmetry with :meth:`initial_z`).
-        x : ndarray, shape (m + n^2,)
-            ``(q_dot, psi)``.
-        equality_multipliers : ndarray, shape (n + 2 + n^2,)
-            The solver's ``y`` in the qpsolvers convention
-            ``P x + q + A^T y + z_box = 0``; the Lagrangian (2.57) has
-            ``lambda = -y``.
-        """
-        return np.concatenate([x, -np.asarray(equality_multipliers, dtype=float)])
-
-
-def _with_h0(weights: RamisWeights, h0: float) -> RamisWeights:
-    return RamisWeights(
-        h0=h0,
-        h1=weights.h1,
-        h2=weights.h2,
-        h3=weights.h3,
-        h4=weights.h4,
-        k1=weights.k1,
-        k2=weights.k2,
-    )
+        """Names of the entries of the QP's ``x = (q_dot, psi)``."""
+        return self.layout.names
 
 
 def _names(joints: tuple[str, ...], n: int) -> tuple[str, ...]:
-    axes = "xyz"[:n] if n <= 3 else [str(i) for i in range(n)]
     out = [f"d_{j}" for j in joints]
     out += [f"psi_{r}{c}" for c in range(n) for r in range(n)]
-    out += [f"lambda1_{a}" for a in axes]
-    out += [f"lambda2_{a}" for a in "uv"]
-    out += [f"lambda3_{r}{c}" for c in range(n) for r in range(n)]
     return tuple(out)
 
 
 # --------------------------------------------------------------------------- controllers
-@dataclass
-class ControlStep:
-    """One control period's command and the solver's figures.
-
-    Attributes
-    ----------
-    q_dot : ndarray, shape (m,)
-        Joint-velocity command (inside the merged bounds), rad/s.
-    solve_time_s : float
-        Wall time of the solver call (not the kinematics), s.
-    residual : float
-        The solver's residual: the natural residual of ``W z = l`` for the
-        neural solvers, the QP's constraint violation for the reference,
-        the task residual ``|[J_T; J_rcm] q_dot - [v_d; v_rcm]|_inf`` for the
-        null-space controller. NaN when not computed.
-    iterations : int
-        Solver iterations or network steps.
-    status : str
-        ``"optimal"``, ``"soft"`` (reference fallback), ``"converged"`` /
-        ``"not converged"`` (neural), ``"scaled"`` (null space saturated).
-    projection : float
-        ``|q_dot_raw - q_dot|_inf`` removed by projecting the solver's
-        output onto the merged box, rad/s (0 for a projection network).
-    """
-
-    q_dot: np.ndarray
-    solve_time_s: float
-    residual: float = float("nan")
-    iterations: int = 0
-    status: str = ""
-    projection: float = 0.0
-
-
-class RamisController(Protocol):
-    """What the scenario needs from a controller."""
-
-    name: str
-
-    def reset(self) -> None:
-        """Forget warm-start state."""
-        ...
-
-    def step(self, problem: ThreeTaskProblem, dt: float) -> ControlStep:
-        """Joint velocities for the current period of length ``dt`` (s)."""
-        ...
-
-
-class QPController:
-    """The three-task QP solved exactly by the reference solver (daqp).
-
-    Parameters
-    ----------
-    builder : ThreeTaskBuilder
-        Problem builder (its weights are the controller's).
-    solver : ReferenceSolver, optional
-        Exact solver; native daqp without diagnostics by default.
-    formulation : str
-        ``"full"`` (Eq. 2.56 over ``(q_dot, psi)``) or ``"reduced"`` (``psi``
-        eliminated, same ``q_dot``). ``"full"`` falls back to ``"reduced"``
-        when the solver reports the Hessian non-convex (h0 > h0_max).
-    name : str
-        Controller name in logs and plots.
-    """
-
-    def __init__(
-        self,
-        builder: ThreeTaskBuilder,
-        solver: ReferenceSolver | None = None,
-        formulation: str = "full",
-        name: str = "reference",
-    ) -> None:
-        if formulation not in ("full", "reduced"):
-            raise ValueError(f"formulation must be 'full' or 'reduced', got {formulation!r}")
-        self.builder = builder
-        self.solver = solver or ReferenceSolver(diagnostics=False)
-        self.formulation = formulation
-        self.name = name
-        self.soft_steps = 0
-        self.last_x: np.ndarray | None = None
-        self.last_multipliers: np.ndarray | None = None
-
-    def reset(self) -> None:
-        """Count soft fallbacks afresh."""
-        self.soft_steps = 0
-
-    def solve(self, problem: ThreeTaskProblem, soft: bool = False) -> tuple[np.ndarray, str, float]:
-        """Solve one period's QP; returns ``(q_dot, status, solve time)``."""
-        m = problem.m
-        if self.formulation == "reduced":
-            qp = self.builder.reduced_qp(problem, soft=soft)
-        else:
-            qp = self.builder.qp(problem, soft=soft)
-        sol = self.solver.solve(qp)
-        if sol.status == "non-convex" and self.formulation == "full":
-            log.warning("three-task Hessian is not PSD (h0 > h0_max); using the reduced QP")
-            self.formulation = "reduced"
-            return self.solve(problem, soft)
-        self.last_x = sol.x
-        return sol.x[:m], sol.status, sol.solve_time_s
-
-    def step(self, problem: ThreeTaskProblem, dt: float) -> ControlStep:
-        """Solve the QP; fall back to the soft QP when the hard one is infeasible."""
-        q_dot, status, elapsed = self.solve(problem)
-        if status != "optimal":
-            self.soft_steps += 1
-            q_dot, status, more = self.solve(problem, soft=True)
-            elapsed += more
-            status = "soft" if status == "optimal" else status
-        raw = q_dot
-        q_dot = np.clip(raw, problem.bounds.lower, problem.bounds.upper)
-        return ControlStep(
-            q_dot=q_dot,
-            solve_time_s=elapsed,
-            residual=_task_residual(problem, q_dot),
-            iterations=0,
-            status=status,
-            projection=float(np.max(np.abs(raw - q_dot))),
-        )
-
-
-class NeuralSolverLike(Protocol):
-    """The neural solvers' interface (:mod:`hocil_control.multitask.neural`)."""
-
-    name: str
-
-    def reset(self) -> None:
-        """Forget the network state."""
-        ...
-
-    def solve(
-        self,
-        system: BoundedLinearSystem,
-        z0: np.ndarray | None = None,
-        duration: float | None = None,
-    ) -> NeuralSolution:
-        """Integrate the network on ``system``."""
-        ...
-
-
-class NeuralController:
-    """The three-task problem's ``W z = l`` (Eq. 2.59) solved online by a neural network.
-
-    The network runs alongside the robot: each control period it integrates
-    ``network_time`` seconds of its dynamics (one control period by default,
-    the thesis' online mode) warm-started from the previous period's ``z``.
-
-    Parameters
-    ----------
-    builder : ThreeTaskBuilder
-        Problem builder (its weights are the controller's).
-    solver : NeuralSolverLike
-        VPRNN, VP-ZNN or gradient RNN.
-    network_time : float, optional
-        Network seconds per control period; None: the control period.
-    name : str, optional
-        Defaults to the solver's name.
-    """
-
-    def __init__(
-        self,
-        builder: ThreeTaskBuilder,
-        solver: NeuralSolverLike,
-        network_time: float | None = None,
-        name: str | None = None,
-    ) -> None:
-        if network_time is not None and not network_time > 0.0:
-            raise ValueError(f"network_time must be positive, got {network_time}")
-        self.builder = builder
-        self.solver = solver
-        self.network_time = network_time
-        self.name = name or solver.name
-        self._z: np.ndarray | None = None
-        self._system: BoundedLinearSystem | None = None
-        self.last_solution: NeuralSolution | None = None
-
-    def reset(self) -> None:
-        """Forget the warm start and the network's time."""
-        self._z = None
-        self._system = None
-        self.solver.reset()
-
-    def step(self, problem: ThreeTaskProblem, dt: float) -> ControlStep:
-        """Run the network for one period and command its ``q_dot``."""
-        system = self.builder.linear_system(problem, self._system, dt)
-        z0 = self._z if self._z is not None else self.builder.initial_z(problem)
-        start = time.perf_counter()
-        solution = self.solver.solve(system, z0=z0, duration=self.network_time or dt)
-        elapsed = time.perf_counter() - start
-        self._z = np.asarray(solution.z, dtype=float).copy()
-        self._system = system
-        self.last_solution = solution
-        raw = self._z[: problem.m]
-        q_dot = np.clip(raw, problem.bounds.lower, problem.bounds.upper)
-        if not np.all(np.isfinite(q_dot)):
-            raise FloatingPointError(
-                f"{self.name}: the network's q_dot is not finite at t-step with |z0| = "
-                f"{float(np.linalg.norm(z0)):.3g}"
-            )
-        return ControlStep(
-            q_dot=q_dot,
-            solve_time_s=elapsed,
-            residual=float(solution.residual),
-            iterations=int(solution.iterations),
-            status="converged" if solution.converged else "not converged",
-            projection=float(np.max(np.abs(raw - q_dot))),
-        )
-
-
 class NullspaceController:
     """Task-priority pseudo-inverse control: T1, then T2 in its null space, then T3.
 
@@ -966,7 +557,7 @@ class NullspaceController:
 
     def __init__(self, builder: ThreeTaskBuilder, rcond: float = 1e-6, name: str = "nullspace"):
         if not rcond > 0.0:
-            raise ValueError(f"rcond must be positive, got {rcond}")
+            raise ControlConfigError(f"rcond must be positive, got {rcond}")
         self.builder = builder
         self.rcond = rcond
         self.name = name
@@ -1002,33 +593,26 @@ class NullspaceController:
             return A.T @ np.linalg.inv(gram)
         return np.linalg.pinv(A, rcond=self.rcond)
 
-    def step(self, problem: ThreeTaskProblem, dt: float) -> ControlStep:
+    def step(
+        self, q: np.ndarray, reference: TipReference, t: float = 0.0
+    ) -> ControlStep[ThreeTaskProblem]:
+        """The pseudo-inverse command at the joint positions ``q``."""
+        return self.solve(self.builder.problem(q, reference))
+
+    def solve(self, problem: ThreeTaskProblem) -> ControlStep[ThreeTaskProblem]:
         """Pseudo-inverse command, scaled uniformly into the merged box."""
         start = time.perf_counter()
         raw = self.command(problem)
         q_dot, scale = scale_into_box(raw, problem.bounds.lower, problem.bounds.upper)
         elapsed = time.perf_counter() - start
         return ControlStep(
-            q_dot=q_dot,
+            command=q_dot,
+            problem=problem,
             solve_time_s=elapsed,
-            residual=_task_residual(problem, q_dot),
+            residual=task_residual(problem, q_dot),
             status="scaled" if scale < 1.0 else "optimal",
             projection=float(np.max(np.abs(raw - q_dot))),
         )
-
-
-def scale_into_box(v: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, float]:
-    """Scale ``v`` by the largest ``s`` in [0, 1] with ``lower <= s v <= upper``.
-
-    The box must contain 0 (true for merged bounds inside the position
-    limits); otherwise ``v`` is clipped. Returns ``(s v, s)``.
-    """
-    if np.any(lower > 0.0) or np.any(upper < 0.0):
-        return np.clip(v, lower, upper), 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratios = np.where(v > upper, upper / v, np.where(v < lower, lower / v, 1.0))
-    s = float(np.clip(np.min(ratios, initial=1.0), 0.0, 1.0))
-    return s * v, s
 
 
 def normal_basis(axis: np.ndarray, helper: np.ndarray) -> np.ndarray:
@@ -1045,7 +629,7 @@ def normal_basis(axis: np.ndarray, helper: np.ndarray) -> np.ndarray:
 
     Raises
     ------
-    ValueError
+    ControlConfigError
         If ``helper`` is (nearly) parallel to ``axis``.
     """
     # Plain floats: numpy's norm and cross cost tens of microseconds on 3-vectors.
@@ -1057,12 +641,13 @@ def normal_basis(axis: np.ndarray, helper: np.ndarray) -> np.ndarray:
     ux, uy, uz = hx - along * x, hy - along * y, hz - along * z
     un = math.sqrt(ux * ux + uy * uy + uz * uz)
     if un < 1e-6 * math.sqrt(hx * hx + hy * hy + hz * hz):
-        raise ValueError("normal_basis: the helper direction is parallel to the shaft")
+        raise ControlConfigError("normal_basis: the helper direction is parallel to the shaft")
     ux, uy, uz = ux / un, uy / un, uz / un
     return np.array([[ux, y * uz - z * uy], [uy, z * ux - x * uz], [uz, x * uy - y * ux]])
 
 
-def _task_residual(problem: ThreeTaskProblem, q_dot: np.ndarray) -> float:
+def task_residual(problem: ThreeTaskProblem, q_dot: np.ndarray) -> float:
+    """``|[J_T; J_rcm] q_dot - [v_d; v_rcm]|_inf``, m/s."""
     r1 = problem.tip.jacobian @ q_dot - problem.v_d
     r2 = problem.rcm_jacobian @ q_dot - problem.v_rcm
     return float(max(np.max(np.abs(r1)), np.max(np.abs(r2))))

@@ -9,12 +9,16 @@ top-level ``scenario:`` mapping whose ``type:`` selects the module, and run by
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from hocil.errors import ControlConfigError
 from hocil.fields import FieldReader
+from hocil.report import Report
+from hocil_control.solvers import SOLVERS
 
 
 @dataclass
@@ -36,6 +40,8 @@ class ScenarioResult:
         a non-zero code.
     files : list of Path
         Files the scenario wrote into the output folder.
+    report : Report, optional
+        The typed report ``metrics`` was written from (:mod:`hocil.report`).
     """
 
     name: str
@@ -43,6 +49,7 @@ class ScenarioResult:
     summary: list[str]
     ok: bool = True
     files: list[Path] = field(default_factory=list)
+    report: Report | None = None
 
 
 class ScenarioModule(Protocol):
@@ -63,3 +70,81 @@ class ScenarioModule(Protocol):
     ) -> ScenarioResult:
         """Run the scenario; write plots and CSV into ``out_dir`` when given."""
         ...
+
+
+# --------------------------------------------------------------------------- parsing helpers
+def controller_names(
+    rd: FieldReader, value: Any, path: str, known: Sequence[str], allow_empty: bool = False
+) -> tuple[str, ...]:
+    """A list of distinct controller names from ``known`` (a scenario's ``controllers:``).
+
+    Raises
+    ------
+    WorldFileError
+        Naming the offending entry: not a list, empty, unknown or repeated.
+    """
+    if not isinstance(value, (list, tuple)) or (not value and not allow_empty):
+        raise rd.fail(path, f"expected a non-empty list of controller names, got {value!r}")
+    names: list[str] = []
+    for i, item in enumerate(value):
+        name = rd.string(item, f"{path}[{i}]")
+        if name not in known:
+            raise rd.fail(f"{path}[{i}]", f"unknown controller {name!r}; known: {', '.join(known)}")
+        if name in names:
+            raise rd.fail(f"{path}[{i}]", f"controller {name!r} is listed twice")
+        names.append(name)
+    return tuple(names)
+
+
+def solver_section(
+    rd: FieldReader,
+    value: Any,
+    path: str,
+    solver: str,
+    defaults: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """A scenario's section of fields of a registered solver's configuration class.
+
+    The names are checked against the class's fields, the values by building
+    the configuration once here (over ``defaults``, the scenario-level values
+    the section may override), so a bad value is reported as this file's
+    field, not at run time.
+
+    Raises
+    ------
+    WorldFileError
+        Naming the field: an unknown name, a wrong type, a rejected value.
+    """
+    cls = SOLVERS.get(solver).config_class
+    names = tuple(f.name for f in dataclasses.fields(cls)) if cls is not None else ()
+    section = rd.mapping(value, path, names)
+    out: dict[str, Any] = {}
+    for key, item in section.items():
+        if isinstance(item, (bool, str)):
+            out[key] = item
+        elif isinstance(item, int):
+            out[key] = rd.integer(item, f"{path}.{key}")
+        else:
+            out[key] = rd.number(item, f"{path}.{key}")
+    check_solver_config(rd, path, solver, {**(defaults or {}), **out})
+    return out
+
+
+def check_solver_config(rd: FieldReader, path: str, solver: str, fields: Mapping[str, Any]) -> None:
+    """Build solver ``solver``'s configuration from ``fields``; a rejection names ``path``."""
+    cls = SOLVERS.get(solver).config_class
+    if cls is None:
+        return
+    try:
+        cls(**fields)
+    except (ControlConfigError, TypeError, ValueError) as exc:
+        raise rd.fail(path, str(exc)) from exc
+
+
+__all__ = [
+    "ScenarioModule",
+    "ScenarioResult",
+    "check_solver_config",
+    "controller_names",
+    "solver_section",
+]

@@ -4,9 +4,12 @@ The 9-DOF RFC robot (:mod:`hocil_control.robots.rfc_swab`) moves the swab tip
 along a piecewise straight line, palate -> left tonsil -> right tonsil, each
 segment on a minimum-jerk time law, while its rod (link L_{n-1}) keeps
 passing through the oral cavity centre (OCC). Each listed controller runs the
-same kinematic simulation: every period it solves the OP-swab QP of
-Eqs. (2.19)–(2.23) (:mod:`hocil_control.multitask.op_swab`) and the joints
-(and the MPA pressure) move with the commanded velocities for one period.
+same kinematic simulation through the one control loop
+(:func:`hocil_control.loop.run_loop`): every period it solves the OP-swab QP
+of Eqs. (2.19)–(2.23) (:mod:`hocil_control.multitask.op_swab`) with a
+registered solver (:data:`hocil_control.solvers.SOLVERS`: ``reference``,
+``vpznn``, ``gradient_rnn``, ``vprnn``, ``tnn``), and the joints (and the MPA
+pressure) move with the commanded velocities for one period.
 
 Phantom (a 1:1 adult oral cavity; our dimensions, the thesis gives none)
 ------------------------------------------------------------------------
@@ -52,7 +55,6 @@ signal the compensation removes.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import logging
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -62,27 +64,35 @@ from typing import Any
 
 import numpy as np
 
-from hocil.errors import ScenarioSetupError
+from hocil.errors import ModelParameterError, ScenarioSetupError
 from hocil.fields import FieldReader
+from hocil.report import OpSwabControllerReport, OpSwabReport
 from hocil.trajectory import minimum_jerk
+from hocil_control.executors import JointIntegrator
+from hocil_control.loop import Recorder, run_loop
 from hocil_control.multitask import mpa as mpa_module
+from hocil_control.multitask.controller import ControlStep, QPController, TipReference
 from hocil_control.multitask.op_swab import (
-    CONTROLLERS,
     N_JOINTS,
-    OpSwabController,
     OpSwabGains,
+    OpSwabProblem,
     OpSwabQPBuilder,
     OpSwabWeights,
     SwabKinematics,
     solve_configuration,
 )
 from hocil_control.robots.rfc_swab import JOINT_NAMES
-from hocil_control.scenarios.base import ScenarioResult
+from hocil_control.scenarios.base import ScenarioResult, controller_names, solver_section
+from hocil_control.solvers import SOLVERS, SolverOptions, make_solver
 
 logger = logging.getLogger(__name__)
 
 #: The ``type:`` value of this scenario.
 TYPE = "op_swab"
+#: Controllers the scenario can compare: every registered solver on the OP-swab QP.
+CONTROLLERS = SOLVERS.names()
+#: Solvers with a section of configuration fields in the file.
+SOLVER_SECTIONS = tuple(name for name, e in SOLVERS.items() if e.config_class is not None)
 
 #: Keys of the ``scenario:`` mapping (besides ``type``).
 KEYS = (
@@ -97,8 +107,7 @@ KEYS = (
     "mu",
     "sigma",
     "joint_weights",
-    "vpznn",
-    "gradient_rnn",
+    *SOLVER_SECTIONS,
     "settle_network",
     "network_time",
     "phantom",
@@ -176,8 +185,9 @@ class OpSwabConfig:
     Attributes
     ----------
     controllers : tuple of str
-        Controllers to run, from ``vpznn``, ``gradient_rnn``, ``reference``.
-        The first one is drawn in the joint panels of the figure.
+        Controllers to run: registered solvers (``vpznn``, ``gradient_rnn``,
+        ``reference``, ``vprnn``, ``tnn``). The first one is drawn in the
+        joint panels of the figure.
     accept : tuple of str
         Controllers whose errors must meet the bounds (default ``vpznn`` and
         ``reference``; only those that are also run count).
@@ -193,14 +203,16 @@ class OpSwabConfig:
         Limit gain of Eq. (2.11), 1/s (not in the thesis; 10).
     joint_weights : tuple of float or None
         Diagonal of ``W`` (None: identity, the thesis).
-    vpznn, gradient_rnn : dict
-        Extra fields of the solvers' config classes (``VPZNNConfig``,
-        ``GradientRNNConfig`` of :mod:`hocil_control.multitask.neural`); e.g.
-        ``vpznn: {dt: 0.0005}`` halves the network step (1 ms by default, two
-        steps per 2 ms period) and the VP-ZNN's tracking error with it.
+    solvers : dict
+        Per solver name (``vpznn``, ``gradient_rnn``, ``vprnn``, ``tnn``),
+        extra fields of its config class (``VPZNNConfig``,
+        ``GradientRNNConfig`` of :mod:`hocil_control.multitask.neural`,
+        ``TNNConfig``); e.g. ``vpznn: {dt: 0.0005}`` halves the network step
+        (1 ms by default, two steps per 2 ms period) and the VP-ZNN's
+        tracking error with it.
     settle_network : bool
         Let each network settle on the first period's system before the
-        robot moves (True; see :class:`~hocil_control.multitask.op_swab.OpSwabController`).
+        robot moves (True; see :func:`solver_options`).
     network_time : float or None
         Network seconds per control period (None: the control period).
     phantom : Phantom
@@ -240,8 +252,7 @@ class OpSwabConfig:
     mu: float = 0.01
     sigma: float = 10.0
     joint_weights: tuple[float, ...] | None = None
-    vpznn: dict[str, Any] = field(default_factory=dict)
-    gradient_rnn: dict[str, Any] = field(default_factory=dict)
+    solvers: dict[str, dict[str, Any]] = field(default_factory=dict)
     settle_network: bool = True
     network_time: float | None = None
     phantom: Phantom = field(default_factory=Phantom)
@@ -276,12 +287,9 @@ class OpSwabConfig:
         return OpSwabGains(self.k1, self.k2, self.sigma)
 
     def solver_options(self, kind: str) -> dict[str, Any]:
-        """Config fields of a neural solver (``mu`` goes to the VP-ZNN)."""
-        if kind == "vpznn":
-            return {**VPZNN_DEFAULTS, "mu": self.mu, **self.vpznn}
-        if kind == "gradient_rnn":
-            return dict(self.gradient_rnn)
-        return {}
+        """Config fields of solver ``kind``: defaults (the VP-ZNN's ``mu``), then the file's."""
+        defaults = {"vpznn": {**VPZNN_DEFAULTS, "mu": self.mu}}.get(kind, {})
+        return {**defaults, **self.solvers.get(kind, {})}
 
 
 #: Scenario defaults of the VP-ZNN that differ from the solver's own. The
@@ -294,57 +302,6 @@ VPZNN_DEFAULTS: dict[str, Any] = {"proximal": 1e-4}
 
 
 # ----------------------------------------------------------------------- parsing
-def _config_class(kind: str) -> Any:
-    """The config dataclass of a neural solver."""
-    from hocil_control.multitask import neural
-
-    return neural.VPZNNConfig if kind == "vpznn" else neural.GradientRNNConfig
-
-
-def _solver_section(
-    rd: FieldReader, value: Any, path: str, kind: str, defaults: Mapping[str, Any]
-) -> dict[str, Any]:
-    """Fields of a solver's config, validated by the config class itself.
-
-    ``defaults`` are the scenario-level values (``mu`` for the VP-ZNN) that
-    the section may override; the config is built once here so that a bad
-    value is reported as this file's field, not at run time.
-    """
-    from hocil.errors import ControlConfigError
-
-    cls = _config_class(kind)
-    section = rd.mapping(value, path, tuple(f.name for f in dataclasses.fields(cls)))
-    out: dict[str, Any] = {}
-    for key, item in section.items():
-        if isinstance(item, (bool, str)):
-            out[key] = item
-        elif isinstance(item, int):
-            out[key] = rd.integer(item, f"{path}.{key}")
-        else:
-            out[key] = rd.number(item, f"{path}.{key}")
-    try:
-        cls(**{**defaults, **out})
-    except (ControlConfigError, TypeError, ValueError) as exc:
-        raise rd.fail(path, str(exc)) from exc
-    return out
-
-
-def _names(rd: FieldReader, value: Any, path: str) -> tuple[str, ...]:
-    if not isinstance(value, (list, tuple)) or not value:
-        raise rd.fail(path, f"expected a non-empty list of controller names, got {value!r}")
-    names = []
-    for i, item in enumerate(value):
-        name = rd.string(item, f"{path}[{i}]")
-        if name not in CONTROLLERS:
-            raise rd.fail(
-                f"{path}[{i}]", f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}"
-            )
-        if name in names:
-            raise rd.fail(f"{path}[{i}]", f"controller {name!r} is listed twice")
-        names.append(name)
-    return tuple(names)
-
-
 def _phantom(rd: FieldReader, value: Any, path: str) -> Phantom:
     section = rd.mapping(value, path, PHANTOM_KEYS)
     ph = Phantom()
@@ -392,10 +349,10 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
         return f"{path}.{key}" if path else key
 
     if "controllers" in s:
-        cfg.controllers = _names(rd, s["controllers"], at("controllers"))
+        cfg.controllers = controller_names(rd, s["controllers"], at("controllers"), CONTROLLERS)
     if "accept" in s:
         value = s["accept"]
-        cfg.accept = () if value == [] else _names(rd, value, at("accept"))
+        cfg.accept = () if value == [] else controller_names(rd, value, at("accept"), CONTROLLERS)
     for key in ("dt", "eps0", "eps1", "eps2", "k1", "k2", "mu", "sigma", "initial_pressure"):
         if key in s:
             setattr(cfg, key, rd.number(s[key], at(key), positive=True))
@@ -412,10 +369,10 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
             float(v)
             for v in rd.vector(s["joint_weights"], at("joint_weights"), N_JOINTS, positive=True)
         )
-    for kind in ("vpznn", "gradient_rnn"):
+    for kind in SOLVER_SECTIONS:
         if kind in s:
-            defaults = {"mu": cfg.mu} if kind == "vpznn" else {}
-            setattr(cfg, kind, _solver_section(rd, s[kind], at(kind), kind, defaults))
+            defaults = {"vpznn": {"mu": cfg.mu}}.get(kind)
+            cfg.solvers[kind] = solver_section(rd, s[kind], at(kind), kind, defaults)
     if "phantom" in s:
         cfg.phantom = _phantom(rd, s["phantom"], at("phantom"))
     if "segment_durations" in s:
@@ -473,14 +430,16 @@ class PiecewiseMinimumJerk:
         self.waypoints = np.asarray(self.waypoints, dtype=float)
         self.durations = np.asarray(self.durations, dtype=float)
         if self.waypoints.ndim != 2 or self.waypoints.shape[1] != 3:
-            raise ValueError(f"waypoints must have shape (K, 3), got {self.waypoints.shape}")
+            raise ModelParameterError(
+                f"waypoints must have shape (K, 3), got {self.waypoints.shape}"
+            )
         if self.durations.shape != (self.waypoints.shape[0] - 1,):
-            raise ValueError(
+            raise ModelParameterError(
                 f"durations must have {self.waypoints.shape[0] - 1} entries, "
                 f"got {self.durations.shape}"
             )
         if not np.all(self.durations > 0):
-            raise ValueError(f"durations must be positive, got {self.durations}")
+            raise ModelParameterError(f"durations must be positive, got {self.durations}")
         self._starts = self.hold_start + np.concatenate([[0.0], np.cumsum(self.durations)[:-1]])
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -632,6 +591,33 @@ def setup(config: OpSwabConfig) -> Setup:
     return Setup(kinematics, builder, trajectory, start.q)
 
 
+def solver_options(config: OpSwabConfig) -> SolverOptions:
+    """The solvers' options: the period, the file's fields, the settling and network time.
+
+    Before the first period a network may first *settle*: it solves that
+    period's problem statically, from rest, while the robot waits, as the
+    TNN always does. This matters for the VP-ZNN with the thesis'
+    ``mu = 0.01``: its gain ``mu exp(t)`` is below 1/s for the first 4.6 s
+    of network time, so a network started together with the robot leaves
+    the robot standing for seconds (measured: the 3 mm initial error is
+    still 2.9 mm at t = 1 s); settled, its clock has passed that phase and
+    it tracks the moving solution with the feed-forward of Eq. (2.29). The
+    reference solver computes its residual every period.
+    """
+    return SolverOptions(
+        period=config.dt,
+        config={name: config.solver_options(name) for name in SOLVER_SECTIONS},
+        diagnostics=True,
+        network_time=config.network_time,
+        settle=config.settle_network,
+    )
+
+
+def make_controller(config: OpSwabConfig, env: Setup, kind: str) -> QPController[OpSwabProblem]:
+    """The controller of solver ``kind`` on the OP-swab QP."""
+    return QPController(env.builder, make_solver(kind, solver_options(config)), name=kind)
+
+
 def simulate(
     config: OpSwabConfig,
     env: Setup,
@@ -649,88 +635,78 @@ def simulate(
     env : Setup
         Shared robot, builder and reference.
     kind : str
-        Controller name.
+        Controller name (a registered solver).
     q0 : ndarray, shape (9,), optional
         Start configuration (default ``env.q0``).
     duration : float, optional
         Simulated time, s (default ``config.duration``).
     progress : callable, optional
         Called with the fraction done, in [0, 1].
+
+    Raises
+    ------
+    ControlError
+        A solver fault (a network that left the finite numbers).
     """
-    controller = OpSwabController(
-        env.kinematics,
-        env.builder,
-        kind,
-        config.dt,
-        config.solver_options(kind),
-        network_time=config.network_time,
-        settle=config.settle_network,
-    )
+    controller = make_controller(config, env, kind)
     dt = config.dt
     steps = round((config.duration if duration is None else duration) / dt)
     n = N_JOINTS
-    q = (env.q0 if q0 is None else np.asarray(q0, dtype=float)).copy()
     t = np.arange(steps) * dt
-    log = {name: np.zeros((steps, n)) for name in ("q", "q_dot", "lower", "upper")}
-    tip = np.zeros((steps, 3))
-    target = np.zeros((steps, 3))
-    scalars = {
-        name: np.zeros(steps)
-        for name in ("occ", "along", "mouth", "time", "residual", "iterations", "excess")
-    }
-    fallbacks = 0
+    log = Recorder(
+        steps,
+        {
+            "q": (n,), "q_dot": (n,), "lower": (n,), "upper": (n,), "tip": (3,), "target": (3,),
+            "occ_error": (), "along": (), "mouth_ratio": (), "solve_time_s": (), "residual": (),
+            "iterations": (), "bound_excess": (),
+        },
+        {"iterations": int},
+    )  # fmt: skip
+    counts = {"fallbacks": 0, "settle_iterations": 0}
+    settle_time = [0.0]
     collisions: list[tuple[float, tuple[str, str]]] = []
     rod_radius = env.kinematics.robot.params.rod_radius
     robot = env.kinematics.robot
-    start = time.perf_counter()
-    every = max(1, steps // 100)
-    for k in range(steps):
-        position, velocity = env.trajectory(t[k])
-        result = controller.step(q, position, velocity)
-        state = result.state
+
+    def record(k: int, tk: float, q: np.ndarray, result: ControlStep[OpSwabProblem]) -> None:
+        state = result.problem.state
         log["q"][k] = q
         log["q_dot"][k] = result.q_dot
         log["lower"][k] = result.problem.bounds.lower
         log["upper"][k] = result.problem.bounds.upper
-        tip[k] = state.tip
-        target[k] = position
-        scalars["occ"][k] = state.occ.distance
-        scalars["along"][k] = state.occ.along
-        scalars["mouth"][k] = config.phantom.mouth_ratio(state.occ.a, state.occ.b, rod_radius)
+        log["tip"][k] = state.tip
+        log["target"][k] = references[k].position
+        log["occ_error"][k] = state.occ.distance
+        log["along"][k] = state.occ.along
+        log["mouth_ratio"][k] = config.phantom.mouth_ratio(state.occ.a, state.occ.b, rod_radius)
         # The settling is not a control period's cost; it is reported apart.
-        scalars["time"][k] = np.nan if result.settling else result.solve_time_s
-        scalars["residual"][k] = result.residual
-        scalars["iterations"][k] = result.iterations
-        scalars["excess"][k] = result.bound_excess
-        fallbacks += int(result.fallback)
+        log["solve_time_s"][k] = np.nan if result.settled else result.solve_time_s
+        if result.settled:
+            settle_time[0] = result.solve_time_s
+            counts["settle_iterations"] = result.iterations
+        log["residual"][k] = result.residual
+        log["iterations"][k] = result.iterations
+        log["bound_excess"][k] = result.projection
+        counts["fallbacks"] += int(result.soft)
         if k % config.collision_check_every == 0:
-            collisions.extend((float(t[k]), pair) for pair in robot.self_collisions(q[:8]))
-        q = q + dt * result.q_dot
-        if progress is not None and k % every == 0:
-            progress(k / steps)
+            collisions.extend((float(tk), pair) for pair in robot.self_collisions(q[:8]))
+
+    start = time.perf_counter()
+    references = [TipReference(*env.trajectory(tk)) for tk in t]
+    executor = JointIntegrator(env.q0 if q0 is None else np.asarray(q0, dtype=float))
+    outcome = run_loop(controller, executor, t, dt, lambda k, tk: references[k], record, progress)
+    outcome.raise_fault()
     if progress is not None:
         progress(1.0)
     return RunLog(
         controller=kind,
         t=t,
-        q=log["q"],
-        q_dot=log["q_dot"],
-        lower=log["lower"],
-        upper=log["upper"],
-        tip=tip,
-        target=target,
-        occ_error=scalars["occ"],
-        along=scalars["along"],
-        mouth_ratio=scalars["mouth"],
-        solve_time_s=scalars["time"],
-        residual=scalars["residual"],
-        iterations=scalars["iterations"].astype(int),
-        fallbacks=fallbacks,
-        bound_excess=scalars["excess"],
+        **log.trimmed(steps),
+        fallbacks=counts["fallbacks"],
         collisions=collisions,
         wall_time_s=time.perf_counter() - start,
-        settle_time_s=controller.settle_time_s,
-        settle_iterations=controller.settle_iterations,
+        settle_time_s=settle_time[0],
+        settle_iterations=counts["settle_iterations"],
     )
 
 
@@ -751,8 +727,14 @@ def convergence_time(
     return float(t[last + 1])
 
 
-def run_metrics(config: OpSwabConfig, env: Setup, log: RunLog) -> dict[str, Any]:
-    """Figures of one run (JSON-serialisable)."""
+def _nan_stat(values: np.ndarray, fn: Callable[[np.ndarray], Any]) -> float | None:
+    """``fn`` of the finite values, None if there are none."""
+    finite = values[np.isfinite(values)]
+    return float(fn(finite)) if finite.size else None
+
+
+def run_report(config: OpSwabConfig, env: Setup, log: RunLog) -> OpSwabControllerReport:
+    """Figures of one run (SI units: m, s, Pa, V, N)."""
     kin = env.kinematics
     steady = log.t >= config.steady_state_start
     ee = log.ee_error
@@ -767,40 +749,39 @@ def run_metrics(config: OpSwabConfig, env: Setup, log: RunLog) -> dict[str, Any]
     no_load = np.asarray(mpa_module.no_load_voltage(pressure))
     uncompensated = mpa_module.FORCE_SLOPE_MN_PER_MV * (no_load - no_load[0])
     times_us = 1e6 * log.solve_time_s
-    return {
-        "ee_error_max_m": float(ee.max()),
-        "ee_error_steady_max_m": float(ee[steady].max()),
-        "ee_error_steady_rms_m": float(np.sqrt(np.mean(ee[steady] ** 2))),
-        "occ_error_max_m": float(log.occ_error.max()),
-        "occ_error_steady_max_m": float(log.occ_error[steady].max()),
-        "convergence_time_s": convergence_time(
+    return OpSwabControllerReport(
+        ee_error_max_m=float(ee.max()),
+        ee_error_steady_max_m=float(ee[steady].max()),
+        ee_error_steady_rms_m=float(np.sqrt(np.mean(ee[steady] ** 2))),
+        occ_error_max_m=float(log.occ_error.max()),
+        occ_error_steady_max_m=float(log.occ_error[steady].max()),
+        convergence_time_s=convergence_time(
             log.t, ee, config.convergence_tolerance, config.steady_state_start
         ),
-        "along_min": float(log.along.min()),
-        "along_max": float(log.along.max()),
-        "mouth_ratio_max": float(log.mouth_ratio.max()),
-        "positions_within_limits": position_ok,
-        "velocities_within_bounds": velocity_ok,
-        "min_position_margin_fraction": float(margin.min()),
-        "max_velocity_ratio": float(np.max(np.abs(log.q_dot) / kin.velocity)),
-        "bound_excess_max": float(log.bound_excess.max()),
-        "pressure_min_kpa": float(pressure.min()),
-        "pressure_max_kpa": float(pressure.max()),
-        "no_load_voltage_range_mv": [float(no_load.min()), float(no_load.max())],
-        "uncompensated_force_error_max_mn": float(np.abs(uncompensated).max()),
-        "solve_time_median_us": float(np.nanmedian(times_us)),
-        "solve_time_p99_us": float(np.nanpercentile(times_us, 99)),
-        "settle_time_s": log.settle_time_s,
-        "settle_iterations": log.settle_iterations,
-        "residual_median": float(np.nanmedian(log.residual))
-        if np.isfinite(log.residual).any()
-        else None,
-        "residual_max": float(np.nanmax(log.residual)) if np.isfinite(log.residual).any() else None,
-        "iterations_median": float(np.median(log.iterations)),
-        "infeasible_periods": log.fallbacks,
-        "self_collisions": len(log.collisions),
-        "wall_time_s": log.wall_time_s,
-    }
+        occ_along_min_fraction=float(log.along.min()),
+        occ_along_max_fraction=float(log.along.max()),
+        mouth_ratio_max=float(log.mouth_ratio.max()),
+        positions_within_limits=position_ok,
+        velocities_within_bounds=velocity_ok,
+        min_position_margin_fraction=float(margin.min()),
+        max_velocity_ratio=float(np.max(np.abs(log.q_dot) / kin.velocity)),
+        bound_excess_max=float(log.bound_excess.max()),
+        # The model's units are kPa, mV and mN; the report's are SI.
+        pressure_min_pa=1e3 * float(pressure.min()),
+        pressure_max_pa=1e3 * float(pressure.max()),
+        no_load_voltage_range_v=[1e-3 * float(no_load.min()), 1e-3 * float(no_load.max())],
+        uncompensated_force_error_max_n=1e-3 * float(np.abs(uncompensated).max()),
+        solve_time_median_us=float(np.nanmedian(times_us)),
+        solve_time_p99_us=float(np.nanpercentile(times_us, 99)),
+        settle_time_s=log.settle_time_s,
+        settle_iterations=log.settle_iterations,
+        residual_median=_nan_stat(log.residual, np.median),
+        residual_max=_nan_stat(log.residual, np.max),
+        iterations_median=float(np.median(log.iterations)),
+        infeasible_periods=log.fallbacks,
+        self_collisions=len(log.collisions),
+        wall_time_s=log.wall_time_s,
+    )
 
 
 def run(
@@ -820,56 +801,18 @@ def run(
                 progress((i + fraction) / count)
 
         logs.append(simulate(config, env, kind, progress=report))
-    metrics: dict[str, Any] = {
-        "controllers": {log.controller: run_metrics(config, env, log) for log in logs},
-        "dt_s": config.dt,
-        "duration_s": config.duration,
-        "steady_state_start_s": config.steady_state_start,
-        "ee_error_bound_m": config.ee_error_bound,
-        "occ_error_bound_m": config.occ_error_bound,
-        "waypoints_m": env.trajectory.waypoints.tolist(),
-        "occ_point_m": config.phantom.occ_point.tolist(),
-    }
-    failures: list[str] = []
-    for log in logs:
-        m = metrics["controllers"][log.controller]
-        if log.controller in config.accept:
-            if m["ee_error_steady_max_m"] > config.ee_error_bound:
-                failures.append(
-                    f"{log.controller}: steady-state tip error "
-                    f"{1e3 * m['ee_error_steady_max_m']:.3f} mm "
-                    f"> {1e3 * config.ee_error_bound:.3f} mm"
-                )
-            if m["occ_error_steady_max_m"] > config.occ_error_bound:
-                failures.append(
-                    f"{log.controller}: steady-state OCC error "
-                    f"{1e3 * m['occ_error_steady_max_m']:.3f} mm "
-                    f"> {1e3 * config.occ_error_bound:.3f} mm"
-                )
-        if not m["positions_within_limits"]:
-            failures.append(f"{log.controller}: a joint left its position limits")
-        if not m["velocities_within_bounds"]:
-            failures.append(f"{log.controller}: a joint velocity left its bounds")
-        if log.collisions:
-            t_hit, pair = log.collisions[0]
-            failures.append(
-                f"{log.controller}: self-collision {pair[0]}–{pair[1]} at t = {t_hit:.3f} s"
-            )
-    metrics["failures"] = failures
-    summary = [
-        f"OP-swab sampling: palate -> left tonsil -> right tonsil, {config.duration:.1f} s at "
-        f"dt = {1e3 * config.dt:g} ms",
-        "controller     steady EE max [mm]  steady OCC max [mm]  converge [s]  solve median [us]",
-    ]
-    for log in logs:
-        m = metrics["controllers"][log.controller]
-        conv = m["convergence_time_s"]
-        summary.append(
-            f"{log.controller:<14} {1e3 * m['ee_error_steady_max_m']:>18.4f}  "
-            f"{1e3 * m['occ_error_steady_max_m']:>19.4f}  "
-            f"{'never' if conv is None else f'{conv:.3f}':>12}  {m['solve_time_median_us']:>17.1f}"
-        )
-    summary.extend(f"FAILED: {line}" for line in failures)
+    per = {log.controller: run_report(config, env, log) for log in logs}
+    result = OpSwabReport(
+        controllers=per,
+        dt_s=config.dt,
+        duration_s=config.duration,
+        steady_state_start_s=config.steady_state_start,
+        ee_error_bound_m=config.ee_error_bound,
+        occ_error_bound_m=config.occ_error_bound,
+        waypoints_m=env.trajectory.waypoints.tolist(),
+        occ_point_m=config.phantom.occ_point.tolist(),
+        failures=_failures(config, logs, per),
+    )
     files: list[Path] = []
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -878,13 +821,69 @@ def run(
         if config.plots:
             files.append(plot_runs(config, env, logs, out_dir / "op_swab.png"))
     return ScenarioResult(
-        name="op_swab", metrics=metrics, summary=summary, ok=not failures, files=files
+        name="op_swab",
+        metrics=result.to_dict(),
+        summary=_summary(config, per, result.failures),
+        ok=not result.failures,
+        files=files,
+        report=result,
     )
+
+
+def _failures(
+    config: OpSwabConfig, logs: Sequence[RunLog], per: Mapping[str, OpSwabControllerReport]
+) -> list[str]:
+    """The acceptance criteria that failed (module docstring), one line each."""
+    failures: list[str] = []
+    for log in logs:
+        m = per[log.controller]
+        if log.controller in config.accept:
+            if m.ee_error_steady_max_m > config.ee_error_bound:
+                failures.append(
+                    f"{log.controller}: steady-state tip error "
+                    f"{1e3 * m.ee_error_steady_max_m:.3f} mm "
+                    f"> {1e3 * config.ee_error_bound:.3f} mm"
+                )
+            if m.occ_error_steady_max_m > config.occ_error_bound:
+                failures.append(
+                    f"{log.controller}: steady-state OCC error "
+                    f"{1e3 * m.occ_error_steady_max_m:.3f} mm "
+                    f"> {1e3 * config.occ_error_bound:.3f} mm"
+                )
+        if not m.positions_within_limits:
+            failures.append(f"{log.controller}: a joint left its position limits")
+        if not m.velocities_within_bounds:
+            failures.append(f"{log.controller}: a joint velocity left its bounds")
+        if log.collisions:
+            t_hit, pair = log.collisions[0]
+            failures.append(
+                f"{log.controller}: self-collision {pair[0]}–{pair[1]} at t = {t_hit:.3f} s"
+            )
+    return failures
+
+
+def _summary(
+    config: OpSwabConfig, per: Mapping[str, OpSwabControllerReport], failures: Sequence[str]
+) -> list[str]:
+    summary = [
+        f"OP-swab sampling: palate -> left tonsil -> right tonsil, {config.duration:.1f} s at "
+        f"dt = {1e3 * config.dt:g} ms",
+        "controller     steady EE max [mm]  steady OCC max [mm]  converge [s]  solve median [us]",
+    ]
+    for name, m in per.items():
+        conv = m.convergence_time_s
+        summary.append(
+            f"{name:<14} {1e3 * m.ee_error_steady_max_m:>18.4f}  "
+            f"{1e3 * m.occ_error_steady_max_m:>19.4f}  "
+            f"{'never' if conv is None else f'{conv:.3f}':>12}  {m.solve_time_median_us:>17.1f}"
+        )
+    summary.extend(f"FAILED: {line}" for line in failures)
+    return summary
 
 
 # ----------------------------------------------------------------------- outputs
 def write_csv(log: RunLog, path: Path) -> Path:
-    """One row per period: time, reference, tip, errors, joints, commands, solver figures."""
+    """One row per period: time, reference and tip (m), errors (m), joints, commands, solver."""
     header = [
         "t",
         "x_d",
@@ -893,9 +892,9 @@ def write_csv(log: RunLog, path: Path) -> Path:
         "x",
         "y",
         "z",
-        "ee_error",
-        "occ_error",
-        "along",
+        "ee_error_m",
+        "occ_error_m",
+        "occ_along",
         *JOINT_NAMES,
         *(f"d_{name}" for name in JOINT_NAMES),
         "solve_time_us",

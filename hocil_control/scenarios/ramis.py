@@ -47,14 +47,24 @@ Controllers
     the VP-ZNN of Eqs. (2.26)-(2.30) (not in the thesis' RAMIS comparison;
     available for completeness, with ``mu = beta``: the OP-swab value
     mu = 0.01 is far too slow for a 1 ms control period).
+``tnn``
+    the two-timescale network of Sec. 2.3.4 on the same QP (not in the
+    thesis' RAMIS comparison), with ``weights``.
 ``nullspace``
     the task-priority pseudo-inverse baseline
     (:class:`~hocil_control.multitask.ramis.NullspaceController`).
 ``reference``
     the exact QP of Eqs. (2.54)-(2.56) solved by daqp, with ``weights``.
 
-The neural networks run online: each period they integrate one control
-period of network time, warm-started from the previous period's ``z``.
+Every controller but the null-space one is the same
+:class:`~hocil_control.multitask.controller.QPController` with a registered
+solver (:data:`hocil_control.solvers.SOLVERS`). The neural networks run
+online: each period they integrate one control period of network time,
+warm-started from the previous period's ``z`` (the first period from
+``q_dot = 0``, ``psi = vec((J J^T)^-1)``); the TNN settles on the first
+period, then runs its fixed steps per period. The runs go through the one
+control loop (:func:`hocil_control.loop.run_loop`) with exact joint
+integration.
 
 Criteria (``ok``)
 -----------------
@@ -74,8 +84,9 @@ Scenario file keys (``scenario:``)
 :data:`~hocil_control.robots.surgical_iiwa.RCM_POINT`), ``move_time`` (6 s),
 ``hold_time`` (1 s), ``dt`` (0.001 s), ``controllers``, ``judged``,
 ``weights`` and ``rnn_weights`` (``h0``..``h4``, ``k1``, ``k2``), ``beta``
-(1e3), ``vprnn``, ``vpznn``, ``gradient_rnn`` (fields of the solvers' config
-classes, e.g. ``vprnn: {proximal: 1.0e-4}``; see :data:`SOLVER_DEFAULTS`),
+(1e3), ``vprnn``, ``vpznn``, ``gradient_rnn``, ``tnn`` (fields of the
+solvers' config classes, e.g. ``vprnn: {proximal: 1.0e-4}``; see
+:data:`SOLVER_DEFAULTS`),
 ``alpha`` (10 /s), ``settle_time`` (1 s), ``ee_tolerance``, ``rcm_tolerance``,
 ``initial_joint_offset`` (7 numbers, rad), ``collision_every`` (10), ``plot``
 (true).
@@ -84,7 +95,6 @@ classes, e.g. ``vprnn: {proximal: 1.0e-4}``; see :data:`SOLVER_DEFAULTS`),
 from __future__ import annotations
 
 import csv
-import dataclasses
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -94,29 +104,45 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from hocil.errors import ControlConfigError, ScenarioSetupError
 from hocil.fields import FieldReader
+from hocil.report import RamisControllerReport, RamisReport
 from hocil.trajectory import minimum_jerk
+from hocil_control.executors import JointIntegrator
+from hocil_control.loop import Controller, Recorder, run_loop
+from hocil_control.multitask.controller import ControlStep, QPController, TipReference
 from hocil_control.multitask.ramis import (
     RNN_WEIGHTS,
     JointLimits,
-    NeuralController,
     NullspaceController,
-    QPController,
-    RamisController,
     RamisWeights,
     ThreeTaskBuilder,
-    TipReference,
+    ThreeTaskProblem,
     place_tool,
 )
 from hocil_control.robots import surgical_iiwa
-from hocil_control.scenarios.base import ScenarioResult
+from hocil_control.scenarios.base import (
+    ScenarioResult,
+    check_solver_config,
+    controller_names,
+    solver_section,
+)
+from hocil_control.solvers import SOLVERS, SolverOptions, make_solver
 
 log = logging.getLogger(__name__)
 
 #: ``type:`` of the scenario files this module runs.
 TYPE = "ramis"
-#: Controllers the scenario can compare.
-CONTROLLERS = ("vprnn", "gradient_rnn", "vpznn", "nullspace", "reference")
+#: Controllers that are not a registered solver on the three-task QP.
+BASELINES: dict[str, Callable[[ThreeTaskBuilder], Controller[Any, Any, Any]]] = {
+    "nullspace": NullspaceController,
+}
+#: Controllers the scenario can compare: every registered solver, and the baselines.
+CONTROLLERS = (*SOLVERS.names(), *BASELINES)
+#: Controllers that run with ``rnn_weights`` (Table 2.3's row of the RNN of [69]).
+RNN_CONTROLLERS = ("gradient_rnn",)
+#: Solvers with a section of configuration fields in the file.
+SOLVER_SECTIONS = tuple(name for name, e in SOLVERS.items() if e.config_class is not None)
 #: Tip paths.
 TASKS = ("sinusoid", "angle")
 _WEIGHT_KEYS = ("h0", "h1", "h2", "h3", "h4", "k1", "k2")
@@ -261,8 +287,9 @@ class RamisConfig:
         Gradient-RNN weights (Table 2.3, RNN row).
     beta : float
         The VPRNN's gain ``beta`` of Eq. (2.61) (also the VP-ZNN's ``mu``).
-    vprnn, vpznn, gradient_rnn : dict
-        Extra fields of the solvers' config classes
+    solvers : dict
+        Per solver name (``vprnn``, ``vpznn``, ``gradient_rnn``, ``tnn``),
+        extra fields of its config class
         (:class:`~hocil_control.multitask.neural.VPRNNConfig` etc.), over
         :data:`SOLVER_DEFAULTS`; validated by the classes at parse time.
     alpha : float
@@ -292,9 +319,7 @@ class RamisConfig:
     weights: RamisWeights = field(default_factory=RamisWeights)
     rnn_weights: RamisWeights = RNN_WEIGHTS
     beta: float = 1e3
-    vprnn: Mapping[str, Any] = field(default_factory=dict)
-    vpznn: Mapping[str, Any] = field(default_factory=dict)
-    gradient_rnn: Mapping[str, Any] = field(default_factory=dict)
+    solvers: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     alpha: float = 10.0
     settle_time: float = 1.0
     ee_tolerance: float = 2e-4
@@ -305,45 +330,47 @@ class RamisConfig:
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
-            raise ValueError(f"RamisConfig.task must be one of {TASKS}, got {self.task!r}")
+            raise ControlConfigError(f"RamisConfig.task must be one of {TASKS}, got {self.task!r}")
         for name in ("depth", "move_time", "dt", "beta", "alpha", "ee_tolerance"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"RamisConfig.{name} must be positive, got {value!r}")
+                raise ControlConfigError(f"RamisConfig.{name} must be positive, got {value!r}")
         for name in ("hold_time", "settle_time"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"RamisConfig.{name} must be >= 0, got {value!r}")
+                raise ControlConfigError(f"RamisConfig.{name} must be >= 0, got {value!r}")
         if not self.rcm_tolerance > 0.0:
-            raise ValueError(
+            raise ControlConfigError(
                 f"RamisConfig.rcm_tolerance must be positive, got {self.rcm_tolerance}"
             )
         if self.alpha * self.dt > 1.0:
-            raise ValueError(
+            raise ControlConfigError(
                 f"RamisConfig.alpha * dt must be <= 1 so no period steps over a joint limit, "
                 f"got {self.alpha} * {self.dt}"
             )
         if self.settle_time >= self.duration:
-            raise ValueError(
+            raise ControlConfigError(
                 f"RamisConfig.settle_time ({self.settle_time}) must be below the duration "
                 f"({self.duration})"
             )
         unknown = [c for c in (*self.controllers, *self.judged) if c not in CONTROLLERS]
         if unknown:
-            raise ValueError(f"RamisConfig: unknown controller {unknown[0]!r}; known {CONTROLLERS}")
+            raise ControlConfigError(
+                f"RamisConfig: unknown controller {unknown[0]!r}; known {CONTROLLERS}"
+            )
         if not self.controllers:
-            raise ValueError("RamisConfig.controllers must not be empty")
+            raise ControlConfigError("RamisConfig.controllers must not be empty")
         if len(self.initial_joint_offset) != 7:
-            raise ValueError(
+            raise ControlConfigError(
                 "RamisConfig.initial_joint_offset needs 7 values, got "
                 f"{len(self.initial_joint_offset)}"
             )
         if self.collision_every < 1:
-            raise ValueError(
+            raise ControlConfigError(
                 f"RamisConfig.collision_every must be >= 1, got {self.collision_every}"
             )
         if not 0.0 < self.angle.angle_deg < 180.0:
-            raise ValueError(
+            raise ControlConfigError(
                 f"RamisConfig.angle.angle_deg must be in (0, 180), got {self.angle.angle_deg}"
             )
 
@@ -353,9 +380,13 @@ class RamisConfig:
         return self.move_time + self.hold_time
 
     def solver_options(self, kind: str) -> dict[str, Any]:
-        """Config fields of the neural solver ``kind``: defaults, gain, then the file's."""
+        """Config fields of the solver ``kind``: defaults, gain, then the file's."""
         gain = {"vprnn": {"beta": self.beta}, "vpznn": {"mu": self.beta}}.get(kind, {})
-        return {**SOLVER_DEFAULTS.get(kind, {}), **gain, **getattr(self, kind)}
+        return {**SOLVER_DEFAULTS.get(kind, {}), **gain, **self.solvers.get(kind, {})}
+
+    def weights_of(self, controller: str) -> RamisWeights:
+        """The weights controller ``controller`` runs with."""
+        return self.rnn_weights if controller in RNN_CONTROLLERS else self.weights
 
 
 #: Scenario defaults of the neural solvers' settings that differ from the
@@ -387,8 +418,8 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
     """
     keys = (
         "task", "sinusoid", "angle", "depth", "rcm", "move_time", "hold_time", "dt",
-        "controllers", "judged", "weights", "rnn_weights", "beta", "vprnn", "vpznn",
-        "gradient_rnn", "alpha", "settle_time",
+        "controllers", "judged", "weights", "rnn_weights", "beta", *SOLVER_SECTIONS,
+        "alpha", "settle_time",
         "ee_tolerance", "rcm_tolerance", "initial_joint_offset", "collision_every", "plot",
     )  # fmt: skip
     sec = rd.mapping(section, path, keys)
@@ -434,13 +465,19 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
         )
     for key in ("controllers", "judged"):
         if key in sec:
-            kw[key] = _names(rd, sec[key], field_path(key), allow_empty=key == "judged")
+            kw[key] = controller_names(
+                rd, sec[key], field_path(key), CONTROLLERS, allow_empty=key == "judged"
+            )
     for key in ("weights", "rnn_weights"):
         if key in sec:
             kw[key] = _weights(rd, sec[key], field_path(key), getattr(default, key))
-    for kind in ("vprnn", "vpznn", "gradient_rnn"):
-        if kind in sec:
-            kw[kind] = _solver_section(rd, sec[kind], field_path(kind), kind)
+    solvers = {
+        kind: solver_section(rd, sec[kind], field_path(kind), kind)
+        for kind in SOLVER_SECTIONS
+        if kind in sec
+    }
+    if solvers:
+        kw["solvers"] = solvers
     if "collision_every" in sec:
         kw["collision_every"] = rd.integer(
             sec["collision_every"], field_path("collision_every"), minimum=1
@@ -459,60 +496,13 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
     except ValueError as exc:
         # Cross-field conditions (alpha * dt, settle_time < duration) name their fields.
         raise rd.fail(path, str(exc)) from exc
-    from hocil.errors import ControlConfigError
-
-    for kind in ("vprnn", "vpznn", "gradient_rnn"):
-        try:
-            _solver_class(kind)(**config.solver_options(kind))
-        except (ControlConfigError, TypeError, ValueError) as exc:
-            raise rd.fail(field_path(kind), str(exc)) from exc
+    for kind in SOLVER_SECTIONS:
+        check_solver_config(rd, field_path(kind), kind, config.solver_options(kind))
     return config
-
-
-def _solver_class(kind: str) -> Any:
-    """The config dataclass of a neural solver."""
-    from hocil_control.multitask import neural
-
-    return {
-        "vprnn": neural.VPRNNConfig,
-        "vpznn": neural.VPZNNConfig,
-        "gradient_rnn": neural.GradientRNNConfig,
-    }[kind]
-
-
-def _solver_section(rd: FieldReader, value: Any, path: str, kind: str) -> dict[str, Any]:
-    """Fields of a solver's config (names checked here, values by the class in :func:`parse`)."""
-    cls = _solver_class(kind)
-    section = rd.mapping(value, path, tuple(f.name for f in dataclasses.fields(cls)))
-    out: dict[str, Any] = {}
-    for key, item in section.items():
-        if isinstance(item, (bool, str)):
-            out[key] = item
-        elif isinstance(item, int):
-            out[key] = rd.integer(item, f"{path}.{key}")
-        else:
-            out[key] = rd.number(item, f"{path}.{key}")
-    return out
 
 
 def _num(rd: FieldReader, m: Mapping[str, Any], key: str, path: str, default: float) -> float:
     return rd.number(m[key], f"{path}.{key}", positive=True) if key in m else default
-
-
-def _names(rd: FieldReader, value: Any, path: str, allow_empty: bool) -> tuple[str, ...]:
-    if not isinstance(value, (list, tuple)) or (not value and not allow_empty):
-        raise rd.fail(path, f"expected a non-empty list of controller names, got {value!r}")
-    out = []
-    for i, item in enumerate(value):
-        name = rd.string(item, f"{path}[{i}]")
-        if name not in CONTROLLERS:
-            raise rd.fail(
-                f"{path}[{i}]", f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}"
-            )
-        if name in out:
-            raise rd.fail(f"{path}[{i}]", f"controller {name!r} is listed twice")
-        out.append(name)
-    return tuple(out)
 
 
 def _weights(rd: FieldReader, value: Any, path: str, default: RamisWeights) -> RamisWeights:
@@ -555,13 +545,24 @@ class RamisSetup:
     q_path_start: np.ndarray
     q0: np.ndarray
 
+    def builder_for(self, controller: str) -> ThreeTaskBuilder:
+        """The builder (the weights) controller ``controller`` runs with."""
+        return self.rnn_builder if controller in RNN_CONTROLLERS else self.builder
+
+
+#: The tip paths by ``task`` name.
+TRAJECTORIES: dict[str, Callable[[np.ndarray, RamisConfig], TipTrajectory]] = {
+    "sinusoid": lambda c, cfg: SinusoidTrajectory(c, cfg.sinusoid, cfg.move_time, cfg.hold_time),
+    "angle": lambda c, cfg: AngleTrajectory(c, cfg.angle, cfg.move_time, cfg.hold_time),
+}
+
 
 def setup(config: RamisConfig) -> RamisSetup:
     """Build the robot, the problem builders, the trajectory and the initial pose.
 
     Raises
     ------
-    ValueError
+    ScenarioSetupError
         If no configuration puts the tip on the path's start with the shaft
         through the RCM (e.g. an RCM point out of reach).
     """
@@ -576,15 +577,11 @@ def setup(config: RamisConfig) -> RamisSetup:
         config.weights,
     )
     centre = robot.rcm_point - np.array([0.0, 0.0, config.depth])
-    trajectory: TipTrajectory
-    if config.task == "sinusoid":
-        trajectory = SinusoidTrajectory(centre, config.sinusoid, config.move_time, config.hold_time)
-    else:
-        trajectory = AngleTrajectory(centre, config.angle, config.move_time, config.hold_time)
+    trajectory = TRAJECTORIES[config.task](centre, config)
     start = trajectory.reference(0.0).position
     placement = place_tool(builder, start, surgical_iiwa.nominal_configuration())
     if not placement.success:
-        raise ValueError(
+        raise ScenarioSetupError(
             f"no configuration puts the tool tip at {start.round(4).tolist()} through the RCM "
             f"{robot.rcm_point.round(4).tolist()} (tip error {placement.tip_error:.2e} m, RCM "
             f"error {placement.rcm_error:.2e} m)"
@@ -600,27 +597,26 @@ def setup(config: RamisConfig) -> RamisSetup:
     )
 
 
-def make_controller(name: str, config: RamisConfig, env: RamisSetup) -> RamisController:
-    """The named controller of :data:`CONTROLLERS` for this configuration."""
-    if name == "reference":
-        return QPController(env.builder, name="reference")
-    if name == "nullspace":
-        return NullspaceController(env.builder)
-    from hocil_control.multitask import neural
+def solver_options(config: RamisConfig) -> SolverOptions:
+    """The solvers' options: the control period, the file's fields, no settling.
 
-    options = config.solver_options(name)
-    if name == "vprnn":
-        vprnn = neural.VPRNNSolver(neural.VPRNNConfig(**options))
-        return NeuralController(env.builder, vprnn, name=name)
-    if name == "vpznn":
-        # Not in the thesis' RAMIS comparison; its OP-swab gain mu = 0.01
-        # (Sec. 2.1.5) is far too slow here, so it gets the VPRNN's beta.
-        vpznn = neural.VPZNNSolver(neural.VPZNNConfig(**options))
-        return NeuralController(env.builder, vpznn, name=name)
-    if name == "gradient_rnn":
-        rnn = neural.GradientRNNSolver(neural.GradientRNNConfig(**options))
-        return NeuralController(env.rnn_builder, rnn, name=name)
-    raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    The networks start online from ``q_dot = 0``, ``psi = vec((J J^T)^-1)``
+    (the thesis' online mode from the first period; the TNN always settles
+    first); the reference solver computes its residual (the QP's constraint
+    violation) every period.
+    """
+    config_fields = {name: config.solver_options(name) for name in SOLVER_SECTIONS}
+    return SolverOptions(period=config.dt, config=config_fields, diagnostics=True, settle=False)
+
+
+def make_controller(
+    name: str, config: RamisConfig, env: RamisSetup
+) -> Controller[np.ndarray, TipReference, ControlStep[ThreeTaskProblem]]:
+    """The named controller of :data:`CONTROLLERS` for this configuration."""
+    builder = env.builder_for(name)
+    if name in BASELINES:
+        return BASELINES[name](builder)
+    return QPController(builder, make_solver(name, solver_options(config)), name=name)
 
 
 # --------------------------------------------------------------------------- simulation
@@ -650,7 +646,7 @@ class RamisLog:
     lower, upper : ndarray, shape (K, 7)
         Merged velocity bounds of each period, rad/s.
     solve_time : ndarray, shape (K,)
-        Solver wall time per period, s.
+        Solver wall time per period, s (NaN for a settling period).
     residual : ndarray, shape (K,)
         Solver residual per period (see ``ControlStep.residual``).
     iterations : ndarray, shape (K,)
@@ -686,7 +682,7 @@ class RamisLog:
 
 
 def simulate(
-    controller: RamisController,
+    controller: Controller[np.ndarray, TipReference, ControlStep[ThreeTaskProblem]],
     builder: ThreeTaskBuilder,
     trajectory: TipTrajectory,
     q0: np.ndarray,
@@ -697,15 +693,14 @@ def simulate(
     convexity_every: int = 100,
     progress: Callable[[float], None] | None = None,
 ) -> RamisLog:
-    """Run ``controller`` on ``trajectory`` from ``q0`` with kinematic execution.
+    """Run ``controller`` on ``trajectory`` from ``q0`` with exact joint integration.
 
     Parameters
     ----------
-    controller : RamisController
+    controller : Controller
         The controller (reset first).
     builder : ThreeTaskBuilder
-        Builds the problem the controller sees (its weights are the
-        controller's).
+        The controller's builder (for the sampled convexity bound).
     trajectory : TipTrajectory
         Tip reference.
     q0 : ndarray, shape (7,)
@@ -720,76 +715,70 @@ def simulate(
         Sampling periods of the collision check and of the convexity bound.
     progress : callable, optional
         Called with the fraction done (every 1% of the run).
+
+    Raises
+    ------
+    ControlError
+        A solver fault (a network that left the finite numbers).
     """
     total = trajectory.duration if duration is None else duration
     steps = round(total / dt) + 1
     m = q0.shape[0]
     t_arr = np.arange(steps) * dt
-    q_log = np.empty((steps, m))
-    qd_log = np.empty((steps, m))
-    lower = np.empty((steps, m))
-    upper = np.empty((steps, m))
-    tip = np.empty((steps, 3))
-    target = np.empty((steps, 3))
-    ee = np.empty(steps)
-    rcm = np.empty(steps)
-    mu = np.empty(steps)
-    along = np.empty(steps)
-    solve_time = np.empty(steps)
-    residual = np.empty(steps)
-    iterations = np.zeros(steps, dtype=int)
+    log = Recorder(
+        steps,
+        {
+            "q": (m,), "q_dot": (m,), "lower": (m,), "upper": (m,), "tip": (3,), "target": (3,),
+            "ee_error": (), "rcm_error": (), "mu": (), "along": (), "solve_time": (),
+            "residual": (), "iterations": (),
+        },
+        {"iterations": int},
+    )  # fmt: skip
     status: list[str] = []
     collisions: list[tuple[float, list[str]]] = []
-    h0_max = math.inf
-    controller.reset()
-    q = np.asarray(q0, dtype=float).copy()
-    report = max(1, steps // 100)
-    for k in range(steps):
-        t = float(t_arr[k])
-        problem = builder.problem(q, trajectory.reference(t))
-        step = controller.step(problem, dt)
-        q_log[k] = q
-        qd_log[k] = step.q_dot
-        lower[k] = problem.bounds.lower
-        upper[k] = problem.bounds.upper
-        tip[k] = problem.tip.position
-        target[k] = problem.reference.position
-        ee[k] = float(np.linalg.norm(problem.tip_error))
-        rcm[k] = problem.rcm.distance
-        mu[k] = problem.tip.mu
-        along[k] = problem.rcm.along
-        solve_time[k] = step.solve_time_s
-        residual[k] = step.residual
-        iterations[k] = step.iterations
+    h0_max = [math.inf]
+
+    def record(k: int, t: float, q: np.ndarray, step: ControlStep[ThreeTaskProblem]) -> None:
+        problem = step.problem
+        log["q"][k] = q
+        log["q_dot"][k] = step.q_dot
+        log["lower"][k] = problem.bounds.lower
+        log["upper"][k] = problem.bounds.upper
+        log["tip"][k] = problem.tip.position
+        log["target"][k] = problem.reference.position
+        log["ee_error"][k] = float(np.linalg.norm(problem.tip_error))
+        log["rcm_error"][k] = problem.rcm.distance
+        log["mu"][k] = problem.tip.mu
+        log["along"][k] = problem.rcm.along
+        # A settling period is a start-up cost, not a control period's.
+        log["solve_time"][k] = math.nan if step.settled else step.solve_time_s
+        log["residual"][k] = step.residual
+        log["iterations"][k] = step.iterations
         status.append(step.status)
         if robot is not None and k % collision_every == 0:
             pairs = robot.scene_collisions(q)
             if pairs:
                 collisions.append((t, pairs))
         if k % convexity_every == 0:
-            h0_max = min(h0_max, builder.convexity_bound(problem))
-        q = q + dt * step.q_dot
-        if progress is not None and k % report == 0:
-            progress(k / steps)
+            h0_max[0] = min(h0_max[0], builder.convexity_bound(problem))
+
+    outcome = run_loop(
+        controller,
+        JointIntegrator(q0),
+        t_arr,
+        dt,
+        lambda k, t: trajectory.reference(t),
+        record,
+        progress,
+    )
+    outcome.raise_fault()
     return RamisLog(
         controller=controller.name,
         t=t_arr,
-        q=q_log,
-        q_dot=qd_log,
-        tip=tip,
-        target=target,
-        ee_error=ee,
-        rcm_error=rcm,
-        mu=mu,
-        along=along,
-        lower=lower,
-        upper=upper,
-        solve_time=solve_time,
-        residual=residual,
-        iterations=iterations,
+        **log.trimmed(steps),
         status=status,
         collisions=collisions,
-        h0_max=h0_max,
+        h0_max=h0_max[0],
     )
 
 
@@ -807,13 +796,18 @@ def convergence_time(log_: RamisLog, ee_tolerance: float, rcm_tolerance: float) 
     return float(log_.t[last + 1])
 
 
-def controller_metrics(
+def _finite_stat(values: np.ndarray, fn: Callable[[np.ndarray], Any]) -> float:
+    finite = values[np.isfinite(values)]
+    return float(fn(finite)) if finite.size else math.nan
+
+
+def controller_report(
     log_: RamisLog,
     config: RamisConfig,
     velocity_limit: np.ndarray,
     position_limits: tuple[np.ndarray, np.ndarray],
-) -> dict[str, Any]:
-    """Figures of one run (JSON-serialisable); see :func:`run`."""
+) -> RamisControllerReport:
+    """Figures of one run; ``solve_time_ratio`` and ``passed`` are set by :func:`run`."""
     steady = log_.t >= config.settle_time
     lo, hi = position_limits
     margin = float(np.min(np.minimum(log_.q - lo, hi - log_.q)))
@@ -824,45 +818,42 @@ def controller_metrics(
     ss_ee = log_.ee_error[steady]
     ss_rcm = log_.rcm_error[steady]
     statuses = np.array(log_.status)
-    finite_res = log_.residual[np.isfinite(log_.residual)]
-    out: dict[str, Any] = {
-        "ee_error_ss_max_mm": 1e3 * float(ss_ee.max()),
-        "ee_error_ss_rms_mm": 1e3 * float(np.sqrt(np.mean(ss_ee**2))),
-        "rcm_error_ss_max_mm": 1e3 * float(ss_rcm.max()),
-        "rcm_error_ss_rms_mm": 1e3 * float(np.sqrt(np.mean(ss_rcm**2))),
-        "ee_error_max_mm": 1e3 * float(log_.ee_error.max()),
-        "rcm_error_max_mm": 1e3 * float(log_.rcm_error.max()),
-        "mu_mean": float(log_.mu.mean()),
-        "mu_min": float(log_.mu.min()),
-        "mu_final": float(log_.mu[-1]),
-        "convergence_time_s": convergence_time(log_, config.ee_tolerance, config.rcm_tolerance),
-        "solve_time_median_us": 1e6 * float(np.median(log_.solve_time)),
-        "solve_time_p95_us": 1e6 * float(np.percentile(log_.solve_time, 95)),
-        "iterations_median": float(np.median(log_.iterations)),
-        "residual_median": float(np.median(finite_res)) if finite_res.size else math.nan,
-        "residual_max": float(np.max(finite_res)) if finite_res.size else math.nan,
-        "not_converged_periods": int(np.sum(statuses == "not converged")),
-        "soft_periods": int(np.sum(statuses == "soft")),
-        "scaled_periods": int(np.sum(statuses == "scaled")),
-        "max_velocity_ratio": velocity_ratio,
-        "merged_bound_violation": bound_violation,
-        "position_margin_min_rad": margin,
-        "rcm_along_min": float(log_.along.min()),
-        "rcm_along_max": float(log_.along.max()),
-        "scene_collision_samples": len(log_.collisions),
-        "first_collision": (
+    along_min, along_max = float(log_.along.min()), float(log_.along.max())
+    return RamisControllerReport(
+        ee_error_steady_max_m=float(ss_ee.max()),
+        ee_error_steady_rms_m=float(np.sqrt(np.mean(ss_ee**2))),
+        rcm_error_steady_max_m=float(ss_rcm.max()),
+        rcm_error_steady_rms_m=float(np.sqrt(np.mean(ss_rcm**2))),
+        ee_error_max_m=float(log_.ee_error.max()),
+        rcm_error_max_m=float(log_.rcm_error.max()),
+        mu_mean=float(log_.mu.mean()),
+        mu_min=float(log_.mu.min()),
+        mu_final=float(log_.mu[-1]),
+        convergence_time_s=convergence_time(log_, config.ee_tolerance, config.rcm_tolerance),
+        solve_time_median_us=1e6 * _finite_stat(log_.solve_time, np.median),
+        solve_time_p95_us=1e6 * _finite_stat(log_.solve_time, lambda v: np.percentile(v, 95)),
+        iterations_median=float(np.median(log_.iterations)),
+        residual_median=_finite_stat(log_.residual, np.median),
+        residual_max=_finite_stat(log_.residual, np.max),
+        not_converged_periods=int(np.sum(statuses == "not converged")),
+        soft_periods=int(np.sum(statuses == "soft")),
+        scaled_periods=int(np.sum(statuses == "scaled")),
+        max_velocity_ratio=velocity_ratio,
+        merged_bound_violation_rad_s=bound_violation,
+        position_margin_min_rad=margin,
+        rcm_along_min_fraction=along_min,
+        rcm_along_max_fraction=along_max,
+        scene_collision_samples=len(log_.collisions),
+        first_collision=(
             f"t={log_.collisions[0][0]:.3f} s: {', '.join(log_.collisions[0][1])}"
             if log_.collisions
             else ""
         ),
-        "h0_max_min": log_.h0_max,
-    }
-    out["limits_ok"] = bool(margin >= -1e-9 and velocity_ratio <= 1.0 + 1e-9)
-    out["rcm_inside_tool"] = bool(out["rcm_along_min"] > 0.0 and out["rcm_along_max"] < 1.0)
-    out["errors_ok"] = bool(
-        ss_ee.max() <= config.ee_tolerance and ss_rcm.max() <= config.rcm_tolerance
+        h0_max_min=log_.h0_max,
+        limits_ok=bool(margin >= -1e-9 and velocity_ratio <= 1.0 + 1e-9),
+        rcm_inside_tool=bool(along_min > 0.0 and along_max < 1.0),
+        errors_ok=bool(ss_ee.max() <= config.ee_tolerance and ss_rcm.max() <= config.rcm_tolerance),
     )
-    return out
 
 
 # --------------------------------------------------------------------------- run
@@ -877,20 +868,20 @@ def run(
     Returns
     -------
     ScenarioResult
-        ``metrics``: ``task``, ``duration_s``, ``dt_s``, ``rcm``, the initial
-        configuration and, per controller (``controllers.<name>``), the
-        figures of :func:`controller_metrics` plus ``solve_time_ratio`` (median
-        solver time over the reference's, when it ran) and ``passed``.
-        ``ok`` is False when a judged controller misses an error bound or
-        any controller leaves its limits, loses the RCM off the shaft or
-        touches the table or the patient.
+        ``metrics``: the :class:`~hocil.report.RamisReport` (``task``,
+        ``duration_s``, ``dt_s``, ``rcm_m``, the initial configuration and,
+        per controller (``controllers.<name>``), the
+        :class:`~hocil.report.RamisControllerReport` of
+        :func:`controller_report` with ``solve_time_ratio`` (median solver
+        time over the reference's, when it ran) and ``passed``). ``ok`` is
+        False when a judged controller misses an error bound or any
+        controller leaves its limits, loses the RCM off the shaft or touches
+        the table or the patient.
     """
     env = setup(config)
     logs: list[RamisLog] = []
     n = len(config.controllers)
     for i, name in enumerate(config.controllers):
-        controller = make_controller(name, config, env)
-        builder = env.rnn_builder if name == "gradient_rnn" else env.builder
 
         def sub_progress(fraction: float, i: int = i) -> None:
             if progress is not None:
@@ -898,8 +889,8 @@ def run(
 
         logs.append(
             simulate(
-                controller,
-                builder,
+                make_controller(name, config, env),
+                env.builder_for(name),
                 env.trajectory,
                 env.q0,
                 config.dt,
@@ -910,36 +901,25 @@ def run(
         )
     if progress is not None:
         progress(1.0)
-    per: dict[str, dict[str, Any]] = {}
-    for entry in logs:
-        per[entry.controller] = controller_metrics(
+    per = {
+        entry.controller: controller_report(
             entry, config, env.robot.velocity, (env.robot.lower, env.robot.upper)
         )
-    if "reference" in per:
-        ref_time = per["reference"]["solve_time_median_us"]
-        for figures in per.values():
-            figures["solve_time_ratio"] = (
-                figures["solve_time_median_us"] / ref_time if ref_time > 0 else math.nan
-            )
-    ok = True
-    for name, figures in per.items():
-        safe = figures["limits_ok"] and figures["rcm_inside_tool"]
-        safe = safe and figures["scene_collision_samples"] == 0
-        figures["passed"] = bool(safe and (figures["errors_ok"] or name not in config.judged))
-        ok = ok and figures["passed"]
-    metrics: dict[str, Any] = {
-        "task": config.task,
-        "duration_s": config.duration,
-        "dt_s": config.dt,
-        "rcm": list(config.rcm),
-        "settle_time_s": config.settle_time,
-        "ee_tolerance_mm": 1e3 * config.ee_tolerance,
-        "rcm_tolerance_mm": 1e3 * config.rcm_tolerance,
-        "judged": list(config.judged),
-        "q0": env.q0.tolist(),
-        "controllers": per,
+        for entry in logs
     }
-    summary = _summary(config, per)
+    ok = _judge(per, config)
+    report = RamisReport(
+        task=config.task,
+        duration_s=config.duration,
+        dt_s=config.dt,
+        rcm_m=list(config.rcm),
+        settle_time_s=config.settle_time,
+        ee_tolerance_m=config.ee_tolerance,
+        rcm_tolerance_m=config.rcm_tolerance,
+        judged=list(config.judged),
+        q0_rad=env.q0.tolist(),
+        controllers=per,
+    )
     files: list[Path] = []
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -948,11 +928,32 @@ def run(
         if config.plot:
             files.extend(plot_ramis(logs, config, env, out_dir))
     return ScenarioResult(
-        name=f"ramis_{config.task}", metrics=metrics, summary=summary, ok=ok, files=files
+        name=f"ramis_{config.task}",
+        metrics=report.to_dict(),
+        summary=_summary(config, per),
+        ok=ok,
+        files=files,
+        report=report,
     )
 
 
-def _summary(config: RamisConfig, per: Mapping[str, Mapping[str, Any]]) -> list[str]:
+def _judge(per: Mapping[str, RamisControllerReport], config: RamisConfig) -> bool:
+    """Set each report's ``solve_time_ratio`` and ``passed``; whether all passed."""
+    if "reference" in per:
+        ref_time = per["reference"].solve_time_median_us
+        for figures in per.values():
+            figures.solve_time_ratio = (
+                figures.solve_time_median_us / ref_time if ref_time > 0 else math.nan
+            )
+    ok = True
+    for name, f in per.items():
+        safe = f.limits_ok and f.rcm_inside_tool and f.scene_collision_samples == 0
+        f.passed = bool(safe and (f.errors_ok or name not in config.judged))
+        ok = ok and f.passed
+    return ok
+
+
+def _summary(config: RamisConfig, per: Mapping[str, RamisControllerReport]) -> list[str]:
     lines = [
         f"RAMIS {config.task}: {config.duration:g} s at {1e3 * config.dt:g} ms; steady state "
         f"t >= {config.settle_time:g} s, bounds E_end <= {1e3 * config.ee_tolerance:g} mm, "
@@ -961,20 +962,22 @@ def _summary(config: RamisConfig, per: Mapping[str, Mapping[str, Any]]) -> list[
         f"{'t_conv':>7} {'solve us':>9} {'ratio':>6}  result",
     ]
     for name, f in per.items():
-        ratio = f.get("solve_time_ratio", math.nan)
-        verdict = "ok" if f["passed"] else "FAIL"
-        if f["passed"] and not f["errors_ok"]:
+        ratio = math.nan if f.solve_time_ratio is None else f.solve_time_ratio
+        conv = math.nan if f.convergence_time_s is None else f.convergence_time_s
+        verdict = "ok" if f.passed else "FAIL"
+        if f.passed and not f.errors_ok:
             verdict = "ok (not judged; errors above the bounds)"
         lines.append(
-            f"{name:<13} {f['ee_error_ss_max_mm']:>8.4f}mm {f['rcm_error_ss_max_mm']:>8.4f}mm "
-            f"{f['mu_mean']:>8.4f} {f['convergence_time_s']:>6.3f}s "
-            f"{f['solve_time_median_us']:>9.1f} {ratio:>6.2f}  {verdict}"
+            f"{name:<13} {1e3 * f.ee_error_steady_max_m:>8.4f}mm "
+            f"{1e3 * f.rcm_error_steady_max_m:>8.4f}mm "
+            f"{f.mu_mean:>8.4f} {conv:>6.3f}s "
+            f"{f.solve_time_median_us:>9.1f} {ratio:>6.2f}  {verdict}"
         )
-        if not f["limits_ok"]:
+        if not f.limits_ok:
             lines.append(f"  {name}: joint limits violated")
-        if f["scene_collision_samples"]:
-            lines.append(f"  {name}: scene contact {f['first_collision']}")
-        if not f["rcm_inside_tool"]:
+        if f.scene_collision_samples:
+            lines.append(f"  {name}: scene contact {f.first_collision}")
+        if not f.rcm_inside_tool:
             lines.append(f"  {name}: the RCM left the shaft")
     return lines
 
