@@ -116,14 +116,16 @@ def qp_solution(qp: QuadraticProgram, z: np.ndarray) -> tuple[np.ndarray, float]
     """``x`` and the QP's KKT error of a network state ``z = (x, nu, mu)``.
 
     The box multipliers are absorbed by the projection; they are recovered
-    from the stationarity residual at the active bounds.
+    from the stationarity residual where the projection is active
+    (``x - F_x`` outside the box, the VI's sense of an active bound).
     """
     n, m_eq = qp.n_variables, qp.A.shape[0]
     x = z[:n]
     y = -z[n : n + m_eq]
     mu = z[n + m_eq :]
     stationarity = qp.P @ x + qp.q + qp.A.T @ y + qp.G.T @ mu
-    z_box = np.where(x >= qp.ub, -stationarity, np.where(x <= qp.lb, -stationarity, 0.0))
+    u = x - stationarity
+    z_box = np.where((u >= qp.ub) | (u <= qp.lb), -stationarity, 0.0)
     return x, qp.kkt_error(x, y, mu, z_box)
 
 

@@ -291,7 +291,7 @@ def _tnn(options: SolverOptions, config: Any) -> QPSolver:
 
 
 def _network(
-    name: str, network: Callable[[Any], neural.NetworkSolver], tolerance: float, accuracy: float
+    name: str, network: Callable[[Any], neural.NetworkSolver]
 ) -> Callable[[SolverOptions, Any], QPSolver]:
     def factory(options: SolverOptions, config: Any) -> QPSolver:
         return NeuralQPSolver(
@@ -300,42 +300,33 @@ def _network(
             period=options.period,
             network_time=options.network_time,
             settle=options.settle,
-            tolerance=tolerance,
-            task_accuracy=accuracy,
+            tolerance=NETWORK_TOLERANCE,
         )
 
     return factory
 
+
+#: The networks' stated agreement with daqp on a static QP (units of ``x``):
+#: settled from rest to a natural residual of 1e-9, the worst measured over
+#: tests/test_solvers.py's levels was 5.6e-8 (gradient RNN, OP-swab).
+NETWORK_TOLERANCE = 1e-6
 
 SOLVERS.add("reference", SolverEntry(_reference, check="tnn", description="daqp, exact"))
 SOLVERS.add(
     "tnn",
     SolverEntry(_tnn, TNNConfig, description="the two-timescale network of Sec. 2.3.4, online"),
 )
-SOLVERS.add(
-    "vprnn",
-    SolverEntry(
-        _network("vprnn", neural.VPRNNSolver, 1e-6, 0.0),
-        neural.VPRNNConfig,
-        description="the varying-parameter RNN of Eqs. (2.60)-(2.63), online",
-    ),
-)
-SOLVERS.add(
-    "vpznn",
-    SolverEntry(
-        _network("vpznn", neural.VPZNNSolver, 1e-6, 0.0),
-        neural.VPZNNConfig,
-        description="the varying-parameter ZNN of Eqs. (2.27)-(2.30), online",
-    ),
-)
-SOLVERS.add(
-    "gradient_rnn",
-    SolverEntry(
-        _network("gradient_rnn", neural.GradientRNNSolver, 1e-5, 0.0),
-        neural.GradientRNNConfig,
-        description="the gradient-descent RNN of Eq. (2.31), online",
-    ),
-)
+for _name, _network_class, _config_class, _description in (
+    ("vprnn", neural.VPRNNSolver, neural.VPRNNConfig, "varying-parameter RNN, Eqs. (2.60)-(2.63)"),
+    ("vpznn", neural.VPZNNSolver, neural.VPZNNConfig, "varying-parameter ZNN, Eqs. (2.27)-(2.30)"),
+    ("gradient_rnn", neural.GradientRNNSolver, neural.GradientRNNConfig, "gradient RNN, Eq. 2.31"),
+):
+    SOLVERS.add(
+        _name,
+        SolverEntry(
+            _network(_name, _network_class), _config_class, description=f"the {_description}"
+        ),
+    )
 
 
 def make_solver(name: str, options: SolverOptions | None = None) -> QPSolver:

@@ -492,3 +492,18 @@ def test_vprnn_converges_online_from_a_random_start_near_the_rcm() -> None:
     t_conv = scenario.convergence_time(log, config.ee_tolerance, config.rcm_tolerance)
     assert t_conv < 1.0, t_conv
     assert np.median(log.residual[log.t > t_conv]) < 1e-8
+
+
+def test_tnn_controller_meets_the_scenario_bounds() -> None:
+    """The TNN on the three-task QP (settled on the first period, then 60 steps per period).
+
+    Measured on this short sine: steady-state E_end and ||E_rcm|| equal to the
+    exact QP's to 1e-9 m.
+    """
+    config = _short_config(controllers=("tnn", "reference"), judged=("tnn", "reference"))
+    result = scenario.run(config, None)
+    assert result.ok, result.summary
+    tnn, exact = (result.metrics["controllers"][name] for name in ("tnn", "reference"))
+    assert tnn["ee_error_steady_max_m"] <= 2e-4 and tnn["rcm_error_steady_max_m"] <= 5e-4
+    assert tnn["ee_error_steady_max_m"] == pytest.approx(exact["ee_error_steady_max_m"], abs=1e-6)
+    assert tnn["limits_ok"] and tnn["soft_periods"] == 0

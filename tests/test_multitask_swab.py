@@ -430,3 +430,20 @@ def test_unreachable_target_is_reported(kinematics: SwabKinematics) -> None:
 def test_controller_kind_is_validated() -> None:
     with pytest.raises(UnknownNameError, match="pinv"):
         make_solver("pinv")
+
+
+def test_tnn_controller_meets_the_scenario_bounds() -> None:
+    """The TNN on the OP-swab QP, settled on the first period (2 ms control period)."""
+    config = scenario.OpSwabConfig(
+        controllers=("tnn", "reference"),
+        accept=("tnn", "reference"),
+        segment_durations=(1.0, 1.0),
+        hold_start=0.4,
+        hold_end=0.1,
+        plots=False,
+    )
+    result = scenario.run(config, None)
+    assert result.ok, result.summary
+    m = result.metrics["controllers"]["tnn"]
+    assert m["ee_error_steady_max_m"] <= 2e-4 and m["occ_error_steady_max_m"] <= 5e-4
+    assert m["settle_iterations"] > 0 and m["infeasible_periods"] == 0

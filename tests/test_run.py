@@ -11,6 +11,7 @@ import pytest
 
 from hocil.cli import EXIT_OK, EXIT_TRACKING_FAULT, EXIT_USAGE, main
 from hocil.world import load_world
+from hocil_control.solvers import SOLVERS
 from hocil_plan.collision import CollisionChecker
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,6 +92,32 @@ def test_run_circle_without_world(tmp_path: Path) -> None:
     # slack is active while the wheels are saturated.
     assert metrics["ee_error_max_m"] == pytest.approx(0.506, abs=1e-3)
     assert metrics["slack_active_fraction"] > 0
+
+
+#: Steady-state circle error per solver, measured with ``--duration 8`` (m).
+CIRCLE_STEADY_ERROR = {
+    "reference": 8.4e-7,
+    "tnn": 8.4e-7,
+    "vprnn": 8.4e-7,
+    "vpznn": 8.5e-7,
+    # No feed-forward: it lags the moving solution (mu = 3e3 in the tracker,
+    # hocil_control.tracker.TRACKER_SOLVER_CONFIG).
+    "gradient_rnn": 5.3e-4,
+}
+
+
+@pytest.mark.parametrize("solver", SOLVERS.names())
+def test_run_circle_with_every_registered_solver(solver: str, tmp_path: Path) -> None:
+    """``hocil run --source circle --solver NAME``: every solver tracks the circle to 1 mm."""
+    out = tmp_path / solver
+    argv = ["run", "--source", "circle", "--duration", "8", "--solver", solver, "--no-plot"]
+    assert main([*argv, "--out", str(out)]) == EXIT_OK
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["tracked"] and metrics["solver"] == solver
+    assert metrics["steady_state_from_s"] == 5.0 and metrics["periods"] == 8001
+    assert metrics["ee_error_steady_max_m"] <= 1e-3
+    assert metrics["ee_error_steady_max_m"] == pytest.approx(CIRCLE_STEADY_ERROR[solver], rel=0.1)
+    assert metrics["joint_limit_violations"] == 0
 
 
 def test_tracking_fault_exits_7_and_keeps_the_log(tmp_path: Path) -> None:

@@ -32,15 +32,16 @@ from hocil.pipeline import RunConfig, make_source, run_trajectory
 from hocil.robot import RobotModel, RobotSpec
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.plotting import comparison_figure
-from hocil_control.qp import QPOptions
 from hocil_control.references import (
     CIRCLE_FAST_PERIOD,
     CIRCLE_PERIOD,
     FIGURE8_FAST_PERIOD,
     FIGURE8_PERIOD,
 )
+from hocil_control.solvers import SOLVERS
 from hocil_control.tracker import TrackerConfig
 from hocil_control.tracking import TrackingLog
+from hocil_control.tracking_qp import QPOptions
 
 PERIODS = {
     "circle": (CIRCLE_PERIOD, CIRCLE_FAST_PERIOD),
@@ -103,7 +104,7 @@ def _fmt(value: object) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--curves", nargs="+", default=["circle", "figure8"], choices=list(PERIODS))
-    parser.add_argument("--solver", default="tnn", choices=["tnn", "reference"])
+    parser.add_argument("--solver", default="tnn", choices=SOLVERS.names())
     parser.add_argument("--duration", type=float, default=30.0, help="seconds per run")
     parser.add_argument("--out", type=Path, help="write comparison figures here")
     args = parser.parse_args(argv)

@@ -34,7 +34,7 @@ Scenario file (``worlds/scenarios/op_swab.yaml``): every key of the
 
 Acceptance (``ScenarioResult.ok``)
 ----------------------------------
-For each controller in ``accept`` (default ``vpznn`` and ``reference``):
+For each controller in ``accept`` (default ``vpznn``, ``reference`` and ``tnn``):
 steady-state tip error (``t >= settle_time``) at most ``ee_error_bound``
 (0.2 mm, the control precision of Table 2.1), steady-state ``||E_occ||`` at
 most ``occ_error_bound`` (0.5 mm). For every controller: joint positions
@@ -189,8 +189,8 @@ class OpSwabConfig:
         ``reference``, ``vprnn``, ``tnn``). The first one is drawn in the
         joint panels of the figure.
     accept : tuple of str
-        Controllers whose errors must meet the bounds (default ``vpznn`` and
-        ``reference``; only those that are also run count).
+        Controllers whose errors must meet the bounds (default ``vpznn``,
+        ``reference`` and ``tnn``; only those that are also run count).
     dt : float
         Control period, s (0.002).
     eps0, eps1, eps2 : float
@@ -241,8 +241,8 @@ class OpSwabConfig:
         Write the PNG figures (True).
     """
 
-    controllers: tuple[str, ...] = ("vpznn", "gradient_rnn", "reference")
-    accept: tuple[str, ...] = ("vpznn", "reference")
+    controllers: tuple[str, ...] = ("vpznn", "gradient_rnn", "reference", "tnn")
+    accept: tuple[str, ...] = ("vpznn", "reference", "tnn")
     dt: float = 0.002
     eps0: float = 0.1
     eps1: float = 10.0
@@ -651,48 +651,10 @@ def simulate(
     controller = make_controller(config, env, kind)
     dt = config.dt
     steps = round((config.duration if duration is None else duration) / dt)
-    n = N_JOINTS
     t = np.arange(steps) * dt
-    log = Recorder(
-        steps,
-        {
-            "q": (n,), "q_dot": (n,), "lower": (n,), "upper": (n,), "tip": (3,), "target": (3,),
-            "occ_error": (), "along": (), "mouth_ratio": (), "solve_time_s": (), "residual": (),
-            "iterations": (), "bound_excess": (),
-        },
-        {"iterations": int},
-    )  # fmt: skip
-    counts = {"fallbacks": 0, "settle_iterations": 0}
-    settle_time = [0.0]
-    collisions: list[tuple[float, tuple[str, str]]] = []
-    rod_radius = env.kinematics.robot.params.rod_radius
-    robot = env.kinematics.robot
-
-    def record(k: int, tk: float, q: np.ndarray, result: ControlStep[OpSwabProblem]) -> None:
-        state = result.problem.state
-        log["q"][k] = q
-        log["q_dot"][k] = result.q_dot
-        log["lower"][k] = result.problem.bounds.lower
-        log["upper"][k] = result.problem.bounds.upper
-        log["tip"][k] = state.tip
-        log["target"][k] = references[k].position
-        log["occ_error"][k] = state.occ.distance
-        log["along"][k] = state.occ.along
-        log["mouth_ratio"][k] = config.phantom.mouth_ratio(state.occ.a, state.occ.b, rod_radius)
-        # The settling is not a control period's cost; it is reported apart.
-        log["solve_time_s"][k] = np.nan if result.settled else result.solve_time_s
-        if result.settled:
-            settle_time[0] = result.solve_time_s
-            counts["settle_iterations"] = result.iterations
-        log["residual"][k] = result.residual
-        log["iterations"][k] = result.iterations
-        log["bound_excess"][k] = result.projection
-        counts["fallbacks"] += int(result.soft)
-        if k % config.collision_check_every == 0:
-            collisions.extend((float(tk), pair) for pair in robot.self_collisions(q[:8]))
-
     start = time.perf_counter()
     references = [TipReference(*env.trajectory(tk)) for tk in t]
+    record = _Record(steps, config, env, references)
     executor = JointIntegrator(env.q0 if q0 is None else np.asarray(q0, dtype=float))
     outcome = run_loop(controller, executor, t, dt, lambda k, tk: references[k], record, progress)
     outcome.raise_fault()
@@ -701,13 +663,59 @@ def simulate(
     return RunLog(
         controller=kind,
         t=t,
-        **log.trimmed(steps),
-        fallbacks=counts["fallbacks"],
-        collisions=collisions,
+        **record.log.trimmed(steps),
+        fallbacks=record.fallbacks,
+        collisions=record.collisions,
         wall_time_s=time.perf_counter() - start,
-        settle_time_s=settle_time[0],
-        settle_iterations=counts["settle_iterations"],
+        settle_time_s=record.settle_time_s,
+        settle_iterations=record.settle_iterations,
     )
+
+
+class _Record:
+    """The per-period figures of an OP-swab run (the ``record`` of :func:`run_loop`)."""
+
+    def __init__(
+        self, steps: int, config: OpSwabConfig, env: Setup, references: Sequence[TipReference]
+    ) -> None:
+        n = N_JOINTS
+        self.log = Recorder(
+            steps,
+            {
+                "q": (n,), "q_dot": (n,), "lower": (n,), "upper": (n,), "tip": (3,),
+                "target": (3,), "occ_error": (), "along": (), "mouth_ratio": (),
+                "solve_time_s": (), "residual": (), "iterations": (), "bound_excess": (),
+            },
+            {"iterations": int},
+        )  # fmt: skip
+        self.config, self.references = config, references
+        self.robot = env.kinematics.robot
+        self.fallbacks = self.settle_iterations = 0
+        self.settle_time_s = 0.0
+        self.collisions: list[tuple[float, tuple[str, str]]] = []
+
+    def __call__(self, k: int, t: float, q: np.ndarray, result: ControlStep[OpSwabProblem]) -> None:
+        state, log, config = result.problem.state, self.log, self.config
+        log["q"][k] = q
+        log["q_dot"][k] = result.q_dot
+        log["lower"][k] = result.problem.bounds.lower
+        log["upper"][k] = result.problem.bounds.upper
+        log["tip"][k] = state.tip
+        log["target"][k] = self.references[k].position
+        log["occ_error"][k] = state.occ.distance
+        log["along"][k] = state.occ.along
+        rod_radius = self.robot.params.rod_radius
+        log["mouth_ratio"][k] = config.phantom.mouth_ratio(state.occ.a, state.occ.b, rod_radius)
+        # The settling is not a control period's cost; it is reported apart.
+        log["solve_time_s"][k] = np.nan if result.settled else result.solve_time_s
+        if result.settled:
+            self.settle_time_s, self.settle_iterations = result.solve_time_s, result.iterations
+        log["residual"][k] = result.residual
+        log["iterations"][k] = result.iterations
+        log["bound_excess"][k] = result.projection
+        self.fallbacks += int(result.soft)
+        if k % config.collision_check_every == 0:
+            self.collisions.extend((float(t), pair) for pair in self.robot.self_collisions(q[:8]))
 
 
 def convergence_time(

@@ -68,7 +68,7 @@ integration.
 
 Criteria (``ok``)
 -----------------
-For each controller in ``judged`` (default ``vprnn`` and ``reference``): the
+For each controller in ``judged`` (default ``vprnn``, ``reference`` and ``tnn``): the
 steady-state (``t >= settle_time``) tip error ``E_end <= ee_tolerance``
 (0.2 mm) and ``||E_rcm|| <= rcm_tolerance`` (0.5 mm). For every controller:
 joint positions inside their limits and speeds within the rated maxima (at
@@ -314,8 +314,8 @@ class RamisConfig:
     move_time: float = 6.0
     hold_time: float = 1.0
     dt: float = 0.001
-    controllers: tuple[str, ...] = ("vprnn", "gradient_rnn", "nullspace", "reference")
-    judged: tuple[str, ...] = ("vprnn", "reference")
+    controllers: tuple[str, ...] = ("vprnn", "gradient_rnn", "nullspace", "reference", "tnn")
+    judged: tuple[str, ...] = ("vprnn", "reference", "tnn")
     weights: RamisWeights = field(default_factory=RamisWeights)
     rnn_weights: RamisWeights = RNN_WEIGHTS
     beta: float = 1e3
@@ -723,23 +723,59 @@ def simulate(
     """
     total = trajectory.duration if duration is None else duration
     steps = round(total / dt) + 1
-    m = q0.shape[0]
     t_arr = np.arange(steps) * dt
-    log = Recorder(
-        steps,
-        {
-            "q": (m,), "q_dot": (m,), "lower": (m,), "upper": (m,), "tip": (3,), "target": (3,),
-            "ee_error": (), "rcm_error": (), "mu": (), "along": (), "solve_time": (),
-            "residual": (), "iterations": (),
-        },
-        {"iterations": int},
-    )  # fmt: skip
-    status: list[str] = []
-    collisions: list[tuple[float, list[str]]] = []
-    h0_max = [math.inf]
+    record = _Record(steps, q0.shape[0], builder, robot, collision_every, convexity_every)
+    outcome = run_loop(
+        controller,
+        JointIntegrator(q0),
+        t_arr,
+        dt,
+        lambda k, t: trajectory.reference(t),
+        record,
+        progress,
+    )
+    outcome.raise_fault()
+    return RamisLog(
+        controller=controller.name,
+        t=t_arr,
+        **record.log.trimmed(steps),
+        status=record.status,
+        collisions=record.collisions,
+        h0_max=record.h0_max,
+    )
 
-    def record(k: int, t: float, q: np.ndarray, step: ControlStep[ThreeTaskProblem]) -> None:
-        problem = step.problem
+
+class _Record:
+    """The per-period figures of a RAMIS run (the ``record`` of :func:`run_loop`)."""
+
+    def __init__(
+        self,
+        steps: int,
+        m: int,
+        builder: ThreeTaskBuilder,
+        robot: surgical_iiwa.SurgicalIiwa | None,
+        collision_every: int,
+        convexity_every: int,
+    ) -> None:
+        self.log = Recorder(
+            steps,
+            {
+                "q": (m,), "q_dot": (m,), "lower": (m,), "upper": (m,), "tip": (3,),
+                "target": (3,), "ee_error": (), "rcm_error": (), "mu": (), "along": (),
+                "solve_time": (), "residual": (), "iterations": (),
+            },
+            {"iterations": int},
+        )  # fmt: skip
+        self.builder, self.robot = builder, robot
+        self.collision_every, self.convexity_every = collision_every, convexity_every
+        self.status: list[str] = []
+        self.collisions: list[tuple[float, list[str]]] = []
+        self.h0_max = math.inf
+
+    def __call__(
+        self, k: int, t: float, q: np.ndarray, step: ControlStep[ThreeTaskProblem]
+    ) -> None:
+        problem, log = step.problem, self.log
         log["q"][k] = q
         log["q_dot"][k] = step.q_dot
         log["lower"][k] = problem.bounds.lower
@@ -754,32 +790,13 @@ def simulate(
         log["solve_time"][k] = math.nan if step.settled else step.solve_time_s
         log["residual"][k] = step.residual
         log["iterations"][k] = step.iterations
-        status.append(step.status)
-        if robot is not None and k % collision_every == 0:
-            pairs = robot.scene_collisions(q)
+        self.status.append(step.status)
+        if self.robot is not None and k % self.collision_every == 0:
+            pairs = self.robot.scene_collisions(q)
             if pairs:
-                collisions.append((t, pairs))
-        if k % convexity_every == 0:
-            h0_max[0] = min(h0_max[0], builder.convexity_bound(problem))
-
-    outcome = run_loop(
-        controller,
-        JointIntegrator(q0),
-        t_arr,
-        dt,
-        lambda k, t: trajectory.reference(t),
-        record,
-        progress,
-    )
-    outcome.raise_fault()
-    return RamisLog(
-        controller=controller.name,
-        t=t_arr,
-        **log.trimmed(steps),
-        status=status,
-        collisions=collisions,
-        h0_max=h0_max[0],
-    )
+                self.collisions.append((t, pairs))
+        if k % self.convexity_every == 0:
+            self.h0_max = min(self.h0_max, self.builder.convexity_bound(problem))
 
 
 def convergence_time(log_: RamisLog, ee_tolerance: float, rcm_tolerance: float) -> float:

@@ -5,8 +5,8 @@
 name: op_swab
 scenario:
   type: op_swab
-  controllers: [vpznn, gradient_rnn, reference]   # the first is drawn in the joint panels
-  accept: [vpznn, reference]                      # must meet the error bounds below
+  controllers: [vpznn, gradient_rnn, reference, tnn]   # the first is drawn in the joint panels
+  accept: [vpznn, reference, tnn]                      # must meet the error bounds below
   dt: 0.002              # control period, s
   # Eq. (2.22) weights, Eqs. (2.20)-(2.21) gains and the VP-ZNN gain, thesis Sec. 2.1.5
   eps0: 0.1

@@ -13,8 +13,8 @@ scenario:
   move_time: 6.0
   hold_time: 1.0
   dt: 0.001
-  controllers: [vprnn, gradient_rnn, nullspace, reference]
-  judged: [vprnn, reference]
+  controllers: [vprnn, gradient_rnn, nullspace, reference, tnn]
+  judged: [vprnn, reference, tnn]
   weights: {h0: 0.1, h1: 10, h2: 50, h3: 30, h4: 30, k1: 5, k2: 5}
   rnn_weights: {h0: 0.01, h1: 0.01, h2: 1, h3: 1, h4: 1, k1: 5, k2: 5}
   beta: 1000.0
