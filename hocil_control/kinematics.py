@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from hocil.errors import ControlConfigError
 from hocil.robot import RobotModel
 from hocil.robots import mobile_iiwa
 
@@ -164,7 +165,7 @@ class ControlledRobot:
             p = mobile_iiwa.BASE_PARAMETERS
             drive = DifferentialDrive(p.wheel_radius, p.half_track, p.mount_offset)
         if drive is not None and not robot.is_planar:
-            raise ValueError("a differential drive needs a robot with a planar base")
+            raise ControlConfigError("a differential drive needs a robot with a planar base")
         self.drive = drive
         self.model = robot.model
         self.data = robot.model.createData()
@@ -205,7 +206,9 @@ class ControlledRobot:
         """A control state at configuration ``q`` (shape (n_q,)), wheels at 0."""
         q = np.asarray(q, dtype=float).copy()
         if q.shape != (self.robot.n,):
-            raise ValueError(f"configuration has shape {q.shape}, expected ({self.robot.n},)")
+            raise ControlConfigError(
+                f"configuration has shape {q.shape}, expected ({self.robot.n},)"
+            )
         wheels = np.zeros(2 if self.base_kind == "differential" else 0)
         return ControlState(q, wheels)
 
@@ -271,7 +274,7 @@ class ControlledRobot:
         """
         u = np.asarray(u, dtype=float)
         if u.shape != (self.n,):
-            raise ValueError(f"command has shape {u.shape}, expected ({self.n},)")
+            raise ControlConfigError(f"command has shape {u.shape}, expected ({self.n},)")
         new = state.copy()
         if self.base_kind == "differential":
             assert self.drive is not None

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from hocil.errors import ControlConfigError
 from hocil.robot import RobotModel
 from hocil.trajectory import TaskTrajectory, sample_times
 
@@ -90,7 +91,7 @@ class CurveSource:
     def trajectory(self, control_period: float) -> TaskTrajectory:
         """Sample the curve every ``control_period`` seconds."""
         if not (self.period > 0 and math.isfinite(self.period)):
-            raise ValueError(f"{self.name}: period T_s must be positive, got {self.period}")
+            raise ControlConfigError(f"{self.name}: period T_s must be positive, got {self.period}")
         t = sample_times(self.duration, control_period)
         omega = 2.0 * math.pi / self.period
         x, y, dx, dy = self.curve(omega * t)
@@ -163,7 +164,7 @@ def figure8_source(
 
 def _require_mobile(robot: RobotModel, name: str) -> None:
     if not robot.is_planar:
-        raise ValueError(
+        raise ControlConfigError(
             f"the {name} reference spans 20 m and needs a mobile base; "
             f"robot '{robot.name}' has a fixed base"
         )

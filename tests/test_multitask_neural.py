@@ -9,6 +9,7 @@ as the KKT system ``W z = l`` with ``z = (x, lambda)``,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ from hocil.errors import (
     SolverDivergedError,
     SystemValidationError,
 )
+from hocil_control.kkt import kkt_system
 from hocil_control.multitask.neural import (
     BipolarSigmoidActivation,
     BoundedLinearSystem,
@@ -58,22 +60,19 @@ class KKTProblem:
     def n(self) -> int:
         return int(self.c.shape[0])
 
-    def system(self, **rates: np.ndarray) -> BoundedLinearSystem:
-        n, m = self.n, self.A.shape[0]
-        W = np.block([[self.Q, -self.A.T], [self.A, np.zeros((m, m))]])
-        lower = np.concatenate([self.lb, np.full(m, -np.inf)])
-        upper = np.concatenate([self.ub, np.full(m, np.inf)])
-        labels = tuple(f"x{i}" for i in range(n)) + tuple(f"lam{i}" for i in range(m))
-        return BoundedLinearSystem(
-            W, np.concatenate([-self.c, self.b]), lower, upper, labels=labels, **rates
-        )
-
-    def exact(self) -> np.ndarray:
+    def qp(self) -> QuadraticProgram:
         n = self.n
-        qp = QuadraticProgram(
+        return QuadraticProgram(
             self.Q, self.c, self.A, self.b, np.zeros((0, n)), np.zeros(0), self.lb, self.ub
         )
-        solution = REFERENCE.solve(qp)
+
+    def system(self, **rates: np.ndarray) -> BoundedLinearSystem:
+        """The KKT system ``W z = l`` (:func:`hocil_control.kkt.kkt_system`), optional rates."""
+        system = kkt_system(self.qp())
+        return dataclasses.replace(system, **rates) if rates else system
+
+    def exact(self) -> np.ndarray:
+        solution = REFERENCE.solve(self.qp())
         assert solution.converged, solution.status
         return solution.x
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hocil.errors import SolverDivergedError
+from hocil_control.kkt import kkt_system
 from hocil_control.multitask.neural import (
     BoundedLinearSystem,
     GradientRNNConfig,
@@ -62,15 +63,8 @@ class Problem:
     ub: np.ndarray
 
     def system(self) -> BoundedLinearSystem:
-        """The KKT system ``W z = l``, ``z = (x, lambda)``, box on ``x``."""
-        m = self.A.shape[0]
-        W = np.block([[self.Q, -self.A.T], [self.A, np.zeros((m, m))]])
-        return BoundedLinearSystem(
-            W,
-            np.concatenate([-self.c, self.b]),
-            np.concatenate([self.lb, np.full(m, -np.inf)]),
-            np.concatenate([self.ub, np.full(m, np.inf)]),
-        )
+        """The KKT system ``W z = l``, ``z = (x, lambda)``, box on ``x`` (the one KKT function)."""
+        return kkt_system(self.qp())
 
     def qp(self) -> QuadraticProgram:
         """The same problem for the reference solver."""

@@ -41,6 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from hocil.errors import ModelParameterError
+
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     # np.cross on two 3-vectors costs 60-260 us on this machine (argument
@@ -98,13 +100,13 @@ def point_line_error(
 
     Raises
     ------
-    ValueError
+    ModelParameterError
         If ``a`` and ``b`` coincide (the link has no direction).
     """
     c = b - a
     length = float(np.linalg.norm(c))
     if length < 1e-9:
-        raise ValueError(f"the constrained link has zero length ({length:.3g} m)")
+        raise ModelParameterError(f"the constrained link has zero length ({length:.3g} m)")
     r = point - a
     u = _cross(r, c)
     dc = J_b - J_a

@@ -56,6 +56,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from hocil.errors import ModelParameterError, SingularJacobianError
+
 
 def vec(matrix: np.ndarray) -> np.ndarray:
     """Column-major vectorisation ``vec(M)`` (the convention of Eqs. 2.49-2.52)."""
@@ -200,14 +202,16 @@ def manipulability_from(
 
     Raises
     ------
-    ValueError
+    SingularJacobianError
         If ``J J^T`` is singular (``mu`` is 0 and ``psi`` undefined).
     """
     n = jacobian.shape[0]
     gram = jacobian @ jacobian.T
     det = float(np.linalg.det(gram))
     if not det > 0.0:
-        raise ValueError(f"J J^T is singular (det = {det:.3g}); the manipulability is zero")
+        raise SingularJacobianError(
+            f"J J^T is singular (det = {det:.3g}); the manipulability is zero"
+        )
     psi = vec(np.linalg.inv(gram))
     d = diamond(jacobian, hessian)
     mu = float(np.sqrt(det))
@@ -241,7 +245,7 @@ class PointManipulability:
     ------
     KeyError
         If the frame does not exist.
-    ValueError
+    ModelParameterError
         If the model has joints with more than one coordinate.
     """
 
@@ -249,7 +253,7 @@ class PointManipulability:
         if not model.existFrame(frame):
             raise KeyError(f"frame {frame!r} is not in the model {model.name!r}")
         if model.nq != model.nv:
-            raise ValueError(f"model {model.name!r} has nq={model.nq} != nv={model.nv}")
+            raise ModelParameterError(f"model {model.name!r} has nq={model.nq} != nv={model.nv}")
         self.model = model
         self.data = model.createData()
         self.frame_id = model.getFrameId(frame)

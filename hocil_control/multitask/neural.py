@@ -484,18 +484,14 @@ class BipolarSigmoidActivation:
 
 # --------------------------------------------------------------------------- configs
 @dataclass(frozen=True)
-class VPRNNConfig:
-    """Parameters of the VPRNN (Eqs. 2.60–2.63) and of its integration.
+class ZeroingConfig:
+    """Integration settings shared by the zeroing networks (VPRNN, VP-ZNN).
 
     Attributes
     ----------
-    beta : float
-        Gain scale ``beta`` of Eq. (2.61), 1/s (thesis Table 2.3: 1e3).
     gain_cap : float
-        Largest gain ``beta exp(t)``, 1/s; ``math.inf`` for the thesis'
-        unbounded gain (see the module docstring).
-    saturation_lower, saturation_upper : float
-        ``delta^-``, ``delta^+`` of Eq. (2.62), units of the residual.
+        Largest gain ``beta exp(t)`` (``mu exp(t)``), 1/s; ``math.inf`` for
+        the thesis' unbounded gain (see the module docstring).
     dt : float
         Largest integration step, s of network time (online, a call of
         ``duration`` takes ``ceil(duration / dt)`` equal steps).
@@ -518,10 +514,7 @@ class VPRNNConfig:
         Step limit of an offline solve (``duration=None``).
     """
 
-    beta: float = 1e3
     gain_cap: float = 1e8
-    saturation_lower: float = -1.0
-    saturation_upper: float = 1.0
     dt: float = 1e-3
     proximal: float = 0.03
     proximal_fade: float = 1e-2
@@ -532,14 +525,34 @@ class VPRNNConfig:
     max_steps: int = 20_000
 
     def __post_init__(self) -> None:
-        _validate_zeroing(self, "VPRNNConfig")
+        _validate_zeroing(self, type(self).__name__)
+
+
+@dataclass(frozen=True)
+class VPRNNConfig(ZeroingConfig):
+    """Parameters of the VPRNN (Eqs. 2.60–2.63) and of its integration (:class:`ZeroingConfig`).
+
+    Attributes
+    ----------
+    beta : float
+        Gain scale ``beta`` of Eq. (2.61), 1/s (thesis Table 2.3: 1e3).
+    saturation_lower, saturation_upper : float
+        ``delta^-``, ``delta^+`` of Eq. (2.62), units of the residual.
+    """
+
+    beta: float = 1e3
+    saturation_lower: float = -1.0
+    saturation_upper: float = 1.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
         VaryingGain(self.beta, self.gain_cap)
         SaturationActivation(self.saturation_lower, self.saturation_upper)
 
 
 @dataclass(frozen=True)
-class VPZNNConfig:
-    """Parameters of the VP-ZNN (Eqs. 2.27–2.30) and of its integration.
+class VPZNNConfig(ZeroingConfig):
+    """Parameters of the VP-ZNN (Eqs. 2.27–2.30) and of its integration (:class:`ZeroingConfig`).
 
     Attributes
     ----------
@@ -547,26 +560,13 @@ class VPZNNConfig:
         Gain scale ``mu`` of Eq. (2.28), 1/s (thesis Sec. 2.1.5: 0.01).
     xi : float
         Steepness of the bipolar-sigmoid activation of Eq. (2.28).
-    gain_cap : float
-        Largest gain ``mu exp(t)``, 1/s; ``math.inf`` for the unbounded gain.
-    dt, proximal, proximal_fade, anchor_ratio, scheme, backtracking, tolerance, max_steps
-        As in :class:`VPRNNConfig`.
     """
 
     mu: float = 0.01
     xi: float = 4.0
-    gain_cap: float = 1e8
-    dt: float = 1e-3
-    proximal: float = 0.03
-    proximal_fade: float = 1e-2
-    anchor_ratio: float = 0.1
-    scheme: str = "exact"
-    backtracking: int = 12
-    tolerance: float = 1e-9
-    max_steps: int = 20_000
 
     def __post_init__(self) -> None:
-        _validate_zeroing(self, "VPZNNConfig")
+        super().__post_init__()
         VaryingGain(self.mu, self.gain_cap)
         BipolarSigmoidActivation(self.xi)
 
@@ -623,7 +623,7 @@ def _at_least_one(name: str, value: int) -> None:
         raise SolverConfigError(f"{name} must be an integer >= 1, got {value!r}")
 
 
-def _validate_zeroing(config: VPRNNConfig | VPZNNConfig, cls: str) -> None:
+def _validate_zeroing(config: ZeroingConfig, cls: str) -> None:
     for name in ("dt", "proximal", "proximal_fade", "tolerance"):
         _positive(f"{cls}.{name}", getattr(config, name))
     if not 0.0 < config.anchor_ratio < 1.0:
@@ -815,7 +815,7 @@ class _ZeroingSolver(NetworkSolver):
 
     def __init__(
         self,
-        config: VPRNNConfig | VPZNNConfig,
+        config: ZeroingConfig,
         gain: VaryingGain,
         activation: SaturationActivation | BipolarSigmoidActivation,
     ) -> None:
@@ -1124,5 +1124,6 @@ __all__ = [
     "VPZNNConfig",
     "VPZNNSolver",
     "VaryingGain",
+    "ZeroingConfig",
     "best_euler_gain",
 ]
