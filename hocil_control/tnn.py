@@ -117,6 +117,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hocil.errors import NonFiniteInputError, SolverConfigError, SolverDivergedError
+from hocil_control.checks import check_fields
 from hocil_control.qp import QuadraticProgram
 
 
@@ -167,12 +168,9 @@ class TNNConfig:
     check_every: int = 50
 
     def __post_init__(self) -> None:
-        for name in ("eps_x", "eps_y", "proximal", "penalty", "tolerance"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise SolverConfigError(
-                    f"TNNConfig.{name} must be positive and finite, got {value!r}"
-                )
+        check_fields(
+            self, ("eps_x", "eps_y", "proximal", "penalty", "tolerance"), error=SolverConfigError
+        )
         if not self.eps_y <= self.eps_x:
             raise SolverConfigError(
                 f"TNNConfig: the hidden layer must be the fast one (eps_y <= eps_x), "

@@ -27,11 +27,11 @@ from typing import NamedTuple
 import numpy as np
 
 from hocil.errors import (
-    ControlConfigError,
     InfeasibleQPError,
     NonFiniteInputError,
     SingularJacobianError,
 )
+from hocil_control.checks import check_fields
 from hocil_control.kinematics import ControlledRobot, ControlState
 from hocil_control.limits import merged_velocity_bounds
 from hocil_control.qp import QPSolver, QuadraticProgram, SolverResult
@@ -102,12 +102,7 @@ class TrackerConfig:
     base_reference_weight: float = 100.0
 
     def __post_init__(self) -> None:
-        for name in ("control_rate", "k1", "beta", "singular_patience"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ControlConfigError(
-                    f"TrackerConfig.{name} must be positive and finite, got {value}"
-                )
+        check_fields(self, ("control_rate", "k1", "beta", "singular_patience"))
 
     @property
     def period(self) -> float:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from hocil.errors import ControlConfigError, ControlError
+from hocil.io import atomic_open
 from hocil.report import TrackerSettings, TrackingReport
 from hocil.trajectory import TaskTrajectory
 from hocil_control.executors import Executor
@@ -289,7 +290,7 @@ def write_tracking_csv(tracking_log: TrackingLog, path: str | Path) -> Path:
     ]  # fmt: skip
     err = lg.ee_error
     csv_path = Path(path)
-    with csv_path.open("w", newline="") as fh:
+    with atomic_open(csv_path) as fh:
         writer = csv.writer(fh)
         writer.writerow(header)
         for k in range(lg.t.shape[0]):

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hocil.errors import ControlConfigError
+from hocil_control.checks import check_fields
 from hocil_control.qp import QuadraticProgram, Task, VelocityBounds, build_qp, joint_layout
 from hocil_control.tasks import (
     Constraint,
@@ -78,12 +79,7 @@ class TrackingWeights:
     c2: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("c0", "c1", "c2"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0.0):
-                raise ControlConfigError(
-                    f"TrackingWeights.{name} must be finite and >= 0, got {value}"
-                )
+        check_fields(self, ("c0", "c1", "c2"), positive=False)
         if self.c0 == 0.0 and self.c1 == 0.0:
             raise ControlConfigError(
                 "TrackingWeights: c0 and c1 cannot both be 0 (the QP is unbounded)"

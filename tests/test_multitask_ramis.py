@@ -35,6 +35,22 @@ def _exact(builder: ThreeTaskBuilder) -> QPController:
     return QPController(builder, ReferenceSolver())
 
 
+def _capped(
+    robot: surgical_iiwa.SurgicalIiwa, builder: ThreeTaskBuilder, problem, x_free: np.ndarray
+):  # type: ignore[no-untyped-def]
+    """Cap the fastest joint below its unconstrained rate: the box becomes active.
+
+    Returns the builder with the capped limits, its problem at the same pose
+    and reference, the capped joint and its cap (rad/s).
+    """
+    velocity = robot.velocity.copy()
+    joint = int(np.argmax(np.abs(x_free)))
+    velocity[joint] = 0.8 * abs(x_free[joint])
+    limits = JointLimits(robot.lower, robot.upper, velocity)
+    tight = ThreeTaskBuilder(robot.model, "tool_tip", "tool_base", robot.rcm_point, limits)
+    return tight, tight.problem(problem.q, problem.reference), joint, velocity[joint]
+
+
 def _initial_z(builder: ThreeTaskBuilder, problem) -> np.ndarray:  # type: ignore[no-untyped-def]
     """The networks' start: q_dot = 0, psi = vec((J J^T)^-1), zero multipliers."""
     extra = builder.n_system - builder.n_variables
@@ -235,14 +251,8 @@ def test_w_system_is_the_kkt_of_the_qp(
     rng = np.random.default_rng(18)
     problem = _random_problem(builder, rng)
     if active_bound:
-        # Cap the fastest joint below its unconstrained rate: the box is active.
         x_free = _exact(builder).solve(problem).q_dot
-        velocity = robot.velocity.copy()
-        joint = int(np.argmax(np.abs(x_free)))
-        velocity[joint] = 0.8 * abs(x_free[joint])
-        limits = JointLimits(robot.lower, robot.upper, velocity)
-        builder = ThreeTaskBuilder(robot.model, "tool_tip", "tool_base", robot.rcm_point, limits)
-        problem = builder.problem(problem.q, problem.reference)
+        builder, problem, _, _ = _capped(robot, builder, problem, x_free)
     qp = builder.qp(problem)
     sol = ReferenceSolver().solve(qp)
     assert sol.converged
@@ -456,16 +466,11 @@ def test_vprnn_matches_the_reference_with_an_active_joint_bound(
 ) -> None:
     neural = pytest.importorskip("hocil_control.multitask.neural")
     problem, x_free = next(_interior_problems(builder, range(1, 2)))
-    velocity = robot.velocity.copy()
-    joint = int(np.argmax(np.abs(x_free)))
-    velocity[joint] = 0.8 * abs(x_free[joint])
-    limits = JointLimits(robot.lower, robot.upper, velocity)
-    tight = ThreeTaskBuilder(robot.model, "tool_tip", "tool_base", robot.rcm_point, limits)
-    problem = tight.problem(problem.q, problem.reference)
+    tight, problem, joint, cap = _capped(robot, builder, problem, x_free)
     step = _exact(tight).solve(problem)
     assert step.status == "optimal"
     x_ref = step.q_dot
-    assert abs(abs(x_ref[joint]) - velocity[joint]) < 1e-12  # the bound is active
+    assert abs(abs(x_ref[joint]) - cap) < 1e-12  # the bound is active
     solver = neural.VPRNNSolver(
         neural.VPRNNConfig(**scenario.RamisConfig().solver_options("vprnn"))
     )

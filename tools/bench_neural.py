@@ -30,14 +30,12 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from hocil.errors import SolverDivergedError
 from hocil_control.kkt import kkt_system
 from hocil_control.multitask.neural import (
-    BoundedLinearSystem,
     GradientRNNConfig,
     GradientRNNSolver,
     VPRNNConfig,
@@ -51,30 +49,19 @@ from hocil_control.solvers import ReferenceSolver
 SIZES = {"RAMIS N=31": (16, 15, 7), "OP-swab N=15": (9, 6, 9)}
 
 
-@dataclass
-class Problem:
-    """``min 1/2 x^T Q x + c^T x`` s.t. ``A x = b``, ``lb <= x <= ub``."""
+def problem(
+    Q: np.ndarray, c: np.ndarray, A: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> QuadraticProgram:
+    """``min 1/2 x^T Q x + c^T x`` s.t. ``A x = b``, ``lb <= x <= ub``.
 
-    Q: np.ndarray
-    c: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
-
-    def system(self) -> BoundedLinearSystem:
-        """The KKT system ``W z = l``, ``z = (x, lambda)``, box on ``x`` (the one KKT function)."""
-        return kkt_system(self.qp())
-
-    def qp(self) -> QuadraticProgram:
-        """The same problem for the reference solver."""
-        n = self.c.shape[0]
-        return QuadraticProgram(
-            self.Q, self.c, self.A, self.b, np.zeros((0, n)), np.zeros(0), self.lb, self.ub
-        )
+    The networks solve its KKT system ``kkt_system(qp)``, ``z = (x, lambda)``
+    with the box on ``x``; daqp solves the QP itself.
+    """
+    n = c.shape[0]
+    return QuadraticProgram(Q, c, A, b, np.zeros((0, n)), np.zeros(0), lb, ub)
 
 
-def random_problem(rng: np.random.Generator, n: int, m: int, n_bounded: int) -> Problem:
+def random_problem(rng: np.random.Generator, n: int, m: int, n_bounded: int) -> QuadraticProgram:
     root = rng.normal(size=(n, n))
     Q = root @ root.T / n + rng.uniform(0.05, 0.5) * np.eye(n)
     A = rng.normal(size=(m, n))
@@ -83,7 +70,7 @@ def random_problem(rng: np.random.Generator, n: int, m: int, n_bounded: int) -> 
     lb, ub = -half, half.copy()
     lb[n_bounded:] = -np.inf
     ub[n_bounded:] = np.inf
-    return Problem(Q, 3.0 * rng.normal(size=n), A, b, lb, ub)
+    return problem(Q, 3.0 * rng.normal(size=n), A, b, lb, ub)
 
 
 class Moving:
@@ -95,11 +82,11 @@ class Moving:
         self.dA = 0.2 * rng.normal(size=(m, n))
         self.dc = rng.normal(size=n)
 
-    def at(self, t: float) -> Problem:
+    def at(self, t: float) -> QuadraticProgram:
         """The problem at time ``t`` (s)."""
         s = math.sin(2.0 * t)
         p = self.base
-        return Problem(p.Q + s * self.dQ, p.c + s * self.dc, p.A + s * self.dA, p.b, p.lb, p.ub)
+        return problem(p.P + s * self.dQ, p.q + s * self.dc, p.A + s * self.dA, p.b, p.lb, p.ub)
 
 
 SOLVERS: dict[str, Callable[[], object]] = {
@@ -119,12 +106,12 @@ def convergence(args: argparse.Namespace) -> None:
     for size, (n, m, nb) in SIZES.items():
         rng = np.random.default_rng(args.seed)
         problems = [random_problem(rng, n, m, nb) for _ in range(args.instances)]
-        exact = [ReferenceSolver().solve(p.qp()).x for p in problems]
+        exact = [ReferenceSolver().solve(p).x for p in problems]
         starts = [args.scale * rng.normal(size=n + m) for _ in problems]
         for name, make in SOLVERS.items():
             times, steps, errors, ok = [], [], [], 0
             for p, x, z0 in zip(problems, exact, starts, strict=True):
-                sol = make().solve(p.system(), z0=z0)  # type: ignore[attr-defined]
+                sol = make().solve(kkt_system(p), z0=z0)  # type: ignore[attr-defined]
                 ok += bool(sol.converged)
                 times.append(sol.network_time)
                 steps.append(sol.iterations)
@@ -154,8 +141,8 @@ def per_period(args: argparse.Namespace) -> None:
         moving = Moving(np.random.default_rng(args.seed + 1), n, m, nb)
         times = np.arange(1, round(args.horizon / period) + 1) * period
         problems = [moving.at(float(t)) for t in times]
-        systems = [p.system() for p in problems]
-        qps = [p.qp() for p in problems]
+        systems = [kkt_system(p) for p in problems]
+        qps = list(problems)
         exact, ref_wall = [], []
         for qp in qps:
             start = time.perf_counter()
@@ -182,7 +169,7 @@ def gain_cap(args: argparse.Namespace) -> None:
     print("\n3. Gain cap (VPRNN, RAMIS size, online, 2 s calls, dt = 0.5 s)")
     n, m, nb = SIZES["RAMIS N=31"]
     moving = Moving(np.random.default_rng(args.seed + 2), n, m, nb)
-    slow = [moving.at(0.01 * float(t)).system() for t in np.arange(1, 351) * 2.0]
+    slow = [kkt_system(moving.at(0.01 * float(t))) for t in np.arange(1, 351) * 2.0]
     runs = {}
     for cap in (1e8, math.inf):
         solver = VPRNNSolver(VPRNNConfig(gain_cap=cap, dt=0.5))
@@ -191,7 +178,7 @@ def gain_cap(args: argparse.Namespace) -> None:
     print(f"   max |z_capped - z_uncapped| over t in [0, 700] s: {diff:.2g}")
     # Forward Euler of Eq. (2.63) on an inactive box (no kinks), warm-started at the solution.
     wide = Moving(np.random.default_rng(args.seed + 3), n, m, 0)
-    fast = [wide.at(float(t)).system() for t in np.arange(0, 2001) * 1e-3]
+    fast = [kkt_system(wide.at(float(t))) for t in np.arange(0, 2001) * 1e-3]
     z0 = VPRNNSolver().solve(fast[0]).z
     first_bad = math.nan
     for cap in (math.inf, 1e3):

@@ -169,6 +169,7 @@ import numpy as np
 from scipy.linalg import get_lapack_funcs
 
 from hocil.errors import SolverConfigError, SolverDivergedError, SystemValidationError
+from hocil_control.checks import check_number
 
 _LOG = logging.getLogger(__name__)
 
@@ -601,7 +602,7 @@ class GradientRNNConfig:
 
     def __post_init__(self) -> None:
         for name in ("mu", "dt", "tolerance"):
-            _positive(f"GradientRNNConfig.{name}", getattr(self, name))
+            check_number(f"GradientRNNConfig.{name}", getattr(self, name), error=SolverConfigError)
         if not 0.0 < self.step_safety <= 1.0:
             raise SolverConfigError(
                 f"GradientRNNConfig.step_safety must be in (0, 1], got {self.step_safety!r}"
@@ -613,11 +614,6 @@ class GradientRNNConfig:
         _at_least_one("GradientRNNConfig.max_steps", self.max_steps)
 
 
-def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-        raise SolverConfigError(f"{name} must be positive and finite, got {value!r}")
-
-
 def _at_least_one(name: str, value: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise SolverConfigError(f"{name} must be an integer >= 1, got {value!r}")
@@ -625,7 +621,7 @@ def _at_least_one(name: str, value: int) -> None:
 
 def _validate_zeroing(config: ZeroingConfig, cls: str) -> None:
     for name in ("dt", "proximal", "proximal_fade", "tolerance"):
-        _positive(f"{cls}.{name}", getattr(config, name))
+        check_number(f"{cls}.{name}", getattr(config, name), error=SolverConfigError)
     if not 0.0 < config.anchor_ratio < 1.0:
         raise SolverConfigError(
             f"{cls}.anchor_ratio must be in (0, 1), got {config.anchor_ratio!r}"

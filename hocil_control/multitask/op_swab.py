@@ -103,6 +103,7 @@ import numpy as np
 import pinocchio as pin
 
 from hocil.errors import ModelParameterError
+from hocil_control.checks import check_fields, check_number
 from hocil_control.limits import merged_velocity_bounds
 from hocil_control.multitask.controller import QPController, TipReference
 from hocil_control.multitask.line_constraint import LineConstraintValue, point_line_error, skew
@@ -132,11 +133,6 @@ M_TASK = 3
 M_OCC = 2
 
 
-def _positive(owner: str, name: str, value: float) -> None:
-    if isinstance(value, bool) or not (math.isfinite(value) and value > 0.0):
-        raise ModelParameterError(f"{owner}.{name} must be finite and > 0, got {value!r}")
-
-
 @dataclass(frozen=True)
 class OpSwabWeights:
     """Weights of Eq. (2.22) (thesis Sec. 2.1.5: 0.1, 10, 10).
@@ -159,8 +155,7 @@ class OpSwabWeights:
     joint_weights: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        for name in ("eps0", "eps1", "eps2"):
-            _positive("OpSwabWeights", name, getattr(self, name))
+        check_fields(self, ("eps0", "eps1", "eps2"), error=ModelParameterError)
         if self.joint_weights is not None:
             if len(self.joint_weights) != N_JOINTS:
                 raise ModelParameterError(
@@ -168,7 +163,7 @@ class OpSwabWeights:
                     f"got {len(self.joint_weights)}"
                 )
             for i, w in enumerate(self.joint_weights):
-                _positive("OpSwabWeights", f"joint_weights[{i}]", w)
+                check_number(f"OpSwabWeights.joint_weights[{i}]", w, error=ModelParameterError)
 
 
 @dataclass(frozen=True)
@@ -192,8 +187,7 @@ class OpSwabGains:
     sigma: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "sigma"):
-            _positive("OpSwabGains", name, getattr(self, name))
+        check_fields(self, ("k1", "k2", "sigma"), error=ModelParameterError)
 
 
 @dataclass

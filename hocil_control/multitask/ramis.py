@@ -148,6 +148,7 @@ import numpy as np
 import pinocchio as pin
 
 from hocil.errors import ControlConfigError, ModelParameterError
+from hocil_control.checks import check_fields
 from hocil_control.limits import merged_velocity_bounds
 from hocil_control.multitask.controller import ControlStep, TipReference, scale_into_box
 from hocil_control.multitask.line_constraint import LineConstraintValue, LinkThroughPoint
@@ -201,17 +202,9 @@ class RamisWeights:
     k2: float = 5.0
 
     def __post_init__(self) -> None:
-        for name in ("h0", "h1", "h2", "h3", "h4", "k1", "k2"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not np.isfinite(value) or value < 0.0:
-                raise ModelParameterError(
-                    f"RamisWeights.{name} must be finite and >= 0, got {value!r}"
-                )
-        for name in ("h1", "k1", "k2"):
-            if getattr(self, name) <= 0.0:
-                raise ModelParameterError(
-                    f"RamisWeights.{name} must be positive, got {getattr(self, name)}"
-                )
+        names = ("h0", "h1", "h2", "h3", "h4", "k1", "k2")
+        check_fields(self, names, positive=False, error=ModelParameterError)
+        check_fields(self, ("h1", "k1", "k2"), error=ModelParameterError)
 
 
 #: Table 2.3's row for the RNN baseline of [69]: h0 = h1 = 0.01, h2 = h4 = 1, k1 = 5.

@@ -72,6 +72,20 @@ class ScenarioModule(Protocol):
         ...
 
 
+def part_progress(
+    progress: Callable[[float], None] | None, index: int, count: int
+) -> Callable[[float], None] | None:
+    """The progress callback of run ``index`` of ``count``, reporting into ``progress``."""
+    if progress is None:
+        return None
+    report = progress
+
+    def part(fraction: float) -> None:
+        report((index + fraction) / count)
+
+    return part
+
+
 # --------------------------------------------------------------------------- parsing helpers
 def controller_names(
     rd: FieldReader, value: Any, path: str, known: Sequence[str], allow_empty: bool = False
@@ -146,5 +160,6 @@ __all__ = [
     "ScenarioResult",
     "check_solver_config",
     "controller_names",
+    "part_progress",
     "solver_section",
 ]

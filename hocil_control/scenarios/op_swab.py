@@ -66,6 +66,7 @@ import numpy as np
 
 from hocil.errors import ModelParameterError, ScenarioSetupError
 from hocil.fields import FieldReader
+from hocil.io import atomic_open
 from hocil.report import OpSwabControllerReport, OpSwabReport
 from hocil.trajectory import minimum_jerk
 from hocil_control.executors import JointIntegrator
@@ -82,7 +83,12 @@ from hocil_control.multitask.op_swab import (
     solve_configuration,
 )
 from hocil_control.robots.rfc_swab import JOINT_NAMES
-from hocil_control.scenarios.base import ScenarioResult, controller_names, solver_section
+from hocil_control.scenarios.base import (
+    ScenarioResult,
+    controller_names,
+    part_progress,
+    solver_section,
+)
 from hocil_control.solvers import SOLVERS, SolverOptions, make_solver
 
 logger = logging.getLogger(__name__)
@@ -803,12 +809,7 @@ def run(
     logs: list[RunLog] = []
     count = len(config.controllers)
     for i, kind in enumerate(config.controllers):
-
-        def report(fraction: float, i: int = i) -> None:
-            if progress is not None:
-                progress((i + fraction) / count)
-
-        logs.append(simulate(config, env, kind, progress=report))
+        logs.append(simulate(config, env, kind, progress=part_progress(progress, i, count)))
     per = {log.controller: run_report(config, env, log) for log in logs}
     result = OpSwabReport(
         controllers=per,
@@ -908,7 +909,7 @@ def write_csv(log: RunLog, path: Path) -> Path:
         "solve_time_us",
         "residual",
     ]
-    with path.open("w", newline="") as fh:
+    with atomic_open(path) as fh:
         writer = csv.writer(fh)
         writer.writerow(header)
         ee = log.ee_error
@@ -986,20 +987,19 @@ def plot_runs(config: OpSwabConfig, env: Setup, logs: Sequence[RunLog], path: Pa
         title="(c) velocities and merged bounds (dotted)",
         ylim=(-1.05, 1.05),
     )
-    ax = fig.add_subplot(2, 3, 4)
-    for log in logs:
-        ax.semilogy(log.t, np.maximum(log.ee_error * mm, 1e-6), lw=1, label=log.controller)
-    ax.axhline(config.ee_error_bound * mm, color="k", ls="--", lw=0.8, label="0.2 mm")
-    ax.set(xlabel="t [s]", ylabel="|l_n - l_nd| [mm]", title="(d) tip error")
-    ax.legend(fontsize=7)
-    ax.grid(True, alpha=0.3)
-    ax = fig.add_subplot(2, 3, 5)
-    for log in logs:
-        ax.semilogy(log.t, np.maximum(log.occ_error * mm, 1e-6), lw=1, label=log.controller)
-    ax.axhline(config.occ_error_bound * mm, color="k", ls="--", lw=0.8, label="0.5 mm")
-    ax.set(xlabel="t [s]", ylabel="|E_occ| [mm]", title="(e) OCC error")
-    ax.legend(fontsize=7)
-    ax.grid(True, alpha=0.3)
+    panels = (
+        ("ee_error", config.ee_error_bound, "|l_n - l_nd| [mm]", "(d) tip error"),
+        ("occ_error", config.occ_error_bound, "|E_occ| [mm]", "(e) OCC error"),
+    )
+    for index, (series, bound, ylabel, title) in enumerate(panels, start=4):
+        ax = fig.add_subplot(2, 3, index)
+        for log in logs:
+            error = np.maximum(getattr(log, series) * mm, 1e-6)
+            ax.semilogy(log.t, error, lw=1, label=log.controller)
+        ax.axhline(bound * mm, color="k", ls="--", lw=0.8, label=f"{bound * mm:g} mm")
+        ax.set(xlabel="t [s]", ylabel=ylabel, title=title)
+        ax.legend(fontsize=7)
+        ax.grid(True, alpha=0.3)
     ax = fig.add_subplot(2, 3, 6)
     for log in logs:
         ax.plot(log.t, log.q[:, 8], lw=1, label=f"P, {log.controller}")

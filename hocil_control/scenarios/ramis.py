@@ -106,8 +106,10 @@ import numpy as np
 
 from hocil.errors import ControlConfigError, ScenarioSetupError
 from hocil.fields import FieldReader
+from hocil.io import atomic_open
 from hocil.report import RamisControllerReport, RamisReport
 from hocil.trajectory import minimum_jerk
+from hocil_control.checks import check_fields
 from hocil_control.executors import JointIntegrator
 from hocil_control.loop import Controller, Recorder, run_loop
 from hocil_control.multitask.controller import ControlStep, QPController, TipReference
@@ -125,6 +127,7 @@ from hocil_control.scenarios.base import (
     ScenarioResult,
     check_solver_config,
     controller_names,
+    part_progress,
     solver_section,
 )
 from hocil_control.solvers import SOLVERS, SolverOptions, make_solver
@@ -331,14 +334,8 @@ class RamisConfig:
     def __post_init__(self) -> None:
         if self.task not in TASKS:
             raise ControlConfigError(f"RamisConfig.task must be one of {TASKS}, got {self.task!r}")
-        for name in ("depth", "move_time", "dt", "beta", "alpha", "ee_tolerance"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ControlConfigError(f"RamisConfig.{name} must be positive, got {value!r}")
-        for name in ("hold_time", "settle_time"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ControlConfigError(f"RamisConfig.{name} must be >= 0, got {value!r}")
+        check_fields(self, ("depth", "move_time", "dt", "beta", "alpha", "ee_tolerance"))
+        check_fields(self, ("hold_time", "settle_time"), positive=False)
         if not self.rcm_tolerance > 0.0:
             raise ControlConfigError(
                 f"RamisConfig.rcm_tolerance must be positive, got {self.rcm_tolerance}"
@@ -899,11 +896,6 @@ def run(
     logs: list[RamisLog] = []
     n = len(config.controllers)
     for i, name in enumerate(config.controllers):
-
-        def sub_progress(fraction: float, i: int = i) -> None:
-            if progress is not None:
-                progress((i + fraction) / n)
-
         logs.append(
             simulate(
                 make_controller(name, config, env),
@@ -913,7 +905,7 @@ def run(
                 config.dt,
                 robot=env.robot,
                 collision_every=config.collision_every,
-                progress=sub_progress,
+                progress=part_progress(progress, i, n),
             )
         )
     if progress is not None:
@@ -1006,8 +998,7 @@ def write_csv(entry: RamisLog, path: Path) -> Path:
     header += [f"tip_{a}" for a in "xyz"] + [f"target_{a}" for a in "xyz"]
     header += [f"q{i + 1}" for i in range(m)] + [f"qd{i + 1}" for i in range(m)]
     header += ["solve_time_s", "residual", "iterations", "status"]
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as fh:
+    with atomic_open(path) as fh:
         writer = csv.writer(fh)
         writer.writerow(header)
         for k in range(entry.t.shape[0]):
@@ -1019,7 +1010,6 @@ def write_csv(entry: RamisLog, path: Path) -> Path:
             row += [f"{entry.solve_time[k]:.3e}", f"{entry.residual[k]:.3e}"]
             row += [int(entry.iterations[k]), entry.status[k]]
             writer.writerow(row)
-    tmp.replace(path)
     return path
 
 
