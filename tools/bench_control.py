@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
             executor=executor,
             duration=args.duration,
             warmup=args.warmup,
-            check_solver=solver == "tnn",
+            check_solver=solver != "reference",
         )
         trajectory = make_source(config, None, robot=robot.robot).trajectory(config.tracker.period)
         start = time.perf_counter()

@@ -18,7 +18,6 @@ from typing import Any, Protocol
 from hocil.errors import ControlConfigError
 from hocil.fields import FieldReader
 from hocil.report import Report
-from hocil_control.solvers import SOLVERS
 
 
 @dataclass
@@ -129,7 +128,7 @@ def solver_section(
     WorldFileError
         Naming the field: an unknown name, a wrong type, a rejected value.
     """
-    cls = SOLVERS.get(solver).config_class
+    cls = _config_class(solver)
     names = tuple(f.name for f in dataclasses.fields(cls)) if cls is not None else ()
     section = rd.mapping(value, path, names)
     out: dict[str, Any] = {}
@@ -146,13 +145,21 @@ def solver_section(
 
 def check_solver_config(rd: FieldReader, path: str, solver: str, fields: Mapping[str, Any]) -> None:
     """Build solver ``solver``'s configuration from ``fields``; a rejection names ``path``."""
-    cls = SOLVERS.get(solver).config_class
+    cls = _config_class(solver)
     if cls is None:
         return
     try:
         cls(**fields)
     except (ControlConfigError, TypeError, ValueError) as exc:
         raise rd.fail(path, str(exc)) from exc
+
+
+def _config_class(solver: str) -> type | None:
+    # The registry pulls in every solver; a scenario file that names none
+    # (fuzzy_smc) should not pay for importing them.
+    from hocil_control.solvers import SOLVERS
+
+    return SOLVERS.get(solver).config_class
 
 
 __all__ = [
