@@ -179,15 +179,18 @@ class VariableLayout:
         N, the number of variables.
     names : tuple of str
         Variable names, length N.
+    slices : dict
+        Block name -> its index range (``layout.slices["qd"]`` is
+        ``layout["qd"]`` without a method call, for the tasks' hot path).
     """
 
     def __init__(self, blocks: Sequence[tuple[str, int]], names: Sequence[str] | None = None):
-        self._slices: dict[str, slice] = {}
+        self.slices: dict[str, slice] = {}
         start = 0
         for block, size in blocks:
-            if size < 0 or block in self._slices:
+            if size < 0 or block in self.slices:
                 raise SolverConfigError(f"VariableLayout: bad or repeated block {block!r}")
-            self._slices[block] = slice(start, start + int(size))
+            self.slices[block] = slice(start, start + int(size))
             start += int(size)
         self.size = start
         if names is None:
@@ -200,23 +203,23 @@ class VariableLayout:
 
     def __getitem__(self, block: str) -> slice:
         """The index range of ``block``."""
-        return self._slices[block]
+        return self.slices[block]
 
     def __contains__(self, block: object) -> bool:
-        return block in self._slices
+        return block in self.slices
 
     def block_size(self, block: str) -> int:
         """Number of variables of ``block``."""
-        s = self._slices[block]
+        s = self.slices[block]
         return s.stop - s.start
 
     @property
     def blocks(self) -> tuple[str, ...]:
         """Block names, in order."""
-        return tuple(self._slices)
+        return tuple(self.slices)
 
     def __repr__(self) -> str:
-        parts = ", ".join(f"{b}: {s.stop - s.start}" for b, s in self._slices.items())
+        parts = ", ".join(f"{b}: {s.stop - s.start}" for b, s in self.slices.items())
         return f"VariableLayout({parts})"
 
 
@@ -234,10 +237,14 @@ def joint_layout(
 
 # --------------------------------------------------------------------------- contributions
 class Objective(NamedTuple):
-    """``1/2 x_I^T H x_I + c^T x_I`` on the variables ``I = block`` (all when None)."""
+    """``1/2 x_I^T H x_I + c^T x_I`` on the variables ``I = block`` (all when None).
 
-    H: np.ndarray
-    c: np.ndarray
+    ``H`` has shape (k, k); shape (k,) or a number is a diagonal
+    ``diag(H)`` (``H I``). ``c`` has shape (k,), None for zero.
+    """
+
+    H: np.ndarray | float
+    c: np.ndarray | None
     block: slice | None = None
 
 
@@ -256,10 +263,13 @@ class Inequality(NamedTuple):
 
 
 class Bounds(NamedTuple):
-    """``lower <= x_I <= upper`` on the variables ``I = block`` (all when None)."""
+    """``lower <= x_I <= upper`` on the variables ``I = block`` (all when None).
 
-    lower: np.ndarray
-    upper: np.ndarray
+    ``lower`` and ``upper`` have shape (k,) or are numbers (the same for all).
+    """
+
+    lower: np.ndarray | float
+    upper: np.ndarray | float
     block: slice | None = None
 
 
@@ -298,7 +308,9 @@ def build_qp(
 
     Objectives are summed, equality and inequality rows stacked in the order
     of the tasks (their multipliers follow that order), and boxes
-    intersected (variables without one are free).
+    intersected (variables without one are free). A task's arrays may be
+    used without a copy, so tasks return fresh arrays (or read-only ones,
+    which are copied).
 
     Parameters
     ----------
@@ -314,22 +326,29 @@ def build_qp(
     N = layout.size
     P = np.zeros((N, N))
     q = np.zeros(N)
-    lb = np.full(N, -np.inf)
-    ub = np.full(N, np.inf)
+    lower, upper = _free_box(N)
+    lb, ub = lower.copy(), upper.copy()
     eq_rows: list[np.ndarray] = []
     eq_rhs: list[np.ndarray] = []
     in_rows: list[np.ndarray] = []
     in_rhs: list[np.ndarray] = []
+    boxed: list[slice] = []
+    # The builder runs twice per control period: the cheap cases (a diagonal
+    # term, a block's first box) skip the general array operations.
     for task in tasks:
         objective = task.objective(layout)
         if objective is not None:
-            i = objective.block
+            H, c, i = objective
             if i is None:
-                P += objective.H
-                q += objective.c
-            else:
-                P[i, i] += objective.H
-                q[i] += objective.c
+                i = slice(0, N)
+            if isinstance(H, np.ndarray) and H.ndim == 2:
+                P[i, i] += H
+            elif i.stop - i.start == 1:
+                P[i.start, i.start] += float(H)
+            else:  # a diagonal
+                P.reshape(-1)[i.start * (N + 1) : i.stop * (N + 1) : N + 1] += H
+            if c is not None:
+                q[i] += c
         equality = task.equality(layout)
         if equality is not None:
             eq_rows.append(equality.A)
@@ -340,9 +359,19 @@ def build_qp(
             in_rhs.append(inequality.h)
         box = task.bounds(layout)
         if box is not None:
-            i = slice(None) if box.block is None else box.block
-            lb[i] = np.maximum(lb[i], box.lower)
-            ub[i] = np.minimum(ub[i], box.upper)
+            i = slice(0, N) if box.block is None else box.block
+            overlap = False
+            for j in boxed:
+                if i.start < j.stop and j.start < i.stop:
+                    overlap = True
+                    break
+            if overlap:
+                lb[i] = np.maximum(lb[i], box.lower)
+                ub[i] = np.minimum(ub[i], box.upper)
+            else:
+                lb[i] = box.lower
+                ub[i] = box.upper
+            boxed.append(i)
     return QuadraticProgram(
         P=P,
         q=q,
@@ -358,9 +387,27 @@ def build_qp(
     )
 
 
+@functools.lru_cache(maxsize=64)
+def _empty(width: int | None) -> np.ndarray:
+    """An empty row block (shape (0, width)) or vector (width None), shared: it holds no data.
+
+    Writeable, because C solvers (daqp) refuse read-only buffers.
+    """
+    return np.zeros((0, width)) if width is not None else np.zeros(0)
+
+
+@functools.lru_cache(maxsize=64)
+def _free_box(n: int) -> tuple[np.ndarray, np.ndarray]:
+    lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
+    lower.flags.writeable = upper.flags.writeable = False
+    return lower, upper
+
+
 def _stack(parts: list[np.ndarray], width: int | None) -> np.ndarray:
     if not parts:
-        return np.zeros((0, width)) if width is not None else np.zeros(0)
+        return _empty(width)
+    if len(parts) == 1 and parts[0].flags.writeable:
+        return parts[0]  # a task's fresh array (read-only ones are shared: copied)
     return np.concatenate(parts)
 
 

@@ -58,7 +58,7 @@ Constraint = Literal["equality", "band", "none"]
 def _joint_rows(layout: VariableLayout, jacobian: np.ndarray) -> np.ndarray:
     """``[J, 0]``: ``J`` (shape (m, n)) on the joint block of a (m, N) row block."""
     rows = np.zeros((jacobian.shape[0], layout.size))
-    rows[:, layout[JOINTS]] = jacobian
+    rows[:, layout.slices[JOINTS]] = jacobian
     return rows
 
 
@@ -90,13 +90,10 @@ class JointRegularization(Task):
     name = "joint_regularization"
 
     def objective(self, layout: VariableLayout) -> Objective:
-        """Diagonal ``H`` and ``c = -W theta_dot_ref`` on the joint block."""
-        n = layout.block_size(JOINTS)
+        """The diagonal ``W`` of ``H`` and ``c = -W theta_dot_ref`` on the joint block."""
         w = self.weight if self.joint_weights is None else self.weight * self.joint_weights
-        H = np.zeros((n, n))
-        H.flat[:: n + 1] = w
-        c = np.zeros(n) if self.reference is None else -(w * self.reference)
-        return Objective(H, c, layout[JOINTS])
+        c = None if self.reference is None else -(w * self.reference)
+        return Objective(w, c, layout.slices[JOINTS])
 
 
 @dataclass
@@ -141,9 +138,12 @@ class VelocityTask(Task):
         """``w J^T J`` and ``-w J^T v`` on the joint block (None without a penalty)."""
         if self.weight == 0.0:
             return None
-        J = self.jacobian
+        J, w = self.jacobian, self.weight
         gram = J.T @ J if self.gram is None else self.gram
-        return Objective(self.weight * gram, -(self.weight * (self.target @ J)), layout[JOINTS])
+        c = self.target @ J
+        if w != 1.0:  # 1 * x is x: stage 1 skips two products every period
+            gram, c = w * gram, w * c
+        return Objective(gram, -c, layout.slices[JOINTS])
 
     def equality(self, layout: VariableLayout) -> Equality | None:
         """The rows ``[J, 0] x = v`` when the constraint is an equality."""
@@ -249,17 +249,18 @@ class InfinityNorm(Task):
 
     def objective(self, layout: VariableLayout) -> Objective:
         """``c2`` on ``varsigma``."""
-        return Objective(np.array([[self.weight]]), np.zeros(1), layout[self.block])
+        return Objective(self.weight, None, layout.slices[self.block])
 
     def inequality(self, layout: VariableLayout) -> Inequality:
         """``E x <= 0`` (a fresh copy of the cached ``E``)."""
-        E, zeros = self.constraint(layout.block_size(JOINTS))
+        joints = layout.slices[JOINTS]
+        E, zeros = self.constraint(joints.stop - joints.start)
         return Inequality(E, zeros)
 
     def bounds(self, layout: VariableLayout) -> Bounds:
         """``0 <= varsigma <= max(-min lower, max upper)``."""
         top = max(-float(self.joint_bounds.lower.min()), float(self.joint_bounds.upper.max()))
-        return Bounds(np.zeros(1), np.array([top]), layout[self.block])
+        return Bounds(0.0, top, layout.slices[self.block])
 
     @staticmethod
     def constraint(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -297,7 +298,7 @@ class ManipulabilityTask(Task):
     def objective(self, layout: VariableLayout) -> Objective:
         """The off-diagonal blocks over the whole layout (joints and ``psi``)."""
         H = np.zeros((layout.size, layout.size))
-        qd, psi = layout[JOINTS], layout["psi"]
+        qd, psi = layout.slices[JOINTS], layout.slices["psi"]
         H[qd, psi] = -self.weight * self.diamond
         H[psi, qd] = -self.weight * self.diamond.T
         return Objective(H, np.zeros(layout.size))
@@ -323,13 +324,13 @@ class InverseGramTask(Task):
         """``h4 K^2`` and ``-h4 K vec(I)`` on ``psi`` (``K`` is symmetric)."""
         K = self.kron
         return Objective(
-            self.weight * (K @ K), -(self.weight * (K @ self._identity())), layout["psi"]
+            self.weight * (K @ K), -(self.weight * (K @ self._identity())), layout.slices["psi"]
         )
 
     def equality(self, layout: VariableLayout) -> Equality:
         """Rows ``[0, K] x = vec(I_n)``."""
         rows = np.zeros((self.kron.shape[0], layout.size))
-        rows[:, layout["psi"]] = self.kron
+        rows[:, layout.slices["psi"]] = self.kron
         return Equality(rows, self._identity())
 
 
@@ -342,7 +343,7 @@ class JointVelocityBounds(Task):
 
     def bounds(self, layout: VariableLayout) -> Bounds:
         """``lower <= theta_dot <= upper``."""
-        return Bounds(self.limits.lower, self.limits.upper, layout[JOINTS])
+        return Bounds(self.limits.lower, self.limits.upper, layout.slices[JOINTS])
 
 
 __all__ = [

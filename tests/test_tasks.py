@@ -90,9 +90,9 @@ def test_boxes_intersect_and_blocks_are_typed() -> None:
     infinity = InfinityNorm(0.5, bounds)
     box = infinity.bounds(layout)
     assert isinstance(box, contracts.Bounds) and box.block == slice(2, 3)
-    assert box.upper[0] == 3.0 and box.lower[0] == 0.0  # max |bound|
+    assert box.upper == 3.0 and box.lower == 0.0  # max |bound|
     objective = infinity.objective(layout)
-    assert isinstance(objective, contracts.Objective) and objective.H.shape == (1, 1)
+    assert isinstance(objective, contracts.Objective) and objective.H == 0.5  # c2 I
     tighter = JointVelocityBounds(
         contracts.VelocityBounds(np.array([-0.5, -5.0]), np.array([5.0, 0.2]))
     )
