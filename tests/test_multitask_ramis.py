@@ -9,6 +9,7 @@ import pinocchio as pin
 import pytest
 
 from hocil.errors import WorldFileError
+from hocil.report import check_keys
 from hocil.scenarios import load_scenario
 from hocil_control.kkt import kkt_system
 from hocil_control.multitask.controller import QPController, TipReference, scale_into_box
@@ -389,6 +390,7 @@ def test_scenario_run_writes_outputs_and_meets_its_bounds(tmp_path: Path) -> Non
     )
     result = scenario.run(config, tmp_path)
     assert result.ok, result.summary
+    check_keys(result.metrics)  # SI units in the keys (hocil.report)
     figures = result.metrics["controllers"]
     for name in ("vprnn", "nullspace", "reference"):
         assert figures[name]["ee_error_steady_max_m"] < 2e-4, name

@@ -10,6 +10,7 @@ import pytest
 
 from hocil.errors import WorldFileError
 from hocil.registry import UnknownNameError
+from hocil.report import check_keys
 from hocil.scenarios import load_scenario
 from hocil_control.kkt import kkt_system
 from hocil_control.multitask import mpa
@@ -356,6 +357,7 @@ def test_short_scenario_tracks_with_the_occ_constraint(tmp_path: Path) -> None:
     )
     result = scenario.run(config, tmp_path)
     assert result.ok, result.summary
+    check_keys(result.metrics)  # SI units in the keys (hocil.report)
     m = result.metrics["controllers"]["reference"]
     assert m["ee_error_steady_max_m"] < 2e-4 and m["occ_error_steady_max_m"] < 5e-4
     assert m["positions_within_limits"] and m["velocities_within_bounds"]
