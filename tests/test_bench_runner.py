@@ -20,6 +20,7 @@ from ompl.tools import readBenchmarkLog
 
 from hocil.cli import bench as cli
 from hocil.errors import BenchConfigError
+from hocil_plan.bench import __version__ as bench_version
 from hocil_plan.bench.journal import Journal
 from hocil_plan.bench.report import compare_databases
 from hocil_plan.bench.runner import (
@@ -132,7 +133,7 @@ def test_log_is_read_back_by_ompl_into_the_same_database(
         "simple/0001",
         2,
         0.3,
-        "hocil 0.1.0",
+        f"hocil {bench_version}",
     )
     _, planners = _table(ompl_db, "plannerConfigs")
     assert sorted(p[1] for p in planners) == [

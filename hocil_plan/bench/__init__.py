@@ -35,6 +35,8 @@ from __future__ import annotations
 
 from importlib import metadata
 
+import hocil
+
 
 def _version(dist: str, fallback: str) -> str:
     try:
@@ -43,7 +45,7 @@ def _version(dist: str, fallback: str) -> str:
         return fallback
 
 
-__version__ = _version("hocil", "0.1.0")
+__version__ = _version("hocil", hocil.__version__)
 
 
 def ompl_version() -> str:
