@@ -71,14 +71,18 @@ class ControlState:
         heading is not wrapped.
     wheels : ndarray, shape (2,) or (0,)
         Wheel angles ``(theta_l, theta_r)``, rad; empty without wheels.
+    velocity : ndarray, shape (n_arm,) or (0,)
+        Measured arm joint velocities, rad/s, where the executor measures
+        them (MuJoCo: what a torque controller needs); empty otherwise.
     """
 
     q: np.ndarray
     wheels: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def copy(self) -> ControlState:
         """Deep copy."""
-        return ControlState(self.q.copy(), self.wheels.copy())
+        return ControlState(self.q.copy(), self.wheels.copy(), self.velocity.copy())
 
 
 @dataclass(frozen=True)

@@ -464,7 +464,8 @@ class MujocoExecutor:
         ControlState
             ``q`` (shape (n_q,)): ``(x_m, y_m, psi)`` of P_M (differential drive,
             psi unwrapped) or the holonomic base pose, then the arm joints, rad;
-            ``wheels`` (shape (2,) or (0,)): wheel angles, rad.
+            ``wheels`` (shape (2,) or (0,)): wheel angles, rad; for a fixed
+            base, ``velocity``: the measured joint velocities, rad/s.
         """
         qpos = self.data.qpos
         q = np.empty(self._nq_plan)
@@ -477,7 +478,7 @@ class MujocoExecutor:
             return ControlState(q, qpos[self._wheel_q].copy())
         if self._planar_q is not None:
             q[:3] = qpos[self._planar_q]
-        return ControlState(q, np.zeros(0))
+        return ControlState(q, np.zeros(0), np.array(self.data.qvel[self._arm_v]))
 
     @property
     def velocity(self) -> np.ndarray:

@@ -124,6 +124,7 @@ from hocil.fields import FieldReader
 from hocil.report import FuzzySmcReport, FuzzySmcVariantReport
 from hocil.world import Obstacle
 from hocil_control.kinematics import ControlState
+from hocil_control.loop import Recorder, run_loop
 from hocil_control.mjcf import MjcfModel, MjcfRobot
 from hocil_control.mujoco_executor import MujocoExecutor
 from hocil_control.robots.iiwa_arm import (
@@ -135,6 +136,7 @@ from hocil_control.robots.iiwa_arm import (
 from hocil_control.scenarios.base import ScenarioResult
 from hocil_control.sliding_mode import (
     CartesianPDController,
+    ControlOutput,
     FuzzyApproximator,
     FuzzyBasis,
     FuzzySlidingModeController,
@@ -826,6 +828,59 @@ def make_controller(
     return FuzzySlidingModeController(nominal.model, nominal.tcp_frame_id, gains, posture, fuzzy)
 
 
+@dataclass
+class _TorqueStep:
+    """One period of a variant: the limited torques (the loop's command) and the output."""
+
+    command: np.ndarray
+    output: ControlOutput
+    control_time_s: float
+
+
+@dataclass
+class _TorqueController:
+    """A Cartesian torque controller as a :class:`hocil_control.loop.Controller`.
+
+    ``step(state, k, t)`` runs the sliding-mode or PD law on the measured
+    ``(q, q_dot)`` (``state.q``, ``state.velocity``) against reference sample
+    ``k`` and limits the torques to the plant's ratings.
+    """
+
+    law: FuzzySlidingModeController | CartesianPDController
+    reference: Reference
+    limits: np.ndarray
+    dt: float
+    name: str
+
+    def reset(self) -> None:
+        self.law.reset()
+
+    def step(self, state: ControlState, k: int, t: float) -> _TorqueStep:
+        start = time.perf_counter()
+        ref = self.reference
+        out = self.law.step(state.q, state.velocity, ref.x[k], ref.xd[k], ref.xdd[k], self.dt)
+        elapsed = time.perf_counter() - start
+        return _TorqueStep(np.minimum(np.maximum(out.tau, -self.limits), self.limits), out, elapsed)
+
+
+@dataclass
+class _TimedExecutor:
+    """The MuJoCo executor with the wall time of each period's step recorded."""
+
+    executor: MujocoExecutor
+    times: list[float] = field(default_factory=list)
+
+    @property
+    def state(self) -> ControlState:
+        return self.executor.state
+
+    def apply(self, u: np.ndarray, duration: float) -> ControlState:
+        start = time.perf_counter()
+        state = self.executor.apply(u, duration)
+        self.times.append(time.perf_counter() - start)
+        return state
+
+
 def simulate_variant(
     config: FuzzySmcConfig,
     variant: str,
@@ -836,14 +891,17 @@ def simulate_variant(
     *,
     progress: Callable[[float], None] | None = None,
 ) -> VariantRun:
-    """Run one variant in MuJoCo (step 3-4 of the run).
+    """Run one variant in MuJoCo (step 3-4 of the run) through the one control loop.
 
-    Each period the controller runs on the measured ``(q, q_dot)``, and the
-    torques are applied for one step by the project's MuJoCo executor
+    Each period (:func:`hocil_control.loop.run_loop`) the controller runs on
+    the measured ``(q, q_dot)``, and the torques are applied for one step by
+    the project's MuJoCo executor
     (:class:`~hocil_control.mujoco_executor.MujocoExecutor`, which clamps them
     to the torque limits), with the disturbance set on ``xfrc_applied``
     between ``mj_step1`` and ``mj_step2``, when the tool tip's position is
-    that of the measured state.
+    that of the measured state. The recorded tip position is the
+    controller's measurement ``X = X_d + e`` (the nominal model's forward
+    kinematics, which equal the plant's: the payload changes only masses).
 
     Raises
     ------
@@ -852,10 +910,10 @@ def simulate_variant(
         :data:`_DIVERGENCE_FACTOR` times the rated speeds (the executor's check).
     """
     robot = MjcfRobot.arm(plant.model, plant.tcp_frame_id, plant.collision_model)
-    clock = [0.0]
 
     def disturbance(data: Any) -> None:
-        force = config.disturbance.force(clock[0])
+        # data.time is the start of this step: mj_step2 advances it.
+        force = config.disturbance.force(float(data.time))
         data.xfrc_applied[body, :3] = force
         data.xfrc_applied[body, 3:] = _cross(data.site_xpos[site] - data.xipos[body], force)
 
@@ -869,71 +927,58 @@ def simulate_variant(
     )
     body = executor.model.body(mjcf.ee_body).id
     site = executor.model.site(mjcf.ee_site).id
-    ctl = make_controller(config, variant, nominal)
     dt = config.timestep
     n = reference.t.shape[0] - 1
-    limits = plant.torque_limits
-    out_x = np.empty((n, 3))
-    out_e = np.empty((n, 3))
-    out_s = np.empty((n, 3))
-    out_h = np.empty((n, 3))
-    out_tau = np.empty((n, 7))
-    out_sat = np.zeros(n, dtype=bool)
-    out_theta = np.zeros(n)
-    ctrl_time = np.empty(n)
-    mj_time = np.empty(n)
-    alpha_b = 0.0
-    report_every = max(1, n // 50)
-    try:
-        for k in range(n):
-            clock[0] = k * dt
-            c1 = time.perf_counter()
-            out = ctl.step(
-                executor.state.q,
-                executor.velocity,
-                reference.x[k],
-                reference.xd[k],
-                reference.xdd[k],
-                dt,
-            )
-            c2 = time.perf_counter()
-            tau = np.minimum(np.maximum(out.tau, -limits), limits)
-            executor.step(tau)
-            c3 = time.perf_counter()
-            # After the step the site still holds the measured state's kinematics.
-            out_x[k] = executor.ee_position
-            out_e[k] = out.error
-            out_s[k] = out.sliding
-            out_h[k] = out.h_hat
-            out_tau[k] = tau
-            out_sat[k] = bool((np.abs(out.tau) >= limits).any())
-            out_theta[k] = out.theta_norm
-            ctrl_time[k] = c2 - c1
-            mj_time[k] = c3 - c2
-            if k % 20 == 0:
-                # ||B_x^-1|| = 1 / lambda_min(B_x): the alpha_B of Assumption 1, sampled.
-                alpha_b = max(alpha_b, 1.0 / float(np.linalg.eigvalsh(out.task_inertia)[0]))
-            if progress is not None and k % report_every == 0:
-                progress(k / n)
-    except SimulationUnstableError as exc:
-        raise SimulationUnstableError(f"{variant}: {exc.reason}", time=exc.time) from exc
+    controller = _TorqueController(
+        make_controller(config, variant, nominal), reference, plant.torque_limits, dt, variant
+    )
+    log = Recorder(
+        n,
+        {"x": (3,), "error": (3,), "sliding": (3,), "h_hat": (3,), "tau": (7,)}
+        | {"saturated": (), "theta_norm": (), "control_time": ()},
+        {"saturated": bool},
+    )
+    alpha_b = [0.0]
+
+    def record(k: int, t: float, state: ControlState, step: _TorqueStep) -> None:
+        out = step.output
+        log["x"][k] = reference.x[k] + out.error
+        log["error"][k] = out.error
+        log["sliding"][k] = out.sliding
+        log["h_hat"][k] = out.h_hat
+        log["tau"][k] = step.command
+        log["saturated"][k] = bool((np.abs(out.tau) >= plant.torque_limits).any())
+        log["theta_norm"][k] = out.theta_norm
+        log["control_time"][k] = step.control_time_s
+        if k % 20 == 0:
+            # ||B_x^-1|| = 1 / lambda_min(B_x): the alpha_B of Assumption 1, sampled.
+            alpha_b[0] = max(alpha_b[0], 1.0 / float(np.linalg.eigvalsh(out.task_inertia)[0]))
+
+    timed = _TimedExecutor(executor)
+    outcome = run_loop(
+        controller, timed, reference.t[:n], dt, lambda k, t: k, record, progress=progress
+    )
+    if outcome.fault is not None:
+        fault = outcome.fault
+        raise SimulationUnstableError(f"{variant}: {fault.reason}", time=fault.time) from fault
     contacts = [
         (rec.first_time, rec.robot_geom, rec.obstacle) for rec in executor.report().contact_records
     ]
+    arrays = log.trimmed(n)
     return VariantRun(
         variant=variant,
         t=reference.t[:n].copy(),
-        x=out_x,
-        error=out_e,
-        sliding=out_s,
-        h_hat=out_h,
-        tau=out_tau,
-        saturated=out_sat,
-        theta_norm=out_theta,
-        alpha_b=alpha_b,
+        x=arrays["x"],
+        error=arrays["error"],
+        sliding=arrays["sliding"],
+        h_hat=arrays["h_hat"],
+        tau=arrays["tau"],
+        saturated=arrays["saturated"],
+        theta_norm=arrays["theta_norm"],
+        alpha_b=alpha_b[0],
         contacts=contacts,
-        control_time=ctrl_time,
-        mujoco_time=mj_time,
+        control_time=arrays["control_time"],
+        mujoco_time=np.array(timed.times),
     )
 
 
