@@ -49,7 +49,7 @@ from hocil.world import World
 from hocil_control.executors import EXECUTORS, make_executor
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.plotting import plot_tracking
-from hocil_control.references import CURVE_WARMUP, circle_source, figure8_source
+from hocil_control.references import CURVE_WARMUP, CURVES, curve_source
 from hocil_control.solvers import SOLVERS, SolverOptions, make_solver
 from hocil_control.tracker import TRACKER_SOLVER_CONFIG, Tracker, TrackerConfig
 from hocil_control.tracking import TrackingLog, track, tracking_report, write_tracking_csv
@@ -297,12 +297,10 @@ def _planner(request: SourceRequest) -> TrajectorySource:
     )
 
 
-def _curve(make: Callable[..., TrajectorySource]) -> Callable[[SourceRequest], TrajectorySource]:
+def _curve(name: str) -> Callable[[SourceRequest], TrajectorySource]:
     def factory(request: SourceRequest) -> TrajectorySource:
-        kwargs: dict[str, Any] = {"duration": request.config.duration}
-        if request.config.curve_period is not None:
-            kwargs["period"] = request.config.curve_period
-        return make(request.robot, **kwargs)
+        config = request.config
+        return curve_source(name, request.robot, config.curve_period, config.duration)
 
     return factory
 
@@ -321,16 +319,10 @@ def _require_world(request: SourceRequest) -> World:
 
 
 SOURCES.add("planner", SourceEntry(_planner, True, description="the planner's certified path"))
-SOURCES.add(
-    "circle",
-    SourceEntry(
-        _curve(circle_source), False, warmup=CURVE_WARMUP, description="the thesis' circle"
-    ),
-)
-SOURCES.add(
-    "figure8",
-    SourceEntry(_curve(figure8_source), False, warmup=CURVE_WARMUP, description="the thesis' 8"),
-)
+for _name, _spec in CURVES.items():
+    SOURCES.add(
+        _name, SourceEntry(_curve(_name), False, warmup=CURVE_WARMUP, description=_spec.description)
+    )
 SOURCES.add("dmp", SourceEntry(_learned, True, learned=True, description="a learned DMP"))
 SOURCES.add(
     "ds", SourceEntry(_learned, True, learned=True, description="a learned dynamical system")

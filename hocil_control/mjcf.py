@@ -1069,14 +1069,3 @@ def build_mjcf_model(
     else:
         q0, wheels0 = np.asarray(initial, dtype=float), np.zeros(0)
     return _Builder(world, spec, q0, wheels0, timestep, options or MjcfOptions()).build()
-
-
-def build_mjcf(
-    world: Scene,
-    robot: ControlledRobot | MjcfRobot,
-    initial: ControlState | np.ndarray,
-    timestep: float = 1e-3,
-    options: MjcfOptions | None = None,
-) -> str:
-    """MJCF document of ``world`` with ``robot`` at ``initial``; see :func:`build_mjcf_model`."""
-    return build_mjcf_model(world, robot, initial, timestep, options).xml

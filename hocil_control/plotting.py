@@ -115,3 +115,24 @@ def comparison_figure(runs: Sequence[tuple[str, TrackingLog]], title: str = "") 
     if title:
         fig.suptitle(title)
     return fig
+
+
+def sphere_mesh(center: np.ndarray, radius: float, n: int = 24) -> tuple[np.ndarray, ...]:
+    """Grid ``(x, y, z)`` of a sphere's surface for ``plot_surface``/``plot_wireframe``, m.
+
+    Parameters
+    ----------
+    center : ndarray, shape (3,)
+        m.
+    radius : float
+        m.
+    n : int
+        Points around the equator (half as many from pole to pole).
+    """
+    u, w = np.mgrid[0 : 2 * np.pi : complex(0, n), 0 : np.pi : complex(0, n // 2)]
+    c = np.asarray(center, dtype=float)
+    return (
+        c[0] + radius * np.cos(u) * np.sin(w),
+        c[1] + radius * np.sin(u) * np.sin(w),
+        c[2] + radius * np.cos(w),
+    )

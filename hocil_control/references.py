@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from hocil.errors import ControlConfigError
+from hocil.registry import Registry
 from hocil.robot import RobotModel
 from hocil.trajectory import TaskTrajectory, sample_times
 
@@ -130,36 +131,78 @@ def figure8_curve(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     return x, y, dx, dy
 
 
-def circle_source(
-    robot: RobotModel,
-    period: float = CIRCLE_PERIOD,
-    duration: float | None = None,
-    height: float = PREDEFINED_HEIGHT,
-) -> CurveSource:
-    """The thesis' circle, starting at ``(0, -5)`` with ``psi = 0``."""
-    _require_mobile(robot, "circle")
-    return CurveSource(
-        "circle", circle_curve, period, height, duration or period, (0.0, -5.0, 0.0), robot.n
-    )
+@dataclass(frozen=True)
+class CurveSpec:
+    """A predefined curve of Sec. 2.3.5: its formula, periods and start.
+
+    Attributes
+    ----------
+    curve : callable
+        ``s -> (x, y, dx/ds, dy/ds)``.
+    period : float
+        The default ``T_s``, s (feasible for the wheel limit).
+    fast_period : float
+        The deliberately infeasible ``T_s`` of the slack comparison, s.
+    base_start : tuple of float
+        Initial ``(x_m, y_m, psi)`` (m, m, rad).
+    description : str
+        One line for ``--help``.
+    """
+
+    curve: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+    period: float
+    fast_period: float
+    base_start: tuple[float, float, float]
+    description: str
 
 
-def figure8_source(
-    robot: RobotModel,
-    period: float = FIGURE8_PERIOD,
-    duration: float | None = None,
-    height: float = PREDEFINED_HEIGHT,
-) -> CurveSource:
-    """The thesis' '8' curve, starting at ``(10, 0)`` facing ``+y``."""
-    _require_mobile(robot, "figure8")
-    return CurveSource(
-        "figure8",
+#: The predefined curves by name (``hocil run --source NAME``).
+CURVES: Registry[CurveSpec] = Registry("curve")
+CURVES.add(
+    "circle",
+    CurveSpec(
+        circle_curve, CIRCLE_PERIOD, CIRCLE_FAST_PERIOD, (0.0, -5.0, 0.0), "the thesis' circle"
+    ),
+)
+CURVES.add(
+    "figure8",
+    CurveSpec(
         figure8_curve,
-        period,
-        height,
-        duration or period,
+        FIGURE8_PERIOD,
+        FIGURE8_FAST_PERIOD,
         (10.0, 0.0, math.pi / 2.0),
-        robot.n,
-    )
+        "the thesis' 8",
+    ),
+)
+
+
+def curve_source(
+    name: str,
+    robot: RobotModel,
+    period: float | None = None,
+    duration: float | None = None,
+    height: float = PREDEFINED_HEIGHT,
+) -> CurveSource:
+    """The predefined curve ``name`` (:data:`CURVES`) for ``robot``.
+
+    Parameters
+    ----------
+    name : str
+        ``circle`` (starting at ``(0, -5)`` with ``psi = 0``) or ``figure8``
+        (starting at ``(10, 0)`` facing ``+y``).
+    robot : RobotModel
+        A robot with a planar base (the curves span 20 m).
+    period : float, optional
+        ``T_s``, s (default: the curve's).
+    duration : float, optional
+        Run length, s (default one period).
+    height : float
+        Constant end-effector height, m.
+    """
+    spec = CURVES.get(name)
+    _require_mobile(robot, name)
+    T = spec.period if period is None else period
+    return CurveSource(name, spec.curve, T, height, duration or T, spec.base_start, robot.n)
 
 
 def _require_mobile(robot: RobotModel, name: str) -> None:

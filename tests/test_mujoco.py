@@ -13,7 +13,7 @@ import pytest
 from hocil.errors import MjcfConversionError, NonFiniteInputError, SimulationUnstableError
 from hocil.world import World, load_world
 from hocil_control.kinematics import ControlledRobot, ControlState
-from hocil_control.mjcf import FLOOR_GEOM, MjcfOptions, build_mjcf, build_mjcf_model
+from hocil_control.mjcf import FLOOR_GEOM, MjcfOptions, build_mjcf_model
 from hocil_control.mujoco_executor import MujocoExecutor, MujocoReport
 from hocil_plan.collision import CollisionChecker
 
@@ -60,6 +60,13 @@ def run_commands(ex: MujocoExecutor, commands: np.ndarray) -> list[ControlState]
 # ------------------------------------------------------------------- model
 
 
+def executor_at_start(world: World) -> tuple[ControlledRobot, ControlState, MujocoExecutor]:
+    """The world's controlled robot, its start state and a MuJoCo executor there."""
+    robot = ControlledRobot(world.robot)
+    start = start_state(world, robot)
+    return robot, start, MujocoExecutor(world, robot, start)
+
+
 AtStart = tuple[World, ControlledRobot, ControlState, MujocoExecutor]
 
 
@@ -78,7 +85,7 @@ def test_mjcf_compiles_for_bundled_worlds(name: str) -> None:
     robot = ControlledRobot(world.robot)
     mj = build_mjcf_model(world, robot, start_state(world, robot))
     model = mujoco.MjModel.from_xml_string(mj.xml)
-    assert build_mjcf(world, robot, start_state(world, robot)) == mj.xml
+    assert build_mjcf_model(world, robot, start_state(world, robot)).xml == mj.xml  # deterministic
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     assert model.opt.timestep == DT
     # One velocity actuator per controlled joint, in ControlledRobot order.
@@ -168,7 +175,7 @@ def test_name_clash_raises_conversion_error(
         """,
     )
     with pytest.raises(MjcfConversionError, match="floor"):
-        build_mjcf(world, robot, robot.initial_state(world.start.configuration))
+        build_mjcf_model(world, robot, robot.initial_state(world.start.configuration))
     with pytest.raises(ValueError, match="velocity_time_constant"):
         MjcfOptions(velocity_time_constant=0.0)
 
@@ -263,9 +270,7 @@ def test_arm_tracks_constant_velocity(at_start: AtStart) -> None:
 
 def test_fixed_base_panda_tracks_constant_velocity() -> None:
     world = world_named("tabletop")
-    robot = ControlledRobot(world.robot)
-    start = start_state(world, robot)
-    ex = MujocoExecutor(world, robot, start)
+    robot, start, ex = executor_at_start(world)
     u = np.zeros(robot.n)
     u[:7] = 0.3 * robot.velocity_limit[:7] * np.array([1, -1, 1, 1, -1, 1, -1])
     state = ex.apply(u, 0.5)  # one call, many steps
@@ -276,9 +281,7 @@ def test_fixed_base_panda_tracks_constant_velocity() -> None:
 
 def test_holonomic_base_tracks_world_velocities(tmp_path: Path) -> None:
     world = planar_panda_world(tmp_path)
-    robot = ControlledRobot(world.robot)
-    start = start_state(world, robot)
-    ex = MujocoExecutor(world, robot, start)
+    robot, start, ex = executor_at_start(world)
     u = np.zeros(robot.n)
     u[:4] = (0.5, -0.3, 0.8, 0.5)  # base x, y (m/s), yaw, joint 1 (rad/s)
     # Ramped over 0.1 s: a velocity step of the base is an impulse that the
@@ -385,9 +388,7 @@ def box_room(tmp_path: Path) -> World:
 
 def test_driving_into_an_obstacle_is_a_contact(tmp_path: Path) -> None:
     world = box_room(tmp_path)
-    robot = ControlledRobot(world.robot)
-    start = start_state(world, robot)
-    ex = MujocoExecutor(world, robot, start)
+    robot, _, ex = executor_at_start(world)
     u = np.zeros(robot.n)
     u[:2] = 6.0  # 0.6 m/s; the chassis front (x = 0.25) reaches the crate (x = 1.1)
     run_commands(ex, np.tile(u, (2500, 1)))

@@ -10,7 +10,7 @@ from hocil.robot import RobotModel, RobotSpec
 from hocil_control.executors import KinematicExecutor
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.qp import QuadraticProgram, VelocityBounds
-from hocil_control.references import circle_source
+from hocil_control.references import curve_source
 from hocil_control.solvers import ReferenceSolver
 from hocil_control.tnn import TNNConfig, TNNSolver, TNNState
 from hocil_control.tnn_stage import TNNStageSolver, carry_over, extrapolate
@@ -166,7 +166,7 @@ def test_reset_starts_from_rest() -> None:
 def test_closed_loop_circle_agrees_with_the_reference() -> None:
     """The thesis' circle (kinematic executor): TNN within 1e-4 rad/s of daqp after warm-up."""
     robot = ControlledRobot(RobotModel(RobotSpec(builtin="mobile_iiwa")))
-    trajectory = circle_source(robot.robot, duration=6.0).trajectory(1e-3)
+    trajectory = curve_source("circle", robot.robot, duration=6.0).trajectory(1e-3)
     tracker = Tracker(robot, TNNStageSolver(), check=ReferenceSolver(diagnostics=False))
     executor = KinematicExecutor(robot, robot.initial_state(trajectory.initial_configuration))
     log, fault = track(trajectory, tracker, executor)

@@ -32,21 +32,13 @@ from hocil.pipeline import RunConfig, make_source, run_trajectory
 from hocil.robot import RobotModel, RobotSpec
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.plotting import comparison_figure
-from hocil_control.references import (
-    CIRCLE_FAST_PERIOD,
-    CIRCLE_PERIOD,
-    FIGURE8_FAST_PERIOD,
-    FIGURE8_PERIOD,
-)
+from hocil_control.references import CURVES
 from hocil_control.solvers import SOLVERS
 from hocil_control.tracker import TrackerConfig
 from hocil_control.tracking import TrackingLog
 from hocil_control.tracking_qp import QPOptions
 
-PERIODS = {
-    "circle": (CIRCLE_PERIOD, CIRCLE_FAST_PERIOD),
-    "figure8": (FIGURE8_PERIOD, FIGURE8_FAST_PERIOD),
-}
+PERIODS = {name: (spec.period, spec.fast_period) for name, spec in CURVES.items()}
 
 
 def _run(

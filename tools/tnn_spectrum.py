@@ -26,7 +26,7 @@ from hocil.robot import RobotModel, RobotSpec
 from hocil_control.executors import KinematicExecutor
 from hocil_control.kinematics import ControlledRobot
 from hocil_control.qp import QuadraticProgram, SolverResult
-from hocil_control.references import circle_source
+from hocil_control.references import curve_source
 from hocil_control.solvers import ReferenceSolver
 from hocil_control.tnn import TNNConfig, TNNSolver, _Scaled
 from hocil_control.tracker import Tracker
@@ -50,7 +50,7 @@ class _Capture(ReferenceSolver):
 def circle_qp(duration: float) -> QuadraticProgram:
     """The stage-2 QP of the period at ``duration`` s on the circle."""
     robot = ControlledRobot(RobotModel(RobotSpec(builtin="mobile_iiwa")))
-    trajectory = circle_source(robot.robot, duration=duration).trajectory(1e-3)
+    trajectory = curve_source("circle", robot.robot, duration=duration).trajectory(1e-3)
     solver = _Capture()
     executor = KinematicExecutor(robot, robot.initial_state(trajectory.initial_configuration))
     track(trajectory, Tracker(robot, solver), executor)

@@ -127,6 +127,7 @@ from hocil_control.kinematics import ControlState
 from hocil_control.loop import Recorder, run_loop
 from hocil_control.mjcf import MjcfModel, MjcfRobot
 from hocil_control.mujoco_executor import MujocoExecutor
+from hocil_control.plotting import sphere_mesh
 from hocil_control.robots.iiwa_arm import (
     IiwaArm,
     IiwaArmSpec,
@@ -1246,15 +1247,8 @@ def _plot(
     ax.plot(*reference.x.T, "r-", lw=1.5, label="reference (DMP with obstacles)")
     for v, r in runs.items():
         ax.plot(*r.x.T, "--", lw=1, label=f"executed: {v}")
-    u, w = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
     for c, rad in zip(reference.centres, reference.radii, strict=True):
-        ax.plot_wireframe(
-            c[0] + rad * np.cos(u) * np.sin(w),
-            c[1] + rad * np.sin(u) * np.sin(w),
-            c[2] + rad * np.cos(w),
-            color="tab:orange",
-            lw=0.4,
-        )
+        ax.plot_wireframe(*sphere_mesh(c, float(rad)), color="tab:orange", lw=0.4)
     ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="tool-tip paths (Fig. 3.15a)")
     ax.set_aspect("equal")
     ax.view_init(elev=15.0, azim=-20.0)

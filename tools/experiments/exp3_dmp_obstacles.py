@@ -52,6 +52,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from _common import experiment_parser, finish, output_folder, path_length, save_figure
 
+from hocil_control.plotting import sphere_mesh
 from hocil_learn.demos import Demonstration, demos_from_trajectory
 from hocil_learn.dmp import EnhancedDMP, ObstacleCoupling, min_clearance
 
@@ -222,7 +223,6 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     fig = plt.figure(figsize=(11, 5))
-    u, v = np.mgrid[0 : 2 * np.pi : 20j, 0 : np.pi : 10j]
     for i, name in enumerate(["3d_single", "3d_multiple"]):
         base = scenes["thesis"][name]
         ax = fig.add_subplot(1, 2, i + 1, projection="3d")
@@ -231,14 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         for vname, color in styles.items():
             ax.plot(*scenes[vname][name]["_x"].T, color=color, lw=1.5, label=f"{vname} coupling")
         for c in base["_centers"]:
-            r = args.radius
-            ax.plot_surface(
-                c[0] + r * np.cos(u) * np.sin(v),
-                c[1] + r * np.sin(u) * np.sin(v),
-                c[2] + r * np.cos(v),
-                color="tab:red",
-                alpha=0.5,
-            )
+            ax.plot_surface(*sphere_mesh(c, args.radius, 20), color="tab:red", alpha=0.5)
         clear = ", ".join(f"{v} {scenes[v][name]['clearance_to_surface_mm']:.0f}" for v in styles)
         ax.set_title(f"{name}: clearance {clear} mm", fontsize=10)
         ax.set_xlabel("x [m]")
