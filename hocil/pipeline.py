@@ -58,6 +58,7 @@ from hocil_learn.io import MODEL_KINDS, fit_model, kind_of, load_model
 from hocil_learn.source import LearnedSource
 from hocil_plan.collision import CollisionChecker
 from hocil_plan.pipeline import make_checker, plan_world, resolve_query, save_outputs
+from hocil_plan.planning import checkpoints_for
 from hocil_plan.source import PlannerSource
 
 #: The model kind fitted to ``RunConfig.demos`` when ``learner`` is not given.
@@ -286,14 +287,13 @@ def _planner(request: SourceRequest) -> TrajectorySource:
     world = _require_world(request)
     config = request.config
     limit = config.time_limit if config.time_limit is not None else world.planner.time_limit
-    checkpoints = tuple(float(t) for t in np.arange(1.0, limit, 1.0)) if limit > 1.0 else ()
     return PlannerSource(
         world,
         config.planner,
         config.time_limit,
         config.seed,
         progress=request.plan_progress,
-        checkpoints=checkpoints,
+        checkpoints=checkpoints_for(limit),
     )
 
 

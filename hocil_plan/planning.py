@@ -73,6 +73,11 @@ _STATUS_FROM_OMPL = {
 }
 
 
+def checkpoints_for(time_limit: float) -> tuple[float, ...]:
+    """Whole seconds below ``time_limit`` (s): when the best cost is sampled for the report."""
+    return tuple(float(t) for t in np.arange(1.0, time_limit, 1.0)) if time_limit > 1.0 else ()
+
+
 def segment_count(a: np.ndarray, b: np.ndarray, resolution: float) -> int:
     """Number of sub-segments OMPL's ``DiscreteMotionValidator`` uses for ``a -> b``."""
     return max(1, math.ceil(float(np.linalg.norm(b - a)) / resolution))

@@ -14,12 +14,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from hocil.cli.exit_codes import EXIT_NO_SOLUTION, EXIT_OK, EXIT_TIMING, EXIT_USAGE
 from hocil.world import load_world
 from hocil_plan.pipeline import PlanOutcome, plan_world, save_outputs
-from hocil_plan.planning import PLANNERS, PlanStatus
+from hocil_plan.planning import PLANNERS, PlanStatus, checkpoints_for
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
@@ -50,11 +48,6 @@ def progress_printer(quiet_until: float = 1.0) -> Callable[[float, float], None]
             print(f"  planner: {t:6.2f} s  {text}", file=sys.stderr, flush=True)
 
     return show
-
-
-def checkpoints_for(limit: float) -> tuple[float, ...]:
-    """Whole seconds below the planning time limit, at which the best cost is sampled."""
-    return tuple(float(t) for t in np.arange(1.0, limit, 1.0)) if limit > 1.0 else ()
 
 
 def run(args: argparse.Namespace) -> int:
