@@ -8,7 +8,10 @@ Prints, for the reference solver and the TNN (measured in the same run):
 * the tracking error on the thesis' circle and '8' curves with the
   kinematic executor: steady-state max and RMS, after the warm-up;
 * the TNN's per-period agreement with the reference solver after warm-up
-  (``--check-solver`` mode of the tracker).
+  (``--check-solver`` mode of the tracker);
+* the cost of building the two QPs of one period (the slack and the tracking
+  stage, from the task objects by the one builder), without solving them,
+  against the whole reference step.
 
 Usage::
 
@@ -31,6 +34,8 @@ import numpy as np
 from hocil.pipeline import RunConfig, make_source, run_trajectory
 from hocil.robot import RobotModel, RobotSpec
 from hocil_control.kinematics import ControlledRobot
+from hocil_control.solvers import make_solver
+from hocil_control.tracker import Tracker
 
 
 def _row(cells: list[str], widths: list[int]) -> str:
@@ -101,9 +106,27 @@ def main(argv: list[str] | None = None) -> int:
             if tnn in step_medians and ref in step_medians:
                 ratio = step_medians[tnn] / step_medians[ref]
                 print(f"{curve} ({executor}): TNN step / reference step = {ratio:.2f}")
+    build_us = _build_cost(robot)
+    print(f"building both stages' QPs: {build_us:.1f} us per period (median of 2000)")
     command = "python tools/bench_control.py " + " ".join(argv or sys.argv[1:])
     print(f"reproduce: {command.strip()}")
     return 0
+
+
+def _build_cost(robot: ControlledRobot, repeats: int = 2000) -> float:
+    """Median time (us) of building stage 1 and stage 2 of one tracking period."""
+    tracker = Tracker(robot, make_solver("reference"))
+    q = np.zeros(robot.robot.n)
+    q[3:] = 0.3
+    problem = tracker.problem(robot.initial_state(q), np.array([0.5, 0.1, 1.4]), np.zeros(3))
+    problem = problem[0] if isinstance(problem, tuple) else problem
+    times = np.empty(repeats)
+    for k in range(repeats):
+        start = time.perf_counter()
+        tracker.builder.slack_stage(problem)
+        tracker.builder.tracking_stage(problem)
+        times[k] = time.perf_counter() - start
+    return float(np.median(times) * 1e6)
 
 
 if __name__ == "__main__":
