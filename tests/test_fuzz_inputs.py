@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import shutil
 import signal
 import sys
 import time
@@ -176,12 +177,19 @@ def test_regression_input_is_rejected_cleanly(
     folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     spec = json.loads((folder / "case.json").read_text())
+    if spec.get("expand"):  # files that name other files by absolute path: a copy, expanded
+        copy = tmp_path / "case"
+        shutil.copytree(folder, copy, symlinks=True)
+        for name in spec["expand"]:
+            (copy / name).write_text(_expand((copy / name).read_text(), copy, tmp_path))
+    else:
+        copy = folder
     for name in spec.get("fifos", []):  # a FIFO cannot be committed: it is made here
         os.mkfifo(tmp_path / name)
-    result = run_cli([_expand(a, folder, tmp_path) for a in spec["argv"]], capsys)
+    result = run_cli([_expand(a, copy, tmp_path) for a in spec["argv"]], capsys)
     tail = "\n".join(result.stderr.strip().splitlines()[-6:])
     message = f"{folder.name} ({spec['signature']}): exit {result.code}\n  stderr:\n{tail}"
     assert not result.timed_out, message
     assert "Traceback" not in result.stderr and "internal error in" not in result.stderr, message
     assert result.code in spec["codes"], message
-    assert fz.names_file(result.stderr, _expand(spec["blame"], folder, tmp_path)), message
+    assert fz.names_file(result.stderr, _expand(spec["blame"], copy, tmp_path)), message
