@@ -194,8 +194,7 @@ def _check_events(text: str, file: str, error: type[WorldFileError]) -> None:
                 raise error(
                     file,
                     "",
-                    f"{_where(event.start_mark)}: nested {depth} levels deep "
-                    f"(at most {MAX_DEPTH})",
+                    f"{_where(event.start_mark)}: nested {depth} levels deep (at most {MAX_DEPTH})",
                 )
             stack.append([1, event.anchor])
         elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
@@ -295,7 +294,7 @@ class FieldReader:
     def mapping(self, value: Any, path: str, allowed: Sequence[str]) -> Mapping[str, Any]:
         """``value`` as a mapping whose keys are all in ``allowed``."""
         if not isinstance(value, Mapping):
-            raise self.fail(path, f"expected a mapping, got {_kind(value)}")
+            raise self.fail(path, f"expected a mapping, got {describe(value)}")
         unknown = [k for k in value if k not in allowed]
         if unknown:
             raise self.fail(
@@ -344,7 +343,12 @@ class FieldReader:
         if (low is not None and v < low) or (high is not None and v > high):
             lo = "-inf" if low is None else f"{low:g}"
             hi = "inf" if high is None else f"{high:g}"
-            raise self.fail(path, f"must be in [{lo}, {hi}], got {v:g}")
+            sign = ""
+            if low is not None and low > 0 and v <= 0:
+                sign = "must be positive: "
+            elif low is not None and low == 0 and v < 0:
+                sign = "must be non-negative: "
+            raise self.fail(path, f"{sign}must be in [{lo}, {hi}], got {v:g}")
         return v
 
     def integer(
@@ -400,8 +404,8 @@ class FieldReader:
         return text
 
 
-def _kind(value: Any) -> str:
-    """What a wrongly typed value is, for messages."""
+def describe(value: Any) -> str:
+    """What a wrongly typed value is, for messages (``a list of 3 items``, ``a number (5)``)."""
     if value is None:
         return "nothing (null)"
     if isinstance(value, bool):
@@ -409,7 +413,7 @@ def _kind(value: Any) -> str:
     if isinstance(value, (int, float)):
         return f"a number ({plain(value)})"
     if isinstance(value, str):
-        return f"a string ({plain(value)})" if value else "an empty string"
+        return f"text ({plain(value)})" if value else "an empty string"
     if isinstance(value, list):
         return f"a list of {len(value)} items" if value else "an empty list"
     return type(value).__name__

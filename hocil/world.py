@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from hocil.errors import RobotModelError
-from hocil.fields import FieldReader, read_yaml
+from hocil.fields import FieldReader, describe, plain, read_yaml
+from hocil.meshes import Mesh, load_mesh
 from hocil.robot import (
     BASE_TYPES,
     BUILTIN_ROBOTS,
@@ -27,6 +28,42 @@ from hocil.robot import (
 )
 
 OBSTACLE_TYPES = ("box", "cylinder", "sphere", "capsule", "mesh")
+
+# The ranges every number of a world file is checked against at load time, so
+# that every later stage (coal, OMPL, TOPPRA, the IK sampler) can afford the
+# value. They are stated in worlds/README.md (tests/test_world.py checks that).
+#: Largest coordinate of a position or bound, m.
+MAX_COORDINATE = 1e4
+#: Range of an obstacle's size, radius or length, m.
+DIMENSION_RANGE = (1e-6, 1e4)
+#: Range of a mesh's scale factors.
+MESH_SCALE_RANGE = (1e-6, 1e6)
+#: Largest magnitude of a roll, pitch or yaw angle, rad.
+MAX_ANGLE = 1e3
+#: Largest magnitude of a joint value, rad or m (unbounded joints included).
+MAX_JOINT_VALUE = 1e4
+#: Range of each planner setting (``planner`` section).
+PLANNER_RANGES: dict[str, tuple[float, float]] = {
+    "time_limit": (1e-3, 1e5),
+    "range": (1e-6, 1e4),
+    "goal_bias": (0.0, 1.0),
+    "rewire_factor": (1.0, 10.0),
+    "motion_resolution": (1e-4, 1.0),
+    "clearance": (0.0, 1.0),
+    "seed": (0, 2**32 - 1),
+    "max_iterations": (1, 10**9),
+}
+#: Range of each time-parameterisation setting (``time_parameterization`` section).
+TIMING_RANGES: dict[str, tuple[float, float]] = {
+    "velocity_scale": (1e-3, 1.0),
+    "acceleration_scale": (1e-3, 1.0),
+    "base_linear_velocity": (1e-3, 1e2),
+    "base_angular_velocity": (1e-3, 1e2),
+    "base_linear_acceleration": (1e-3, 1e3),
+    "base_angular_acceleration": (1e-3, 1e3),
+    "joint_acceleration": (1e-3, 1e4),
+    "gridpoints": (20, 10_000),
+}
 #: Planner names accepted in world files and on the command line: the names of
 #: ``hocil_plan.planning.PLANNERS``, which the core cannot import (tests/test_world.py).
 PLANNER_NAMES = ("bi2rrtstar", "rrtconnect", "rrtstar", "informedrrtstar", "bitstar", "aorrtc")
@@ -96,6 +133,20 @@ class Obstacle:
         if c.shape != (3,) or not np.isfinite(c).all() or not (math.isfinite(r) and r > 0):
             raise ValueError(f"sphere obstacle {name!r}: need a finite 3-D centre and radius > 0")
         return cls(name, "sphere", c, np.array([1.0, 0.0, 0.0, 0.0]), radius=r)
+
+    def mesh(self) -> Mesh:
+        """The checked triangle mesh of a mesh obstacle (unscaled; cached by file).
+
+        Raises
+        ------
+        ValueError
+            The obstacle is not a mesh.
+        WorldFileError
+            The mesh file is not a usable triangle mesh (see :func:`hocil.meshes.load_mesh`).
+        """
+        if self.mesh_file is None:
+            raise ValueError(f"obstacle {self.name!r} ({self.kind}) has no mesh file")
+        return load_mesh(self.mesh_file, self.scale, field=self.name)
 
     def rotation(self) -> np.ndarray:
         """Rotation matrix, shape (3, 3)."""
@@ -251,33 +302,50 @@ def load_world(path: str | Path) -> World:
             "time_parameterization",
         ),
     )
-    name = rd.string(top.get("name", path.stem), "name")
-    description = str(top.get("description", ""))
+    name = rd.string(top.get("name", path.stem), "name", max_length=256)
+    description = top.get("description", "")
+    if not isinstance(description, str):
+        raise rd.fail("description", f"expected text, got {describe(description)}")
     robot = _parse_robot(rd, rd.require(top, "robot", ""), path.parent)
 
     bounds = None
     if robot.is_planar:
         b = rd.mapping(rd.require(top, "bounds", ""), "bounds", ("x", "y"))
-        bx = rd.vector(rd.require(b, "x", "bounds"), "bounds.x", 2)
-        by = rd.vector(rd.require(b, "y", "bounds"), "bounds.y", 2)
+        bx, by = (
+            rd.vector(
+                rd.require(b, key, "bounds"),
+                f"bounds.{key}",
+                2,
+                low=-MAX_COORDINATE,
+                high=MAX_COORDINATE,
+            )
+            for key in ("x", "y")
+        )
         for key, v in (("x", bx), ("y", by)):
             if not v[0] < v[1]:
-                raise rd.fail(f"bounds.{key}", f"lower bound must be below upper, got {list(v)}")
+                raise rd.fail(f"bounds.{key}", f"lower bound must be below upper, got {plain(v)}")
         bounds = ((float(bx[0]), float(bx[1])), (float(by[0]), float(by[1])))
         robot.set_base_bounds(bounds[0], bounds[1])
     elif "bounds" in top:
         raise rd.fail("bounds", "only a planar base takes bounds")
 
     named = dict(robot.named_configurations)
-    configurations = top.get("configurations") or {}
+    configurations = top.get("configurations")
+    if configurations is None:
+        configurations = {}
     if not isinstance(configurations, Mapping):
-        raise rd.fail("configurations", "expected a mapping of name -> configuration")
+        raise rd.fail(
+            "configurations",
+            f"expected a mapping of name -> configuration, got {describe(configurations)}",
+        )
     for cname, cval in configurations.items():
         named[str(cname)] = _parse_configuration(rd, cval, f"configurations.{cname}", robot)
 
     obstacles_raw = top.get("obstacles", [])
+    if obstacles_raw is None:
+        obstacles_raw = []
     if not isinstance(obstacles_raw, list):
-        raise rd.fail("obstacles", "expected a list")
+        raise rd.fail("obstacles", f"expected a list, got {describe(obstacles_raw)}")
     obstacles = [
         _parse_obstacle(rd, o, f"obstacles[{i}]", path.parent) for i, o in enumerate(obstacles_raw)
     ]
@@ -289,8 +357,8 @@ def load_world(path: str | Path) -> World:
 
     start = _parse_query(rd, rd.require(top, "start", ""), "start", robot, named)
     goal = _parse_query(rd, rd.require(top, "goal", ""), "goal", robot, named)
-    planner = _parse_planner(rd, top.get("planner", {}) or {})
-    timing = _parse_timing(rd, top.get("time_parameterization", {}) or {})
+    planner = _parse_planner(rd, top)
+    timing = _parse_timing(rd, top)
     return World(path, name, description, robot, obstacles, start, goal, planner, timing, bounds)
 
 
@@ -322,7 +390,10 @@ def _parse_robot(rd: FieldReader, value: Any, folder: Path) -> RobotModel:
         dirs = m.get("package_dirs", [])
         if not isinstance(dirs, list):
             raise rd.fail("robot.package_dirs", "expected a list of folders")
-        spec.package_dirs = [Path(_expand(str(d), folder)) for d in dirs]
+        spec.package_dirs = [
+            Path(_expand(rd.string(d, f"robot.package_dirs[{i}]"), folder))
+            for i, d in enumerate(dirs)
+        ]
         erd = example_robot_data_dir()
         if erd is not None:
             spec.package_dirs.append(erd.parent.parent)
@@ -353,8 +424,13 @@ def _resolve_file(rd: FieldReader, value: Any, path: str, folder: Path) -> Path:
             path, "uses $EXAMPLE_ROBOT_DATA but the example-robot-data package is not installed"
         )
     p = Path(_expand(text, folder))
-    if not p.is_file():
-        raise rd.fail(path, f"file does not exist: {p}")
+    try:
+        if p.is_dir():
+            raise rd.fail(path, f"is a directory, not a file: {p}")
+        if not p.is_file():
+            raise rd.fail(path, f"file does not exist: {p}")
+    except OSError as exc:  # e.g. a path component longer than the file system allows
+        raise rd.fail(path, f"cannot use the path {plain(text)}: {exc.strerror or exc}") from None
     return p
 
 
@@ -363,8 +439,9 @@ def _parse_orientation(rd: FieldReader, value: Any, path: str) -> np.ndarray:
     if len(m) != 1:
         raise rd.fail(path, "give exactly one of 'rpy' (rad) or 'quaternion' (w, x, y, z)")
     if "rpy" in m:
-        return quaternion_from_rpy(rd.vector(m["rpy"], f"{path}.rpy", 3).tolist())
-    q = rd.vector(m["quaternion"], f"{path}.quaternion", 4)
+        rpy = rd.vector(m["rpy"], f"{path}.rpy", 3, low=-MAX_ANGLE, high=MAX_ANGLE)
+        return quaternion_from_rpy(rpy.tolist())
+    q = rd.vector(m["quaternion"], f"{path}.quaternion", 4, low=-2.0, high=2.0)
     norm = float(np.linalg.norm(q))
     if abs(norm - 1.0) > 1e-3:
         raise rd.fail(f"{path}.quaternion", f"must have unit norm, has norm {norm:.6g}")
@@ -377,7 +454,7 @@ def _parse_obstacle(rd: FieldReader, value: Any, path: str, folder: Path) -> Obs
         path,
         ("name", "type", "size", "radius", "length", "file", "scale", "position", "orientation"),
     )
-    name = rd.string(rd.require(m, "name", path), f"{path}.name")
+    name = rd.string(rd.require(m, "name", path), f"{path}.name", max_length=256)
     kind = rd.string(rd.require(m, "type", path), f"{path}.type")
     if kind not in OBSTACLE_TYPES:
         raise rd.fail(
@@ -395,40 +472,53 @@ def _parse_obstacle(rd: FieldReader, value: Any, path: str, folder: Path) -> Obs
     for key in ("size", "radius", "length", "file", "scale"):
         if key in m and key not in needed + optional:
             raise rd.fail(f"{path}.{key}", f"not a property of a {kind}")
-    position = rd.vector(rd.require(m, "position", path), f"{path}.position", 3)
+    position = rd.vector(
+        rd.require(m, "position", path),
+        f"{path}.position",
+        3,
+        low=-MAX_COORDINATE,
+        high=MAX_COORDINATE,
+    )
     quat = (
         _parse_orientation(rd, m["orientation"], f"{path}.orientation")
         if "orientation" in m
         else np.array([1.0, 0.0, 0.0, 0.0])
     )
+    low, high = DIMENSION_RANGE
     kwargs: dict[str, Any] = {}
     if kind == "box":
-        kwargs["size"] = rd.vector(rd.require(m, "size", path), f"{path}.size", 3, positive=True)
-    if kind in ("cylinder", "capsule", "sphere"):
-        kwargs["radius"] = rd.number(rd.require(m, "radius", path), f"{path}.radius", positive=True)
-    if kind in ("cylinder", "capsule"):
-        kwargs["length"] = rd.number(rd.require(m, "length", path), f"{path}.length", positive=True)
+        kwargs["size"] = rd.vector(
+            rd.require(m, "size", path), f"{path}.size", 3, low=low, high=high
+        )
+    for key in ("radius", "length"):
+        if key in needed:
+            kwargs[key] = rd.number(rd.require(m, key, path), f"{path}.{key}", low=low, high=high)
     if kind == "mesh":
-        kwargs["mesh_file"] = _resolve_file(rd, rd.require(m, "file", path), f"{path}.file", folder)
-        if kwargs["mesh_file"].suffix.lower() not in (".stl", ".obj"):
-            raise rd.fail(f"{path}.file", "mesh files must be STL or OBJ")
+        mesh_file = _resolve_file(rd, rd.require(m, "file", path), f"{path}.file", folder)
+        slow, shigh = MESH_SCALE_RANGE
         scale = m.get("scale", 1.0)
         if isinstance(scale, list):
-            kwargs["scale"] = rd.vector(scale, f"{path}.scale", 3, positive=True)
+            kwargs["scale"] = rd.vector(scale, f"{path}.scale", 3, low=slow, high=shigh)
         else:
-            kwargs["scale"] = np.full(3, rd.number(scale, f"{path}.scale", positive=True))
+            kwargs["scale"] = np.full(3, rd.number(scale, f"{path}.scale", low=slow, high=shigh))
+        # Load and check the mesh now, so a corrupt file is a world-file error.
+        load_mesh(mesh_file, kwargs["scale"], file=rd.file, field=f"{path}.file")
+        kwargs["mesh_file"] = mesh_file
     return Obstacle(name=name, kind=kind, position=position, quaternion=quat, **kwargs)
 
 
 def _parse_configuration(rd: FieldReader, value: Any, path: str, robot: RobotModel) -> np.ndarray:
     """A configuration: a list of n numbers, or a mapping joint -> value over ``nominal``."""
+    big = MAX_JOINT_VALUE
     if isinstance(value, list):
-        q = rd.vector(value, path, robot.n)
+        q = rd.vector(value, path, robot.n, low=-big, high=big)
     else:
         m = rd.mapping(value, path, robot.joint_names)
         q = robot.named_configurations["nominal"].copy()
         for jname, jval in m.items():
-            q[robot.joint_names.index(jname)] = rd.number(jval, f"{path}.{jname}")
+            q[robot.joint_names.index(jname)] = rd.number(
+                jval, f"{path}.{jname}", low=-big, high=big
+            )
     for i, jname in enumerate(robot.joint_names):
         lo, hi = robot.limits.lower[i], robot.limits.upper[i]
         if not lo - 1e-9 <= q[i] <= hi + 1e-9:
@@ -471,7 +561,9 @@ def _parse_query(
             configuration=_parse_configuration(rd, m["joints"], f"{path}.joints", robot),
             label="joints",
         )
-    pos = rd.vector(m["ee_position"], f"{path}.ee_position", 3)
+    pos = rd.vector(
+        m["ee_position"], f"{path}.ee_position", 3, low=-MAX_COORDINATE, high=MAX_COORDINATE
+    )
     quat = (
         _parse_orientation(rd, m["ee_orientation"], f"{path}.ee_orientation")
         if "ee_orientation" in m
@@ -480,10 +572,11 @@ def _parse_query(
     return Query(target=EndEffectorTarget(pos, quat), label="ee_position")
 
 
-def _parse_planner(rd: FieldReader, value: Any) -> PlannerSettings:
-    m = rd.mapping(
-        value,
+def _parse_planner(rd: FieldReader, top: Mapping[str, Any]) -> PlannerSettings:
+    m = rd.section(
+        top,
         "planner",
+        "",
         (
             "name",
             "time_limit",
@@ -498,61 +591,41 @@ def _parse_planner(rd: FieldReader, value: Any) -> PlannerSettings:
         ),
     )
     s = PlannerSettings()
-    if "name" in m:
-        s.name = rd.string(m["name"], "planner.name").lower()
-        if s.name not in PLANNER_NAMES:
-            raise rd.fail(
-                "planner.name", f"unknown planner '{m['name']}'; known: {', '.join(PLANNER_NAMES)}"
-            )
-    if "time_limit" in m:
-        s.time_limit = rd.number(m["time_limit"], "planner.time_limit", positive=True)
-    if "seed" in m:
-        s.seed = rd.integer(m["seed"], "planner.seed", minimum=0)
-    if "range" in m:
-        s.range = rd.number(m["range"], "planner.range", positive=True)
-    if "goal_bias" in m:
-        s.goal_bias = rd.number(m["goal_bias"], "planner.goal_bias", nonneg=True)
-        if s.goal_bias > 1:
-            raise rd.fail("planner.goal_bias", f"is a probability, got {s.goal_bias}")
-    if "rewire_factor" in m:
-        s.rewire_factor = rd.number(m["rewire_factor"], "planner.rewire_factor", positive=True)
-    if "motion_resolution" in m:
-        s.motion_resolution = rd.number(
-            m["motion_resolution"], "planner.motion_resolution", positive=True
-        )
-    if "simplify" in m:
-        s.simplify = rd.boolean(m["simplify"], "planner.simplify")
-    if "clearance" in m:
-        s.clearance = rd.number(m["clearance"], "planner.clearance", nonneg=True)
-    if "max_iterations" in m:
-        s.max_iterations = rd.integer(m["max_iterations"], "planner.max_iterations", minimum=1)
+    for key, value in m.items():
+        fpath = f"planner.{key}"
+        if key == "name":
+            s.name = rd.string(value, fpath).lower()
+            if s.name not in PLANNER_NAMES:
+                raise rd.fail(
+                    fpath, f"unknown planner {plain(value)}; known: {', '.join(PLANNER_NAMES)}"
+                )
+        elif key == "simplify":
+            s.simplify = rd.boolean(value, fpath)
+        elif key in ("seed", "max_iterations"):
+            lo, hi = PLANNER_RANGES[key]
+            setattr(s, key, rd.integer(value, fpath, minimum=int(lo), maximum=int(hi)))
+        else:
+            lo, hi = PLANNER_RANGES[key]
+            setattr(s, key, rd.number(value, fpath, low=lo, high=hi))
+            if key in ("time_limit", "range") and getattr(s, key) <= 0:
+                raise rd.fail(fpath, f"must be positive, got {plain(value)}")
     return s
 
 
-def _parse_timing(rd: FieldReader, value: Any) -> TimingSettings:
-    keys = (
-        "velocity_scale",
-        "acceleration_scale",
-        "base_linear_velocity",
-        "base_angular_velocity",
-        "base_linear_acceleration",
-        "base_angular_acceleration",
-        "joint_acceleration",
-        "gridpoints",
-    )
-    m = rd.mapping(value, "time_parameterization", keys)
+def _parse_timing(rd: FieldReader, top: Mapping[str, Any]) -> TimingSettings:
+    m = rd.section(top, "time_parameterization", "", tuple(TIMING_RANGES))
     t = TimingSettings()
-    for key in keys:
-        if key not in m:
-            continue
+    for key, value in m.items():
         fpath = f"time_parameterization.{key}"
+        lo, hi = TIMING_RANGES[key]
         if key == "gridpoints":
-            t.gridpoints = rd.integer(m[key], fpath, minimum=20)
-            continue
-        v = rd.number(m[key], fpath, positive=True)
-        if key.endswith("_scale") and v > 1:
-            raise rd.fail(fpath, f"is a fraction of the limit in (0, 1], got {v}")
-        setattr(t, key, v)
+            t.gridpoints = rd.integer(value, fpath, minimum=int(lo), maximum=int(hi))
+        else:
+            v = rd.number(value, fpath, positive=True)
+            if not lo <= v <= hi:
+                what = "is a fraction of the limit in" if key.endswith("_scale") else "must be in"
+                raise rd.fail(fpath, f"{what} [{lo:g}, {hi:g}], got {v:g}")
+            setattr(t, key, v)
     return t
 
 
@@ -602,12 +675,7 @@ def _required(obstacle: Obstacle, field: str) -> float:
 
 def _mesh_vertices(obstacle: Obstacle) -> np.ndarray:
     """World-frame vertices of a mesh obstacle, shape (V, 3), m."""
-    import trimesh
-
-    if obstacle.mesh_file is None:
-        raise ValueError(f"obstacle {obstacle.name!r} (mesh) has no mesh_file")
-    mesh: Any = trimesh.load(str(obstacle.mesh_file), force="mesh")
-    local = np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3) * np.asarray(obstacle.scale)
+    local = obstacle.mesh().scaled(obstacle.scale)
     world = local @ obstacle.rotation().T + np.asarray(obstacle.position, dtype=np.float64)
     return np.asarray(world)
 

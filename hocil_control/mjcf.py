@@ -504,10 +504,7 @@ def _obstacle_bottom(ob: Obstacle) -> float:
         r, h = float(ob.radius), 0.5 * float(ob.length)  # type: ignore[arg-type]
         extra = r if ob.kind == "capsule" else r * math.sqrt(max(0.0, 1.0 - R[2, 2] ** 2))
         return z - abs(R[2, 2]) * h - extra
-    import trimesh
-
-    tm: trimesh.Trimesh = trimesh.load(str(ob.mesh_file), force="mesh")  # type: ignore[assignment]
-    verts = (np.asarray(tm.vertices, dtype=float) * ob.scale) @ R.T
+    verts = ob.mesh().scaled(ob.scale) @ R.T
     return z + float(verts[:, 2].min())
 
 

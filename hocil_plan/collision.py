@@ -34,7 +34,7 @@ from hocil.world import Obstacle
 
 
 def obstacle_geometry(obstacle: Obstacle) -> coal.CollisionGeometry:
-    """Coal geometry of an obstacle; meshes are loaded with trimesh."""
+    """Coal geometry of an obstacle; meshes come checked from :meth:`Obstacle.mesh`."""
     if obstacle.kind == "box":
         assert obstacle.size is not None
         return coal.Box(*map(float, obstacle.size))
@@ -45,11 +45,8 @@ def obstacle_geometry(obstacle: Obstacle) -> coal.CollisionGeometry:
     if obstacle.kind == "capsule":
         return coal.Capsule(float(obstacle.radius), float(obstacle.length))  # type: ignore[arg-type]
     if obstacle.kind == "mesh":
-        import trimesh
-
-        mesh: trimesh.Trimesh = trimesh.load(str(obstacle.mesh_file), force="mesh")  # type: ignore[assignment]
-        vertices = np.asarray(mesh.vertices, dtype=np.float64) * obstacle.scale
-        faces = np.asarray(mesh.faces, dtype=np.int64)
+        mesh = obstacle.mesh()
+        vertices, faces = mesh.scaled(obstacle.scale), mesh.faces
         bvh = coal.BVHModelOBBRSS()
         bvh.beginModel(len(faces), len(vertices))
         bvh.addVertices(vertices)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from hocil.cli import (
+    EXIT_INTERNAL,
     EXIT_INVALID_QUERY,
     EXIT_INVALID_WORLD,
     EXIT_NO_SOLUTION,
@@ -126,6 +127,31 @@ def test_start_in_collision_names_the_pair(
     assert main(["plan", str(world), "--out", str(tmp_path / "o")]) == EXIT_INVALID_QUERY
     err = capsys.readouterr().err
     assert "start" in err and "obstacle:crate" in err
+    assert str(world) in err  # an exit-4 error names the world file
+
+
+@pytest.mark.parametrize("debug", [False, True])
+def test_internal_error_is_one_line_naming_the_file(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    debug: bool,
+) -> None:
+    """A bug (an unexpected exception) is the last line of defence's one line, exit 1."""
+    import hocil.cli.plan as plan_command
+
+    def broken(*_: object, **__: object) -> None:
+        raise KeyError("an unexpected bug")
+
+    monkeypatch.setattr(plan_command, "load_world", broken)
+    world = _write_world(tmp_path, BASE_WORLD % ("  []", "b"))
+    argv = (["--debug"] if debug else []) + ["plan", str(world), "--out", str(tmp_path / "o")]
+    assert main(argv) == EXIT_INTERNAL
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("internal error in ")]
+    assert len(lines) == 1 and str(world) in lines[0] and "KeyError" in lines[0]
+    assert "report" in lines[0]
+    assert ("Traceback" in err) == debug
 
 
 def test_unreachable_goal(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -159,9 +185,7 @@ def test_no_solution_in_time_keeps_metrics(tmp_path: Path) -> None:
 
 
 def test_usage_errors() -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["plan", "w.yaml", "--planner", "nope"])
-    assert exc.value.code == EXIT_USAGE
+    assert main(["plan", "w.yaml", "--planner", "nope"]) == EXIT_USAGE
     assert main(["plan", str(WORLDS[0]), "--time", "-1"]) == EXIT_USAGE
 
 

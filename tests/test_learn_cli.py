@@ -335,8 +335,7 @@ def test_learn_usage_errors(room_demo: Path, tmp_path: Path) -> None:
         ["learn", "dmp", str(room_demo), "--from-world", str(EMPTY_ROOM), "--out", out],
     ):
         assert main(argv) == EXIT_USAGE, argv
-    with pytest.raises(SystemExit):
-        main(["learn", "spline", str(room_demo), "--out", out])
+    assert main(["learn", "spline", str(room_demo), "--out", out]) == EXIT_USAGE
 
 
 def test_run_learned_dmp_on_the_empty_room(room_demo: Path, tmp_path: Path) -> None:

@@ -144,6 +144,4 @@ def test_tracking_fault_exits_7_and_keeps_the_log(tmp_path: Path) -> None:
 )
 def test_run_usage_errors(argv: list[str]) -> None:
     assert main(argv) == EXIT_USAGE
-    with pytest.raises(SystemExit) as exc:
-        main(["run", "--source", "spiral"])
-    assert exc.value.code == EXIT_USAGE
+    assert main(["run", "--source", "spiral"]) == EXIT_USAGE

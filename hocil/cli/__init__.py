@@ -23,8 +23,10 @@ import argparse
 import logging
 import os
 import sys
+import traceback
 from collections.abc import Sequence
 
+from hocil import __version__
 from hocil.cli import bench, learn, plan, run
 from hocil.cli.exit_codes import (
     EXIT_CONTACT,
@@ -66,6 +68,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="hocil", description="Hierarchical Optimization Control and Imitation Learning"
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="print the Python traceback of an internal error (a bug in hocil)",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     for command in (plan, run, learn, bench):
         command.add_parser(sub)
@@ -79,22 +86,58 @@ def _quiet_ompl() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``hocil`` console script; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    """Entry point of the ``hocil`` console script; returns the exit code (never raises).
+
+    A usage error is printed by argparse and returned as :data:`EXIT_USAGE`.
+    """
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error it has printed (2)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     _quiet_ompl()
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    source = _input_file(args)
     try:
         return int(args.handler(args))
     except HocilError as exc:
         code, label = classify(exc)
-        print(f"{label}: {exc}", file=sys.stderr)
+        message = str(exc)
+        if exc.file is None and source and not message.startswith(source):
+            message = f"{source}: {message}"  # e.g. an invalid query names its world file
+        print(f"{label}: {message}", file=sys.stderr)
         return code
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERNAL
+    except Exception as exc:  # the last line of defence: a bug, not bad input
+        if args.debug:
+            traceback.print_exc()
+        detail = " ".join(str(exc).split())[:300]
+        print(
+            f"internal error in {source or args.command}: {type(exc).__name__}: {detail} "
+            f"(this is a bug in hocil {__version__}; please report it with the command and "
+            "its input files; --debug prints the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+#: Attributes of the parsed arguments that name a command's input file, in order.
+_INPUT_ARGUMENTS = ("world", "from_world", "suites", "demos", "model")
+
+
+def _input_file(args: argparse.Namespace) -> str:
+    """The input file a command reads (for messages), or ``""``."""
+    for name in _INPUT_ARGUMENTS:
+        value = getattr(args, name, None)
+        if isinstance(value, (list, tuple)):
+            value = value[0] if value else None
+        if value:
+            return str(value)
+    return ""
 
 
 def console_main() -> None:

@@ -30,6 +30,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TextIO
 
+from hocil.cli import arguments
+
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
@@ -41,10 +43,9 @@ _HELP = "benchmark planners on world files and MoveIt/MotionBenchMaker problems"
 
 
 def _floats(text: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
+    """Comma-separated planning budgets, s, each within the ``--time`` range."""
+    budget = arguments.time_limit()
+    return tuple(budget(v) for v in text.split(",") if v.strip())
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:  # type: ignore[type-arg]
@@ -64,9 +65,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument(
         "--planners", default=",".join(benchmark_planners()), help="comma-separated planners"
     )
-    p.add_argument("--runs", type=int, default=10, help="runs per problem and planner (default 10)")
-    p.add_argument("--time", type=float, default=1.0, help="planning budget per run, s (default 1)")
-    p.add_argument("--interval", type=float, help="cost sampling period, s (default: time/10)")
+    p.add_argument(
+        "--runs",
+        type=arguments.integer(1, 1_000_000),
+        default=10,
+        help="runs per problem and planner (default 10)",
+    )
+    p.add_argument(
+        "--time",
+        type=arguments.time_limit(),
+        default=1.0,
+        help="planning budget per run, s (default 1)",
+    )
+    p.add_argument(
+        "--interval", type=arguments.time_limit(), help="cost sampling period, s (default: time/10)"
+    )
     p.add_argument(
         "--budgets",
         type=_floats,
@@ -74,7 +87,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="table cost budgets, s (default: time/10,time/2,time)",
     )
     p.add_argument(
-        "--jobs", type=int, default=1, help="local worker processes (default 1; 0: this process)"
+        "--jobs",
+        type=arguments.integer(0, 1024),
+        default=1,
+        help="local worker processes (default 1; 0: this process)",
     )
     p.add_argument(
         "--scheduler", metavar="ADDRESS", help="run on a Dask scheduler, e.g. tcp://host:8786"
@@ -83,18 +99,35 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--out", type=Path, default=Path("bench_out"), help="output folder (default bench_out)"
     )
     p.add_argument("--resume", action="store_true", help="continue the benchmark in --out")
-    p.add_argument("--iterations", type=int, help="BI²RRT* iteration cap (deterministic runs)")
-    p.add_argument("--resolution", type=float, help="motion-check resolution of every problem")
     p.add_argument(
-        "--fine-resolution", type=float, default=0.005, help="step of the independent path check"
+        "--iterations",
+        type=arguments.iterations(),
+        help="BI²RRT* iteration cap (deterministic runs)",
+    )
+    p.add_argument(
+        "--resolution",
+        type=arguments.real(1e-4, 1.0),
+        help="motion-check resolution of every problem",
+    )
+    p.add_argument(
+        "--fine-resolution",
+        type=arguments.real(1e-4, 1.0),
+        default=0.005,
+        help="step of the independent path check",
     )
     p.add_argument("--no-fine-check", action="store_true", help="skip the independent path check")
-    p.add_argument("--seed", type=int, default=0, help="base of every run's seed (default 0)")
+    p.add_argument(
+        "--seed", type=arguments.seed(), default=0, help="base of every run's seed (default 0)"
+    )
     p.add_argument(
         "--only", action="append", default=[], metavar="PATTERN", help="problem ids to run (glob)"
     )
     p.add_argument(
-        "--run-index", action="append", type=int, metavar="K", help="run only index K (repeatable)"
+        "--run-index",
+        action="append",
+        type=arguments.integer(0, 1_000_000),
+        metavar="K",
+        help="run only index K (repeatable)",
     )
     p.add_argument("--robot", help="robot.yaml for MoveIt folders without one (default: Panda)")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from hocil.cli import arguments
 from hocil.cli.exit_codes import EXIT_INVALID_INPUT, EXIT_OK, EXIT_USAGE
 from hocil.errors import DemonstrationError, ModelFileError, UnstableModelError
 from hocil.pipeline import demos_from_world
@@ -46,14 +47,20 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     learn.add_argument("--out", type=Path, required=True, help="model file to write (.npz)")
     learn.add_argument(
-        "--components", type=int, metavar="K", help="GMM components (gmm-dmp: 10, ds: 6)"
+        "--components",
+        type=arguments.integer(1, 1000),
+        metavar="K",
+        help="GMM components (gmm-dmp: 10, ds: 6)",
     )
     learn.add_argument(
-        "--kernels", type=int, metavar="N", help="DMP kernels per coordinate (default 50)"
+        "--kernels",
+        type=arguments.integer(1, 10_000),
+        metavar="N",
+        help="DMP kernels per coordinate (default 50)",
     )
     learn.add_argument(
         "--seed",
-        type=int,
+        type=arguments.seed(),
         help="random seed: EM initialisation, synthetic demonstrations (and their planner)",
     )
     synth = learn.add_argument_group("synthetic demonstrations")
@@ -64,15 +71,20 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="plan WORLD and demonstrate its end-effector path instead of reading DEMOS",
     )
     synth.add_argument(
-        "--demos-count", type=int, metavar="N", help="number of demonstrations (default 5)"
+        "--demos-count",
+        type=arguments.integer(1, 1000),
+        metavar="N",
+        help="number of demonstrations (default 5)",
     )
     synth.add_argument(
         "--noise",
-        type=float,
+        type=arguments.real(0.0, 1.0, "m"),
         metavar="STD",
         help="RMS of each demonstration's smooth deviation from the path, m (default 0.01)",
     )
-    synth.add_argument("--time", type=float, help="planning time limit, s (default: the world's)")
+    synth.add_argument(
+        "--time", type=arguments.time_limit(), help="planning time limit, s (default: the world's)"
+    )
     synth.add_argument(
         "--save-demos",
         type=Path,

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from hocil.cli import arguments
 from hocil.cli.exit_codes import EXIT_NO_SOLUTION, EXIT_OK, EXIT_TIMING, EXIT_USAGE
 from hocil.world import load_world
 from hocil_plan.pipeline import PlanOutcome, plan_world, save_outputs
@@ -26,11 +27,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     plan.add_argument("world", type=Path, help="world file (YAML), e.g. worlds/default.yaml")
     plan.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out)")
     plan.add_argument("--planner", choices=PLANNERS, help="override the world's planner")
-    plan.add_argument("--time", type=float, help="planning time limit, s")
-    plan.add_argument("--seed", type=int, help="random seed (planner and IK)")
+    plan.add_argument("--time", type=arguments.time_limit(), help="planning time limit, s")
+    plan.add_argument("--seed", type=arguments.seed(), help="random seed (planner and IK)")
     plan.add_argument(
         "--iterations",
-        type=int,
+        type=arguments.iterations(),
         help="BI²RRT* iteration cap: with it, the same seed gives the same path on any machine",
     )
     plan.add_argument("--no-plot", action="store_true", help="do not write plan.png")

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from hocil.cli import arguments
 from hocil.cli import exit_codes as codes
 from hocil.cli.plan import progress_printer
 from hocil.errors import HocilError, NoPlanError, RobotModelError, WorldFileError
@@ -55,20 +56,30 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="also solve every period with the other solver and report the disagreement",
     )
     run.add_argument("--executor", choices=EXECUTORS.names(), default="kinematic")
-    run.add_argument("--period", type=float, help="T_s of a predefined curve, s")
+    run.add_argument(
+        "--period", type=arguments.real(1e-3, 1e4, "s"), help="T_s of a predefined curve, s"
+    )
     run.add_argument(
         "--duration",
-        type=float,
+        type=arguments.real(1e-3, 1e4, "s"),
         help="run length of a predefined curve, or roll-out length of a learned source "
         "(default: until it settles at the goal), s",
     )
-    run.add_argument("--rate", type=float, default=1000.0, help="control rate, Hz (default 1000)")
     run.add_argument(
-        "--tnn-steps", type=int, default=60, help="TNN network steps per control period"
+        "--rate",
+        type=arguments.real(1.0, 1e5, "Hz"),
+        default=1000.0,
+        help="control rate, Hz (default 1000)",
+    )
+    run.add_argument(
+        "--tnn-steps",
+        type=arguments.integer(1, 100_000),
+        default=60,
+        help="TNN network steps per control period",
     )
     run.add_argument(
         "--tnn-eps-x",
-        type=float,
+        type=arguments.real(1e-9, 1e3, "s"),
         help="TNN output-layer time constant (default 0.012; the thesis' 0.04 needs "
         "--tnn-steps 200)",
     )
@@ -77,8 +88,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--no-infinity-norm", action="store_true", help="QP without varsigma (Eq. 2.104)"
     )
     run.add_argument("--planner", choices=PLANNERS, help="override the world's planner")
-    run.add_argument("--time", type=float, help="planning time limit, s")
-    run.add_argument("--seed", type=int, help="random seed (planner and IK)")
+    run.add_argument("--time", type=arguments.time_limit(), help="planning time limit, s")
+    run.add_argument("--seed", type=arguments.seed(), help="random seed (planner and IK)")
     run.add_argument("--no-plot", action="store_true", help="do not write the plots")
     learned = run.add_argument_group("learned sources (--source dmp or ds)")
     learned.add_argument(
@@ -94,8 +105,18 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         choices=tuple(MODEL_KINDS),
         help="model kind fitted to --demos (default: enhanced-dmp for dmp, stable-ds for ds)",
     )
-    learned.add_argument("--components", type=int, metavar="K", help="GMM components of the fit")
-    learned.add_argument("--kernels", type=int, metavar="N", help="DMP kernels per coordinate")
+    learned.add_argument(
+        "--components",
+        type=arguments.integer(1, 1000),
+        metavar="K",
+        help="GMM components of the fit",
+    )
+    learned.add_argument(
+        "--kernels",
+        type=arguments.integer(1, 10_000),
+        metavar="N",
+        help="DMP kernels per coordinate",
+    )
     run.set_defaults(handler=run_command)
     return run
 
