@@ -13,6 +13,7 @@ Hierarchy::
     │   ├── WorldFileError          (file, field, reason)
     │   │   └── SceneFileError      MoveIt scene / request / robot.yaml
     │   └── RobotModelError
+    │       └── RobotFileError      (file, field, reason): URDF / SRDF
     ├── PlanningError
     │   ├── InvalidStateError       (role, reason, colliding_pairs)
     │   │   └── UnreachableGoalError
@@ -127,6 +128,30 @@ class SceneFileError(WorldFileError):
 
 class RobotModelError(InputError):
     """A robot description (URDF/SRDF/built-in name) cannot be loaded."""
+
+
+class RobotFileError(RobotModelError):
+    """A URDF or SRDF file is malformed.
+
+    A subclass of :class:`RobotModelError`, so the command line reports it
+    like any robot that cannot be loaded.
+
+    Attributes
+    ----------
+    file : str
+        Path of the offending file (``<built-in NAME>`` for a built-in robot).
+    field : str
+        The offending element and attribute, e.g. ``joint[elbow].limit.lower``,
+        or the line of an XML syntax error; empty for the whole file.
+    reason : str
+        What was wrong.
+    """
+
+    def __init__(self, file: str, field: str, reason: str) -> None:
+        where = f"{field}: " if field else ""
+        super().__init__(f"{file}: {where}{reason}", file=str(file), field=field, reason=reason)
+        self.file = str(file)
+        self.field = field
 
 
 # --------------------------------------------------------------------------- planning

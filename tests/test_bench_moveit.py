@@ -255,3 +255,140 @@ def test_mesh_objects_from_a_resource_file_and_inline(tmp_path: Path) -> None:
     (tmp_path / "scene0001.yaml").write_text(yaml.safe_dump(scene))
     with pytest.raises(SceneFileError, match=r"meshes\[0\]\.triangles\[0\]\[2\]': index 9"):
         load_moveit_problem(tmp_path / "scene0001.yaml", tmp_path / "request0001.yaml")
+
+
+# ------------------------------------------------------- bounded, strictly typed fields (issue 13)
+OBJ0 = "world.collision_objects[0]"
+
+
+def _inline_mesh(scene: dict[str, Any], triangles: list[Any]) -> None:
+    scene["world"]["collision_objects"].append(
+        {
+            "id": "tetra",
+            "meshes": [{"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "triangles": triangles}],
+            "mesh_poses": [{"position": [2, 0, 0]}],
+        }
+    )
+
+
+@pytest.mark.parametrize(
+    ("scene_edit", "request_edit", "which", "field", "words"),
+    [
+        (lambda s: _box(s).update(dimensions=[0.1, 1e5, 0.1]), None, "scene",
+         "world.collision_objects[1].primitives[0].dimensions[1]", "must be in"),
+        (lambda s: _box(s).update(dimensions=[0.1, 0.0, 0.1]), None, "scene",
+         "world.collision_objects[1].primitives[0].dimensions[1]", "positive"),
+        (lambda s: s["world"]["collision_objects"][0]["primitive_poses"][0].update(
+            position=[0.0, 2e4, 0.0]), None, "scene",
+         f"{OBJ0}.primitive_poses[0].position[1]", "must be in [-10000, 10000], got 20000"),
+        (lambda s: s["world"]["collision_objects"][0]["primitive_poses"][0].update(
+            orientation=[0, 0, float("nan"), 1]), None, "scene",
+         f"{OBJ0}.primitive_poses[0].orientation[2]", "finite"),
+        (lambda s: s["world"]["collision_objects"][0]["primitive_poses"][0].update(
+            orientation={"x": 0, "y": 0, "z": 0, "w": "one"}), None, "scene",
+         f"{OBJ0}.primitive_poses[0].orientation.w", "expected a number"),
+        (lambda s: s.update(world=5), None, "scene", "world", "expected a mapping"),
+        (lambda s: s["world"]["collision_objects"][0].update(header=[]), None, "scene",
+         f"{OBJ0}.header", "expected a mapping"),
+        (lambda s: s["fixed_frame_transforms"][0].update(header="panda_link0"), None, "scene",
+         "fixed_frame_transforms[0].header", "expected a mapping"),
+        (lambda s: s.update(robot_state="ready"), None, "scene", "robot_state",
+         "expected a mapping"),
+        (lambda s: s["robot_state"]["joint_state"]["position"].__setitem__(0, 1e300), None,
+         "scene", "robot_state.joint_state.position[0]", "must be in"),
+        (lambda s: _inline_mesh(s, [[0, 1, float("nan")]]), None, "scene",
+         "world.collision_objects[2].meshes[0].triangles[0][2]", "integer index"),
+        (lambda s: _inline_mesh(s, [[0, 1, 1e300]]), None, "scene",
+         "world.collision_objects[2].meshes[0].triangles[0][2]", "outside"),
+        (None, lambda r: r.update(start_state=[1, 2]), "request", "start_state",
+         "expected a mapping"),
+        (None, lambda r: r.update(group_name=["panda_arm"]), "request", "group_name",
+         "expected a string"),
+        (None, lambda r: r["goal_constraints"][0]["joint_constraints"][0].update(
+            position=float("inf")), "request",
+         "goal_constraints[0].joint_constraints[0].position", "finite"),
+    ],
+)  # fmt: skip
+def test_out_of_range_and_mistyped_fields_give_a_clear_error(
+    tmp_path: Path, scene_edit: Any, request_edit: Any, which: str, field: str, words: str
+) -> None:
+    scene, request = _mutated(tmp_path, scene_edit, request_edit)
+    with pytest.raises(SceneFileError) as info:
+        load_moveit_problem(scene, request)
+    err = info.value
+    assert err.file == str(scene if which == "scene" else request)
+    assert err.field == field, str(err)
+    assert words in str(err) and field in str(err) and err.file in str(err)
+    assert "np.float64" not in str(err)
+
+
+@pytest.mark.parametrize(
+    ("content", "words"),
+    [(b"world: {}\nname: \xe9t\xe9\n", "not UTF-8"), (b"\x1f\x8b\x08\x00rest", "gzip")],
+)
+def test_binary_or_non_utf8_scene_is_a_scene_file_error(
+    tmp_path: Path, content: bytes, words: str
+) -> None:
+    scene, request = _mutated(tmp_path)
+    scene.write_bytes(content)
+    with pytest.raises(SceneFileError, match=words) as info:
+        load_moveit_problem(scene, request)
+    assert info.value.file == str(scene)
+
+
+PANDA_SRDF = "$EXAMPLE_ROBOT_DATA/panda_description/srdf/panda.srdf"
+
+
+@pytest.mark.parametrize(
+    ("robot_yaml", "field", "words"),
+    [
+        ("planner: 5\n", "planner", "expected a mapping"),
+        ("planner: {clearance: 5.0}\n", "planner.clearance", "must be in [0, 1]"),
+        ("planner: {motion_resolution: 0}\n", "planner.motion_resolution", "must be in"),
+        ("planner: {motion_resolution: .inf}\n", "planner.motion_resolution", "finite"),
+        ("planner: {range: -1}\n", "planner.range", "must be in"),
+        ("package_dirs: here\n", "package_dirs", "expected a list"),
+        (f"urdf: {'x' * 300}.urdf\n", "urdf", "cannot read"),
+        ("urdf: [a.urdf]\n", "urdf", "expected a string"),
+    ],
+)
+def test_malformed_robot_yaml(tmp_path: Path, robot_yaml: str, field: str, words: str) -> None:
+    path = tmp_path / "robot.yaml"
+    path.write_text(robot_yaml)
+    with pytest.raises(SceneFileError) as info:
+        load_robot_config(path)
+    err = info.value
+    assert err.file == str(path) and err.field == field
+    assert words in str(err) and str(path) in str(err)
+
+
+@pytest.mark.parametrize(
+    ("urdf", "srdf", "words"),
+    [
+        (b"\x7fELF\x02\x01\x01", None, "ELF executable"),
+        (b"<robot name='x'><link name='a'/><joint name='j'/></robot>", None, "joint[j].type"),
+        (None, b"<robot><group_state name='ready'><joint name='panda_joint1' value='abc'/>"
+               b"</group_state></robot>", "group_state[ready].joint[panda_joint1].value"),
+        (None, b"<robot><disable_collisions link1='panda_link0' link2='gripper'/></robot>",
+         "disable_collisions[0].link2: names no link"),
+    ],
+)  # fmt: skip
+def test_malformed_robot_files_behind_robot_yaml(
+    tmp_path: Path, urdf: bytes | None, srdf: bytes | None, words: str
+) -> None:
+    scene, request = _mutated(tmp_path)
+    lines = []
+    if urdf is not None:
+        (tmp_path / "bad.urdf").write_bytes(urdf)
+        lines.append("urdf: bad.urdf")
+    if srdf is not None:
+        (tmp_path / "bad.srdf").write_bytes(srdf)
+        lines += ["urdf: $EXAMPLE_ROBOT_DATA/panda_description/urdf/panda.urdf", "srdf: bad.srdf"]
+    (tmp_path / "robot.yaml").write_text("\n".join(lines) + "\n")
+    config = load_robot_config(tmp_path / "robot.yaml")
+    with pytest.raises(SceneFileError) as info:
+        load_moveit_problem(scene, request, config)
+    err = info.value
+    robot_file = tmp_path / ("bad.urdf" if urdf is not None else "bad.srdf")
+    assert err.file == str(tmp_path / "robot.yaml") and err.field == "urdf"
+    assert str(robot_file) in str(err) and words in str(err), str(err)

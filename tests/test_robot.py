@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from hocil.errors import RobotModelError
+from hocil.errors import RobotFileError, RobotModelError
 from hocil.robot import BASE_JOINTS, RobotModel, RobotSpec, example_robot_data_dir
 from hocil.robots.mobile_iiwa import BASE_PARAMETERS
 from hocil_plan.collision import CollisionChecker
@@ -282,3 +283,233 @@ def test_invalid_urdf_xml(tmp_path: Path) -> None:
 def test_no_builtin_and_no_urdf() -> None:
     with pytest.raises(RobotModelError, match="built-in name or a URDF"):
         RobotModel(RobotSpec())
+
+
+# ------------------------------------------------- malformed URDF and SRDF (issue 13)
+ARM_URDF = """<?xml version="1.0"?>
+<robot name="arm">
+  <link name="base">
+    <collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision>
+  </link>
+  <link name="upper">
+    <inertial><mass value="1.0"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    <collision><origin xyz="0 0 0.3"/>
+      <geometry><cylinder radius="0.05" length="0.4"/></geometry></collision>
+  </link>
+  <joint name="shoulder" type="revolute">
+    <parent link="base"/><child link="upper"/>
+    <origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" velocity="1" effort="10"/>
+  </joint>
+</robot>
+"""
+ARM_SRDF = """<?xml version="1.0"?>
+<robot name="arm">
+  <virtual_joint name="fixed_base" type="fixed" parent_frame="world" child_link="base"/>
+  <group_state name="ready" group="arm">
+    <joint name="shoulder" value="0.5"/>
+    <joint name="fixed_base" value="0"/>
+  </group_state>
+  <disable_collisions link1="base" link2="upper" reason="Adjacent"/>
+</robot>
+"""
+_JOINT = ARM_URDF[ARM_URDF.index("  <joint") : ARM_URDF.index("</robot>")]
+
+
+def _urdf_error(path: Path, base: str = "fixed") -> RobotFileError:
+    with pytest.raises(RobotFileError) as info:
+        RobotModel(RobotSpec(urdf=path, base=base))
+    return info.value
+
+
+def _check_message(err: RobotFileError, path: Path, field: str, words: str) -> None:
+    message = str(err)
+    assert isinstance(err, RobotModelError)
+    assert err.file == str(path) and str(path) in message
+    assert field in (err.field or "") and field in message, (field, message)
+    assert words in message, (words, message)
+    assert "np.float64" not in message and "Traceback" not in message
+
+
+def test_the_small_arm_loads(tmp_path: Path) -> None:
+    (tmp_path / "arm.urdf").write_text(ARM_URDF)
+    (tmp_path / "arm.srdf").write_text(ARM_SRDF)
+    robot = RobotModel(RobotSpec(urdf=tmp_path / "arm.urdf", srdf=tmp_path / "arm.srdf"))
+    assert robot.joint_names == ("shoulder",)
+    assert robot.named_configurations["ready"].tolist() == [0.5]
+    planar = RobotModel(RobotSpec(urdf=tmp_path / "arm.urdf", base="planar"))
+    assert planar.joint_names == (*BASE_JOINTS, "shoulder")
+
+
+J = "joint[shoulder]"
+BOX = "link[base].collision[0].geometry"
+_MIRROR = '<parent link="upper"/><child link="base"/>'
+_CYCLE = "".join(
+    _JOINT.replace('"shoulder"', f'"{a}{b}"').replace(
+        '<parent link="base"/><child link="upper"/>', f'<parent link="{a}"/><child link="{b}"/>'
+    )
+    for a, b in (("p", "q"), ("q", "p"))
+)
+
+
+def _u(old: str, new: str) -> str:
+    """The small arm with ``old`` replaced by ``new``."""
+    assert old in ARM_URDF
+    return ARM_URDF.replace(old, new)
+
+
+def _joint(name: str, ends: str | None = None) -> str:
+    """The small arm with a copy of its joint, renamed (and re-connected)."""
+    extra = _JOINT.replace('"shoulder"', f'"{name}"')
+    if ends is not None:
+        extra = extra.replace('<parent link="base"/><child link="upper"/>', ends)
+    return _u("</robot>", extra + "</robot>")
+
+
+_BAD_URDFS: list[tuple[str | bytes, str, str]] = [
+    ("", "", "the URDF file is empty"),
+    ("  \n\t\n", "", "the URDF file is empty"),
+    (b"<robot name='arm'>\xff\xfe</robot>", "", "not UTF-8"),
+    (b"\x00\x01\x02garbage\x00", "", "binary"),
+    (b"\x89PNG\r\n\x1a\n" + bytes(40), "", "PNG"),
+    (b"\xff\xfe<\x00r\x00", "", "UTF-16"),
+    (ARM_URDF[:200], "line ", "not valid XML"),
+    ("<robot name='a'><link name='a'></robot>", "line 1, column", "mismatched tag"),
+    ("<model name='arm'/>", "", "expected <robot>"),
+    (_u('name="arm"', ""), "robot.name", "missing"),
+    ("<robot name='arm'/>", "", "no <link>"),
+    (_u('<link name="upper">', '<link name="base">'), "link[base]", "twice"),
+    (_u('<link name="upper">', "<link>"), "link[1].name", "missing"),
+    (_u('<child link="upper"/>', ""), f"{J}.child", "missing"),
+    (_u('<parent link="base"/>', "<parent/>"), f"{J}.parent.link", "missing"),
+    (_u('<child link="upper"/>', '<child link="arm"/>'), f"{J}.child.link", "names no link"),
+    (_u('<parent link="base"/>', '<parent link="x"/>'), f"{J}.parent.link", "names no link"),
+    (_u('<parent link="base"/>', '<parent link="upper"/>'), f"{J}.child.link", "to itself"),
+    (_joint("shoulder"), J, "joint name given twice"),
+    (_joint("elbow"), "joint[elbow].child.link", "already the child"),
+    (_u("</robot>", '<link name="tool"/></robot>'), "", "exactly one root link"),
+    (_joint("back", _MIRROR), "", "the joints form a cycle"),
+    (
+        _u("</robot>", f'<link name="p"/><link name="q"/>{_CYCLE}</robot>'),
+        "joint[",
+        "not connected",
+    ),
+    (_u('type="revolute"', 'type="wobbly"'), f"{J}.type", "unknown joint type"),
+    (_u('type="revolute"', 'type="continuous"'), f"{J}.type", "not supported"),
+    (_u('<limit lower="-1" upper="1" velocity="1" effort="10"/>', ""), f"{J}.limit", "missing"),
+    (_u('lower="-1"', 'lower="abc"'), f"{J}.limit.lower", "'abc' is not a number"),
+    (_u('lower="-1"', 'lower="nan"'), f"{J}.limit.lower", "finite"),
+    (_u('lower="-1"', 'lower="-1e400"'), f"{J}.limit.lower", "must be in"),
+    (_u('upper="1"', 'upper="-2"'), f"{J}.limit.upper", ">= lower"),
+    (_u('velocity="1"', 'velocity="0"'), f"{J}.limit.velocity", "positive"),
+    (_u('velocity="1"', ""), f"{J}.limit.velocity", "missing"),
+    (_u('effort="10"', 'effort="-10"'), f"{J}.limit.effort", "non-negative"),
+    (_u('xyz="0 0 0.1"', 'xyz="0 0.1"'), f"{J}.origin.xyz", "3 numbers"),
+    (_u('xyz="0 0 0.1"', 'xyz="0 0 1e5"'), f"{J}.origin.xyz", "[-10000, 10000]"),
+    (_u('rpy="0 0 0"', 'rpy="${pi/2} 0 0"'), f"{J}.origin.rpy", "xacro"),
+    (_u('<axis xyz="0 0 1"/>', '<axis xyz="0 0 0"/>'), f"{J}.axis.xyz", "zero vector"),
+    (_u('<mass value="1.0"/>', '<mass value="-1"/>'), "link[upper].inertial.mass", "non-negative"),
+    (_u('<mass value="1.0"/>', ""), "link[upper].inertial.mass", "missing"),
+    (_u('ixx="0.01"', 'ixx="inf"'), "link[upper].inertial.inertia.ixx", "finite"),
+    (_u('size="0.1 0.1 0.1"', 'size="0.1 -0.1 0.1"'), f"{BOX}.box.size", "positive"),
+    (_u('size="0.1 0.1 0.1"', 'size="0.1 x 0.1"'), f"{BOX}.box.size", "not a number"),
+    (_u('radius="0.05"', 'radius="NaN"'), "geometry.cylinder.radius", "finite"),
+    (_u('<box size="0.1 0.1 0.1"/>', ""), BOX, "got nothing"),
+    (_u('<box size="0.1 0.1 0.1"/>', "<capsule/>"), BOX, "<capsule>"),
+    (_u('<geometry><box size="0.1 0.1 0.1"/></geometry>', ""), BOX, "missing"),
+    (_u('<box size="0.1 0.1 0.1"/>', '<mesh filename="none.stl"/>'), f"{BOX}.mesh", "mesh"),
+    (_u('<box size="0.1 0.1 0.1"/>', '<mesh filename="garbage.stl"/>'), f"{BOX}.mesh", "mesh"),
+    (_u('<box size="0.1 0.1 0.1"/>', '<mesh filename="m.stl" scale="1 0 1"/>'), BOX, "non-zero"),
+    ('<!DOCTYPE r [<!ENTITY a "aaaa"><!ENTITY b "&a;&a;">]><robot name="r"/>', "", "entity"),
+    ("<robot name='r'>" + "<x>" * 200 + "</x>" * 200 + "<link name='a'/></robot>", "<x>", "nested"),
+]
+
+
+def _cases(cases: list[tuple[str | bytes, str, str]]) -> list[Any]:
+    return [pytest.param(*c, id=f"{i:02d}-{c[1] or c[2]}") for i, c in enumerate(cases)]
+
+
+@pytest.mark.parametrize(("content", "field", "words"), _cases(_BAD_URDFS))
+def test_malformed_urdf_is_a_robot_file_error(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str], content: str | bytes, field: str, words: str
+) -> None:
+    path = tmp_path / "arm.urdf"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content)
+    (tmp_path / "garbage.stl").write_bytes(b"garbage\x00\x01\x02" * 10)
+    capfd.readouterr()
+    _check_message(_urdf_error(path), path, field, words)
+    # Refused before Pinocchio's parser, which would print its own errors.
+    assert "Error:" not in capfd.readouterr().err
+
+
+def test_malformed_urdf_with_a_planar_base(tmp_path: Path) -> None:
+    path = tmp_path / "arm.urdf"
+    path.write_text(
+        ARM_URDF.replace('name="upper"', 'name="hocil_origin"').replace(
+            'link="upper"', 'link="hocil_origin"'
+        )
+    )
+    _check_message(_urdf_error(path, "planar"), path, "", "a name the planar base adds")
+    path.write_text(ARM_URDF.replace('type="revolute"', 'type="fixed"'))
+    _check_message(_urdf_error(path), path, "", "no movable")
+
+
+@pytest.mark.parametrize("kind", ["directory", "long name", "missing"])
+def test_unreadable_urdf_paths(tmp_path: Path, kind: str) -> None:
+    path = {
+        "directory": tmp_path,
+        "long name": tmp_path / ("x" * 300 + ".urdf"),
+        "missing": tmp_path / "nowhere.urdf",
+    }[kind]
+    words = {"directory": "directory", "long name": "cannot read", "missing": "not found"}[kind]
+    _check_message(_urdf_error(path), path, "", words)
+
+
+S = "group_state[ready].joint[shoulder]"
+
+
+def _s(old: str, new: str) -> str:
+    """The small arm's SRDF with ``old`` replaced by ``new``."""
+    assert old in ARM_SRDF
+    return ARM_SRDF.replace(old, new)
+
+
+_BAD_SRDFS: list[tuple[str | bytes, str, str]] = [
+    ("", "", "the SRDF file is empty"),
+    (b"<robot>\xc3\x28</robot>", "", "not UTF-8"),
+    ("<robot><group_state", "line 1", "not valid XML"),
+    (_s('value="0.5"', 'value="abc"'), f"{S}.value", "'abc' is not a number"),
+    (_s('value="0.5"', 'value="inf"'), f"{S}.value", "finite"),
+    (_s('value="0.5"', 'value="0.5 1"'), f"{S}.value", "expected a number"),
+    (_s('value="0.5"', ""), f"{S}.value", "missing"),
+    (_s('<joint name="shoulder"', '<joint name="elbow"'), "joint[elbow].name", "names no joint"),
+    (_s('name="ready" ', ""), "group_state[0].name", "missing"),
+    (_s('link2="upper"', 'link2="gripper"'), "disable_collisions[0].link2", "names no link"),
+    (_s('link1="base" ', ""), "disable_collisions[0].link1", "missing"),
+]
+
+
+@pytest.mark.parametrize(("content", "field", "words"), _cases(_BAD_SRDFS))
+def test_malformed_srdf_is_a_robot_file_error(
+    tmp_path: Path, content: str | bytes, field: str, words: str
+) -> None:
+    (tmp_path / "arm.urdf").write_text(ARM_URDF)
+    path = tmp_path / "arm.srdf"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content)
+    with pytest.raises(RobotFileError) as info:
+        RobotModel(RobotSpec(urdf=tmp_path / "arm.urdf", srdf=path))
+    _check_message(info.value, path, field, words)
+
+
+def test_srdf_directory_is_a_robot_file_error(tmp_path: Path) -> None:
+    (tmp_path / "arm.urdf").write_text(ARM_URDF)
+    with pytest.raises(RobotFileError) as info:
+        RobotModel(RobotSpec(urdf=tmp_path / "arm.urdf", srdf=tmp_path))
+    _check_message(info.value, tmp_path, "", "directory")

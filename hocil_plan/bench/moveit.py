@@ -51,8 +51,18 @@ problem reads the same files.
 
 Errors
 ------
-A malformed file raises :class:`~hocil.errors.SceneFileError`
-naming the file and the field. A start or goal outside the joint limits or in
+Every file is read through :func:`hocil.fields.read_yaml` (strict UTF-8,
+bounded YAML, duplicate keys refused); the URDF and SRDF through
+:func:`hocil.robot.read_urdf` and :class:`~hocil.robot.RobotModel`. A
+malformed file raises :class:`~hocil.errors.SceneFileError` naming the file
+and the field (a malformed URDF or SRDF: naming ``robot.yaml``'s ``urdf``
+and, in the message, the robot file and its element). Numbers are finite
+and bounded: positions, vertices and joint positions within
+:data:`MAX_COORDINATE` (m or rad), dimensions and mesh scales in
+``(0, MAX_DIMENSION]``, quaternion components within :data:`MAX_COORDINATE`
+with a norm within 1e-3 of 1; an optional section (``world``, ``header``,
+``robot_state``, ``planner``, ...) that is present must have the right type
+(``null`` means absent). A start or goal outside the joint limits or in
 collision is not a format error: the World is built and the caller's
 validation reports it.
 """
@@ -75,9 +85,9 @@ import numpy as np
 import pinocchio as pin
 
 from hocil.errors import RobotModelError, SceneFileError
-from hocil.fields import FieldReader, read_yaml
+from hocil.fields import FieldReader, plain, read_yaml
 from hocil.io import atomic_write
-from hocil.robot import RobotModel, RobotSpec, example_robot_data_dir
+from hocil.robot import RobotModel, RobotSpec, UrdfInfo, example_robot_data_dir, read_urdf
 from hocil.world import Obstacle, PlannerSettings, Query, TimingSettings, World
 
 log = logging.getLogger(__name__)
@@ -89,6 +99,16 @@ PRIMITIVE_DIMENSIONS = {"box": 3, "sphere": 1, "cylinder": 2}
 #: ``moveit_msgs/CollisionObject.operation`` values that add an object.
 ADD_OPERATIONS = {0: "add", 2: "append"}
 ROOT_FRAMES = ("", "world", "/world")
+#: Largest magnitude of a position, vertex coordinate or joint position (m or rad).
+MAX_COORDINATE = 1.0e4
+#: Largest dimension of a primitive and largest mesh scale (m, or a factor).
+MAX_DIMENSION = 1.0e4
+#: Bounds of the ``planner`` settings of ``robot.yaml``: (low, high), inclusive.
+PLANNER_BOUNDS = {
+    "motion_resolution": (1e-6, 10.0),  # rad
+    "clearance": (0.0, 1.0),  # m
+    "range": (1e-6, 1e4),  # rad
+}
 
 
 def cache_dir() -> Path:
@@ -177,7 +197,8 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     Raises
     ------
     SceneFileError
-        On an unknown key or a value of the wrong type.
+        On an unknown key, a value of the wrong type, a planner setting
+        outside :data:`PLANNER_BOUNDS`, or a URDF/SRDF that does not exist.
     """
     path = Path(path)
     rd = _Fields(path)
@@ -199,22 +220,26 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     if "package_dirs" in raw:
         dirs = raw["package_dirs"]
         if not isinstance(dirs, list):
-            raise rd.fail("package_dirs", "expected a list of folders")
+            raise rd.fail("package_dirs", f"expected a list of folders, got {plain(dirs)}")
         kwargs["package_dirs"] = tuple(
             str((folder / rd.string(d, f"package_dirs[{i}]")).resolve()) for i, d in enumerate(dirs)
         )
-    planner = rd.mapping(raw.get("planner") or {}, "planner", _ROBOT_PLANNER_KEYS)
+    planner = rd.optional(raw, "planner", "", _ROBOT_PLANNER_KEYS)
     for key in _ROBOT_PLANNER_KEYS:
         if key in planner and not (key == "range" and planner[key] is None):
-            kwargs[key] = rd.number(
-                planner[key], f"planner.{key}", positive=key != "clearance", nonneg=True
-            )
+            low, high = PLANNER_BOUNDS[key]
+            kwargs[key] = rd.number(planner[key], f"planner.{key}", low=low, high=high)
     config = RobotConfig(**kwargs)
-    urdf = config.resolve(config.urdf)
-    if not urdf.is_file():
-        raise rd.fail("urdf", f"file does not exist: {urdf}")
-    if config.srdf is not None and not config.resolve(config.srdf).is_file():
-        raise rd.fail("srdf", f"file does not exist: {config.resolve(config.srdf)}")
+    for key, value in (("urdf", config.urdf), ("srdf", config.srdf)):
+        if value is None:
+            continue
+        file = config.resolve(value)
+        try:
+            exists = file.is_file()
+        except OSError as exc:  # a name too long for the file system, ...
+            raise rd.fail(key, f"cannot read {file}: {exc.strerror or exc}") from None
+        if not exists:
+            raise rd.fail(key, f"file does not exist: {file}")
     return config
 
 
@@ -274,11 +299,10 @@ class _RobotCache:
 _ROBOTS = _RobotCache()
 
 
-def _movable_joints(urdf_xml: str) -> dict[str, ET.Element]:
-    root = ET.fromstring(urdf_xml)
+def _movable_joints(info: UrdfInfo) -> dict[str, ET.Element]:
     return {
         j.get("name", ""): j
-        for j in root.findall("joint")
+        for j in info.root.findall("joint")
         if j.get("type") in ("revolute", "prismatic", "continuous")
     }
 
@@ -294,14 +318,17 @@ def robot_for(
     Raises
     ------
     SceneFileError
-        If a planned joint is not a movable joint of the URDF (``where`` names the field).
+        If a planned joint is not a movable joint of the URDF (``where`` names
+        the field), or the URDF or SRDF is missing or malformed (naming
+        ``config.source``'s ``urdf`` and, in the message, the robot file).
     """
     urdf = config.resolve(config.urdf)
     srdf = config.resolve(config.srdf) if config.srdf is not None else None
-    if not urdf.is_file():
-        raise SceneFileError(config.source, "urdf", f"file does not exist: {urdf}")
-    urdf_xml = urdf.read_text()
-    movable = _movable_joints(urdf_xml)
+    try:
+        urdf_xml, info = read_urdf(urdf)
+    except RobotModelError as exc:
+        raise SceneFileError(config.source, "urdf", str(exc)) from exc
+    movable = _movable_joints(info)
     for name in planned:
         if name not in movable:
             raise SceneFileError(
@@ -317,7 +344,7 @@ def robot_for(
         mimic = joint.find("mimic")
         if name in state:
             value = float(state[name])
-        elif mimic is not None and mimic.get("joint") in state:
+        elif mimic is not None and mimic.get("joint") in state:  # numbers checked by read_urdf
             value = float(mimic.get("multiplier", "1")) * float(state[mimic.get("joint", "")])
             value += float(mimic.get("offset", "0"))
         else:
@@ -362,7 +389,7 @@ class _Fields:
         self, value: Any, path: str, allowed: Sequence[str] | None = None
     ) -> Mapping[str, Any]:
         if not isinstance(value, Mapping):
-            raise self.fail(path, f"expected a mapping, got {type(value).__name__}")
+            raise self.fail(path, f"expected a mapping, got {_kind(value)}")
         if allowed is not None:
             unknown = [k for k in value if k not in allowed]
             if unknown:
@@ -370,6 +397,15 @@ class _Fields:
                     _join(path, str(unknown[0])), f"unknown key; allowed: {', '.join(allowed)}"
                 )
         return value
+
+    def optional(
+        self, m: Mapping[str, Any], key: str, path: str, allowed: Sequence[str] | None = None
+    ) -> Mapping[str, Any]:
+        """The optional mapping ``m[key]``: empty when absent or null, an error if not a mapping."""
+        value = m.get(key)
+        if value is None:
+            return {}
+        return self.mapping(value, _join(path, key), allowed)
 
     def require(self, m: Mapping[str, Any], key: str, path: str) -> Any:
         if key not in m or m[key] is None:
@@ -389,16 +425,33 @@ class _Fields:
         if value is None:
             return []
         if not isinstance(value, list):
-            raise self.fail(path, f"expected a list, got {type(value).__name__}")
+            raise self.fail(path, f"expected a list, got {_kind(value)}")
         return value
 
-    def number(self, value: Any, path: str, positive: bool = False, nonneg: bool = False) -> float:
-        # The world files' number rules, raising SceneFileError.
-        return self._world_fields.number(value, path, positive=positive, nonneg=nonneg)
+    def number(
+        self,
+        value: Any,
+        path: str,
+        positive: bool = False,
+        nonneg: bool = False,
+        low: float | None = -MAX_COORDINATE,
+        high: float | None = MAX_COORDINATE,
+    ) -> float:
+        """A finite number within ``[low, high]`` (default :data:`MAX_COORDINATE`)."""
+        return self._world_fields.number(
+            value, path, positive=positive, nonneg=nonneg, low=low, high=high
+        )
 
-    def string(self, value: Any, path: str) -> str:
+    def dimension(self, value: Any, path: str) -> float:
+        """A size or scale in ``(0, MAX_DIMENSION]``."""
+        return self.number(value, path, positive=True, low=None, high=MAX_DIMENSION)
+
+    def string(self, value: Any, path: str, max_length: int = 4096) -> str:
+        """A string (may be empty: a frame ``""`` is the root) of at most ``max_length``."""
         if not isinstance(value, str):
-            raise self.fail(path, f"expected a string, got {value!r}")
+            raise self.fail(path, f"expected a string, got {plain(value)}")
+        if len(value) > max_length:
+            raise self.fail(path, f"is {len(value)} characters long (at most {max_length})")
         return value
 
     def boolean(self, value: Any, path: str) -> bool:
@@ -408,7 +461,7 @@ class _Fields:
             return value.lower() == "true"
         if isinstance(value, int) and value in (0, 1):
             return bool(value)
-        raise self.fail(path, f"expected true or false, got {value!r}")
+        raise self.fail(path, f"expected true or false, got {plain(value)}")
 
     def vector(self, value: Any, path: str, keys: Sequence[str]) -> np.ndarray:
         """A list ``[a, b, ...]`` or a mapping ``{keys[0]: a, ...}``."""
@@ -416,7 +469,9 @@ class _Fields:
             return np.array([self.number(value.get(k), f"{path}.{k}") for k in keys])
         if isinstance(value, list) and len(value) == len(keys):
             return np.array([self.number(v, f"{path}[{i}]") for i, v in enumerate(value)])
-        raise self.fail(path, f"expected [{', '.join(keys)}] or a mapping of them, got {value!r}")
+        raise self.fail(
+            path, f"expected [{', '.join(keys)}] or a mapping of them, got {plain(value)}"
+        )
 
     def pose(self, value: Any, path: str) -> pin.SE3:
         """A ``geometry_msgs/Pose``; quaternions are (x, y, z, w)."""
@@ -461,6 +516,17 @@ def _join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
 
 
+def _kind(value: Any) -> str:
+    """What a wrongly typed value is, for messages."""
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, (bool, int, float, str)):
+        return f"{type(value).__name__} {plain(value)}"
+    if isinstance(value, list):
+        return f"a list of {len(value)} items"
+    return type(value).__name__
+
+
 # --------------------------------------------------------------------------- scene
 
 
@@ -497,7 +563,7 @@ def _frames(rd: _Fields, raw: Mapping[str, Any], robot: RobotModel) -> dict[str,
             frames[str(frame.name)] = data.oMf[fid].copy()
     pending: list[tuple[str, str, str, pin.SE3]] = []
     for path, m in rd.mappings(raw.get("fixed_frame_transforms"), "fixed_frame_transforms"):
-        header = rd.mapping(m.get("header") or {}, f"{path}.header")
+        header = rd.optional(m, "header", path)
         parent = rd.string(header.get("frame_id", "world"), f"{path}.header.frame_id")
         child = rd.required_string(m, "child_frame_id", path)
         if child == parent or child in frames:
@@ -545,10 +611,7 @@ def _obstacle_from_primitive(
             f"a {kind} needs {need} dimension(s)"
             + (" [height, radius]" if kind == "cylinder" else ""),
         )
-    dims = [
-        rd.number(d, f"{path}.dimensions[{i}]", positive=True)
-        for i, d in enumerate(dims_raw[:need])
-    ]
+    dims = [rd.dimension(d, f"{path}.dimensions[{i}]") for i, d in enumerate(dims_raw[:need])]
     position, quaternion = _placement(pose)
     if kind == "box":
         return Obstacle(name, "box", position, quaternion, size=np.array(dims))
@@ -601,8 +664,12 @@ def _obstacle_from_mesh(
         scale = np.ones(3)
         if m.get("dimensions") is not None:
             scale = rd.vector(m["dimensions"], f"{path}.dimensions", ("x", "y", "z"))
-            if np.any(scale <= 0):
-                raise rd.fail(f"{path}.dimensions", f"scale must be positive, got {list(scale)}")
+            bad = [i for i, v in enumerate(scale) if not 0.0 < v <= MAX_DIMENSION]
+            if bad:
+                raise rd.fail(
+                    f"{path}.dimensions",
+                    f"a scale must be in (0, {MAX_DIMENSION:g}], got {plain(scale)}",
+                )
         return Obstacle(name, "mesh", position, quaternion, mesh_file=file, scale=scale)
     vertices_raw = rd.sequence(rd.require(m, "vertices", path), f"{path}.vertices")
     triangles_raw = rd.sequence(rd.require(m, "triangles", path), f"{path}.triangles")
@@ -614,11 +681,16 @@ def _obstacle_from_mesh(
         tpath = f"{path}.triangles[{i}]"
         idx = tri.get("vertex_indices") if isinstance(tri, Mapping) else tri
         if not isinstance(idx, list) or len(idx) != 3:
-            raise rd.fail(tpath, f"expected three vertex indices, got {tri!r}")
+            raise rd.fail(tpath, f"expected three vertex indices, got {plain(tri)}")
         face = []
         for k, v in enumerate(idx):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v:
-                raise rd.fail(f"{tpath}[{k}]", f"expected an integer index, got {v!r}")
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or int(v) != v
+            ):
+                raise rd.fail(f"{tpath}[{k}]", f"expected an integer index, got {plain(v)}")
             if not 0 <= int(v) < len(vertices):
                 raise rd.fail(f"{tpath}[{k}]", f"index {v} outside 0..{len(vertices) - 1}")
             face.append(int(v))
@@ -685,7 +757,7 @@ def parse_scene(path: Path, robot: RobotModel, package_dirs: Sequence[Path] = ()
     rd = _Fields(path)
     raw = rd.mapping(read_yaml(path, SceneFileError), "")
     frames = _frames(rd, raw, robot)
-    world = rd.mapping(raw.get("world") or {}, "world")
+    world = rd.optional(raw, "world", "")
     if world.get("octomap"):
         raise rd.fail("world.octomap", "octomaps are not supported")
     obstacles: list[Obstacle] = []
@@ -699,8 +771,10 @@ def parse_scene(path: Path, robot: RobotModel, package_dirs: Sequence[Path] = ()
         op = obj.get("operation", 0)
         op_name = ADD_OPERATIONS.get(op, op) if isinstance(op, int) else str(op).lower()
         if op_name not in ADD_OPERATIONS.values():
-            raise rd.fail(f"{opath}.operation", f"only ADD and APPEND are supported, got {op!r}")
-        header = rd.mapping(obj.get("header") or {}, f"{opath}.header")
+            raise rd.fail(
+                f"{opath}.operation", f"only ADD and APPEND are supported, got {plain(op)}"
+            )
+        header = rd.optional(obj, "header", opath)
         frame_id = rd.string(header.get("frame_id", "world"), f"{opath}.header.frame_id")
         if frame_id not in frames:
             raise rd.fail(
@@ -740,7 +814,7 @@ def parse_scene(path: Path, robot: RobotModel, package_dirs: Sequence[Path] = ()
                     _obstacle_from_mesh(rd, item, pose, name, spath, path.parent, package_dirs)
                 )
     allowed = _allowed_pairs(rd, raw.get("allowed_collision_matrix"))
-    state_raw = rd.mapping(raw.get("robot_state") or {}, "robot_state")
+    state_raw = rd.optional(raw, "robot_state", "")
     robot_state = (
         rd.joint_state(state_raw["joint_state"], "robot_state.joint_state")
         if state_raw.get("joint_state") is not None
@@ -791,7 +865,7 @@ def parse_request(path: Path) -> MoveItRequest:
         if name in goal:
             raise rd.fail(f"{cpath}.joint_name", f"joint '{name}' is constrained twice")
         goal[name] = rd.number(rd.require(cm, "position", cpath), f"{cpath}.position")
-    group = str(raw.get("group_name") or "")
+    group = rd.string(raw["group_name"], "group_name") if raw.get("group_name") is not None else ""
     return MoveItRequest(start, goal, group)
 
 
@@ -871,10 +945,9 @@ def load_moveit_problem(
     scene_raw = read_yaml(scene_path, SceneFileError)
     rd = _Fields(scene_path)
     state: dict[str, float] = {}
-    if isinstance(scene_raw, Mapping) and isinstance(scene_raw.get("robot_state"), Mapping):
-        js = scene_raw["robot_state"].get("joint_state")
-        if js is not None:
-            state = rd.joint_state(js, "robot_state.joint_state")
+    js = rd.optional(rd.mapping(scene_raw, ""), "robot_state", "").get("joint_state")
+    if js is not None:
+        state = rd.joint_state(js, "robot_state.joint_state")
     state.update(request.start)
     robot = robot_for(config, list(request.goal), state, str(request_path))
     scene = parse_scene(scene_path, robot, config.all_package_dirs())
