@@ -31,9 +31,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
-import yaml
 
-from hocil.errors import ModelParameterError
+from hocil.errors import ModelParameterError, WorldFileError
 from hocil.fields import FieldReader, read_yaml
 from hocil.io import write_json
 from hocil.registry import Registry
@@ -104,12 +103,13 @@ class LoadedScenario:
 def is_scenario_file(path: str | Path) -> bool:
     """True if ``path`` is a YAML mapping with a top-level ``scenario`` key.
 
-    Unreadable or malformed files answer False; loading them as a world then
-    reports the problem.
+    The file is read through :func:`hocil.fields.read_yaml` (strict UTF-8,
+    bounded YAML); unreadable or malformed files answer False, and loading
+    them as a world then reports the problem.
     """
     try:
-        data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError):
+        data = read_yaml(path)
+    except WorldFileError:
         return False
     return isinstance(data, Mapping) and "scenario" in data
 
@@ -117,16 +117,22 @@ def is_scenario_file(path: str | Path) -> bool:
 def load_scenario(path: str | Path) -> LoadedScenario:
     """Read and validate a scenario file.
 
+    The file is read through :func:`hocil.fields.read_yaml`; ``name`` is a
+    string of at most 200 characters, ``scenario`` a mapping whose ``type``
+    names a registered scenario; the module validates (and bounds) the rest
+    (see each module's ``parse``).
+
     Raises
     ------
     WorldFileError
-        Naming the file and the field: unreadable or non-YAML file, a
-        missing or unknown ``type``, or any field the module rejects.
+        Naming the file and the field: an unreadable, binary, non-UTF-8 or
+        non-YAML file, a missing or unknown ``type``, or any field the
+        module rejects.
     """
     file = Path(path)
     rd = FieldReader(file)
     top = rd.mapping(read_yaml(file), "", ("name", "scenario"))
-    name = rd.string(top["name"], "name") if "name" in top else file.stem
+    name = rd.string(top["name"], "name", max_length=200) if "name" in top else file.stem
     section = rd.mapping(rd.require(top, "scenario", ""), "scenario", _any_keys(top["scenario"]))
     kind = rd.string(rd.require(section, "type", "scenario"), "scenario.type")
     if kind not in SCENARIOS:

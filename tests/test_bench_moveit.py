@@ -275,7 +275,7 @@ def _inline_mesh(scene: dict[str, Any], triangles: list[Any]) -> None:
     ("scene_edit", "request_edit", "which", "field", "words"),
     [
         (lambda s: _box(s).update(dimensions=[0.1, 1e5, 0.1]), None, "scene",
-         "world.collision_objects[1].primitives[0].dimensions[1]", "must be in"),
+         "world.collision_objects[1].primitives[0].dimensions[1]", "at most 10000"),
         (lambda s: _box(s).update(dimensions=[0.1, 0.0, 0.1]), None, "scene",
          "world.collision_objects[1].primitives[0].dimensions[1]", "positive"),
         (lambda s: s["world"]["collision_objects"][0]["primitive_poses"][0].update(

@@ -410,7 +410,7 @@ def test_bundled_scenario_file_loads() -> None:
         ("joint_weights: [1, 1, 1]", "scenario.joint_weights"),
         ("sigma: 1000.0", "scenario.sigma"),
         ("vpznn: {bogus: 1}", "scenario.vpznn.bogus"),
-        ("gradient_rnn: {mu: -5.0}", "scenario.gradient_rnn"),
+        ("gradient_rnn: {mu: -5.0}", "scenario.gradient_rnn.mu"),
     ],
 )
 def test_bad_scenario_field_is_named(tmp_path: Path, body: str, field: str) -> None:

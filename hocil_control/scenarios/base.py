@@ -10,6 +10,7 @@ top-level ``scenario:`` mapping whose ``type:`` selects the module, and run by
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -85,6 +86,124 @@ def part_progress(
     return part
 
 
+# --------------------------------------------------------------------------- bounds
+# Every number of a scenario file is finite and within a range that every
+# later stage can afford: no overflow in the dynamics, no run whose recorded
+# time series would not fit in memory. The modules' docstrings name the
+# bound of each key.
+
+#: Longest duration (a run, a hold, a segment, a time constant), s.
+MAX_DURATION = 1.0e4
+#: Shortest and longest control period (time step), s.
+MIN_PERIOD, MAX_PERIOD = 1.0e-6, 1.0
+#: Most control periods of one run (duration / period): each run records its
+#: time series every period, a few hundred bytes per period and controller.
+MAX_PERIODS = 1_000_000
+#: Largest gain or weight (1/s, 1/s^2, N/m, dimensionless weights).
+MAX_GAIN = 1.0e9
+#: Largest gain of a neural network (``beta``, ``mu``), 1/s: the networks'
+#: step count per period grows with it.
+MAX_NETWORK_GAIN = 1.0e6
+#: Largest magnitude of a workspace position, m.
+MAX_POSITION = 10.0
+#: Largest geometric length (a path, an opening, an offset, a tolerance), m.
+MAX_LENGTH = 1.0
+#: Largest joint offset, rad.
+MAX_ANGLE = 2.0 * math.pi
+#: Largest count (periods between two checks, solver steps).
+MAX_COUNT = 10_000_000
+#: Most steps of a neural network per control period (network time / step).
+MAX_NETWORK_STEPS = 10_000
+#: Bounds of the numbers of a solver section (``vprnn: {dt: ...}``) by field
+#: name; any other field: :data:`MAX_GAIN` in magnitude (floats) or
+#: ``[0, MAX_COUNT]`` (integers).
+SOLVER_FIELD_BOUNDS: dict[str, tuple[float, float]] = {
+    "dt": (1.0e-7, MAX_PERIOD),  # s of network time per step
+    "mu": (0.0, MAX_NETWORK_GAIN),
+    "beta": (0.0, MAX_NETWORK_GAIN),
+    "gain_cap": (0.0, 1.0e12),
+    "max_steps": (1, MAX_COUNT),
+    "steps_per_period": (1, 10_000),
+    "online_extra_blocks": (0, 10),
+    "backtracking": (0, 64),
+    "check_every": (1, MAX_COUNT),
+}
+
+
+def bounded(rd: FieldReader, value: Any, path: str, high: float, *, zero: bool = False) -> float:
+    """A number in ``(0, high]`` (``[0, high]`` with ``zero``)."""
+    v = rd.number(value, path, positive=not zero, nonneg=zero)
+    if v > high:
+        raise rd.fail(path, f"must be at most {high:g}, got {v:g}")
+    return v
+
+
+def duration(rd: FieldReader, value: Any, path: str, *, zero: bool = False) -> float:
+    """A duration in ``(0, MAX_DURATION]`` s (``[0, ...]`` with ``zero``)."""
+    return bounded(rd, value, path, MAX_DURATION, zero=zero)
+
+
+def period(rd: FieldReader, value: Any, path: str) -> float:
+    """A control period in ``[MIN_PERIOD, MAX_PERIOD]`` s."""
+    return rd.number(value, path, low=MIN_PERIOD, high=MAX_PERIOD)
+
+
+def gain(
+    rd: FieldReader, value: Any, path: str, *, zero: bool = False, high: float = MAX_GAIN
+) -> float:
+    """A gain or weight in ``(0, high]`` (``[0, high]`` with ``zero``)."""
+    return bounded(rd, value, path, high, zero=zero)
+
+
+def length(rd: FieldReader, value: Any, path: str, *, high: float = MAX_LENGTH) -> float:
+    """A length or tolerance in ``(0, high]`` m."""
+    return bounded(rd, value, path, high)
+
+
+def position(rd: FieldReader, value: Any, path: str, bound: float = MAX_POSITION) -> Any:
+    """Three numbers within ``[-bound, bound]`` (m), shape (3,)."""
+    return rd.vector(value, path, 3, low=-bound, high=bound)
+
+
+def count(
+    rd: FieldReader, value: Any, path: str, minimum: int = 1, maximum: int = MAX_COUNT
+) -> int:
+    """An integer in ``[minimum, maximum]``."""
+    return rd.integer(value, path, minimum=minimum, maximum=maximum)
+
+
+def check_periods(rd: FieldReader, path: str, run_time: float, step: float) -> None:
+    """Refuse a run of more than :data:`MAX_PERIODS` control periods (naming ``path``)."""
+    periods = run_time / step
+    if periods > MAX_PERIODS:
+        raise rd.fail(
+            path,
+            f"a run of {run_time:g} s at a period of {step:g} s has {periods:.4g} periods "
+            f"(at most {MAX_PERIODS}); lengthen the period or shorten the run",
+        )
+
+
+def check_network_steps(
+    rd: FieldReader, path: str, network_time: float, solvers: Mapping[str, Mapping[str, Any]]
+) -> None:
+    """Refuse a solver step ``dt`` that needs more than :data:`MAX_NETWORK_STEPS` per period.
+
+    ``network_time`` is the network time integrated per control period, s;
+    ``solvers`` maps a solver section's name (under ``path``) to its fields.
+    """
+    for kind, fields in solvers.items():
+        step = fields.get("dt")
+        if step is None:
+            continue
+        steps = math.ceil(network_time / float(step))
+        if steps > MAX_NETWORK_STEPS:
+            raise rd.fail(
+                f"{path}.{kind}.dt" if path else f"{kind}.dt",
+                f"a network step of {float(step):g} s takes {steps} steps per control period "
+                f"of {network_time:g} s (at most {MAX_NETWORK_STEPS})",
+            )
+
+
 # --------------------------------------------------------------------------- parsing helpers
 def controller_names(
     rd: FieldReader, value: Any, path: str, known: Sequence[str], allow_empty: bool = False
@@ -118,10 +237,11 @@ def solver_section(
 ) -> dict[str, Any]:
     """A scenario's section of fields of a registered solver's configuration class.
 
-    The names are checked against the class's fields, the values by building
-    the configuration once here (over ``defaults``, the scenario-level values
-    the section may override), so a bad value is reported as this file's
-    field, not at run time.
+    The names are checked against the class's fields, the numbers against
+    :data:`SOLVER_FIELD_BOUNDS`, the values by building the configuration
+    once here (over ``defaults``, the scenario-level values the section may
+    override), so a bad value is reported as this file's field, not at run
+    time.
 
     Raises
     ------
@@ -129,16 +249,27 @@ def solver_section(
         Naming the field: an unknown name, a wrong type, a rejected value.
     """
     cls = _config_class(solver)
-    names = tuple(f.name for f in dataclasses.fields(cls)) if cls is not None else ()
-    section = rd.mapping(value, path, names)
+    kinds = {f.name: f.type for f in dataclasses.fields(cls)} if cls is not None else {}
+    section = rd.mapping(value, path, tuple(kinds))
     out: dict[str, Any] = {}
     for key, item in section.items():
-        if isinstance(item, (bool, str)):
-            out[key] = item
-        elif isinstance(item, int):
-            out[key] = rd.integer(item, f"{path}.{key}")
+        low, high = SOLVER_FIELD_BOUNDS.get(key, (None, None))
+        if kinds[key] in ("str", str, "bool", bool):
+            out[key] = item  # the configuration class checks them
+        elif kinds[key] in ("int", int):
+            out[key] = rd.integer(
+                item,
+                f"{path}.{key}",
+                minimum=0 if low is None else int(low),
+                maximum=MAX_COUNT if high is None else int(high),
+            )
         else:
-            out[key] = rd.number(item, f"{path}.{key}")
+            out[key] = rd.number(
+                item,
+                f"{path}.{key}",
+                low=-MAX_GAIN if low is None else low,
+                high=MAX_GAIN if high is None else high,
+            )
     check_solver_config(rd, path, solver, {**(defaults or {}), **out})
     return out
 
@@ -163,10 +294,31 @@ def _config_class(solver: str) -> type | None:
 
 
 __all__ = [
+    "MAX_ANGLE",
+    "MAX_COUNT",
+    "MAX_DURATION",
+    "MAX_GAIN",
+    "MAX_LENGTH",
+    "MAX_NETWORK_GAIN",
+    "MAX_NETWORK_STEPS",
+    "MAX_PERIOD",
+    "MAX_PERIODS",
+    "MAX_POSITION",
+    "MIN_PERIOD",
+    "SOLVER_FIELD_BOUNDS",
     "ScenarioModule",
     "ScenarioResult",
+    "bounded",
+    "check_network_steps",
+    "check_periods",
     "check_solver_config",
     "controller_names",
+    "count",
+    "duration",
+    "gain",
+    "length",
     "part_progress",
+    "period",
+    "position",
     "solver_section",
 ]

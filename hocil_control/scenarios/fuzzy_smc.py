@@ -120,7 +120,7 @@ from typing import Any
 import numpy as np
 
 from hocil.errors import ModelParameterError, SimulationUnstableError
-from hocil.fields import FieldReader
+from hocil.fields import FieldReader, plain
 from hocil.report import FuzzySmcReport, FuzzySmcVariantReport
 from hocil.world import Obstacle
 from hocil_control.kinematics import ControlState
@@ -134,7 +134,21 @@ from hocil_control.robots.iiwa_arm import (
     build_iiwa_arm,
     iiwa_arm_mjcf,
 )
-from hocil_control.scenarios.base import ScenarioResult
+from hocil_control.scenarios.base import (
+    MAX_ANGLE,
+    MAX_DURATION,
+    MAX_GAIN,
+    MAX_LENGTH,
+    MAX_POSITION,
+    ScenarioResult,
+    check_periods,
+    count,
+    duration,
+    gain,
+    length,
+    period,
+    position,
+)
 from hocil_control.sliding_mode import (
     CartesianPDController,
     ControlOutput,
@@ -489,18 +503,21 @@ _TOP_KEYS = (
 )
 
 
+#: Largest force of the disturbance (constant, amplitude), N.
+MAX_FORCE = 1.0e6
+#: Largest mass (payload, tool), kg, and armature, kg m^2.
+MAX_MASS = 1.0e3
+#: Most demonstrations, kernels of the DMP, membership centres per input, obstacles.
+MAX_DEMOS, MAX_BASIS, MAX_CENTRES, MAX_OBSTACLES = 100, 500, 20, 100
+
+
 def _gain(rd: FieldReader, value: Any, path: str, *, nonneg: bool = False) -> float | np.ndarray:
-    """A gain given as one number or three (per axis)."""
+    """A gain given as one number or three (per axis), each in (0, 1e9] ([0, 1e9] with nonneg)."""
     if isinstance(value, (list, tuple)):
         if len(value) != 3:
-            raise rd.fail(path, f"expected a number or a list of 3 numbers, got {value!r}")
-        return np.array(
-            [
-                rd.number(v, f"{path}[{i}]", positive=not nonneg, nonneg=nonneg)
-                for i, v in enumerate(value)
-            ]
-        )
-    return rd.number(value, path, positive=not nonneg, nonneg=nonneg)
+            raise rd.fail(path, f"expected a number or a list of 3 numbers, got {plain(value)}")
+        return np.array([gain(rd, v, f"{path}[{i}]", zero=nonneg) for i, v in enumerate(value)])
+    return gain(rd, value, path, zero=nonneg)
 
 
 def _parse_variants(rd: FieldReader, value: Any, p: str) -> tuple[str, ...]:
@@ -520,11 +537,11 @@ def _parse_disturbance(rd: FieldReader, value: Any, p: str) -> DisturbanceConfig
     kw: dict[str, Any] = {}
     for key in ("constant", "amplitude"):
         if key in d:
-            kw[key] = rd.vector(d[key], f"{p}.{key}", 3)
+            kw[key] = position(rd, d[key], f"{p}.{key}", MAX_FORCE)
     if "frequency" in d:
-        kw["frequency"] = rd.number(d["frequency"], f"{p}.frequency", nonneg=True)
+        kw["frequency"] = gain(rd, d["frequency"], f"{p}.frequency", zero=True, high=1.0e4)
     if "phase" in d:
-        kw["phase"] = rd.number(d["phase"], f"{p}.phase")
+        kw["phase"] = rd.number(d["phase"], f"{p}.phase", low=-1.0e4, high=1.0e4)
     return DisturbanceConfig(**kw)
 
 
@@ -536,9 +553,10 @@ def _parse_plant(rd: FieldReader, value: Any, p: str) -> PlantConfig:
         if key not in d:
             continue
         if key == "payload_offset":
-            kw[key] = rd.vector(d[key], f"{p}.{key}", 3)
+            kw[key] = position(rd, d[key], f"{p}.{key}", MAX_LENGTH)
         else:
-            kw[key] = rd.number(d[key], f"{p}.{key}", nonneg=True)
+            high = {"tool_length": MAX_LENGTH, "joint_damping": MAX_GAIN}.get(key, MAX_MASS)
+            kw[key] = gain(rd, d[key], f"{p}.{key}", zero=True, high=high)
     return PlantConfig(**kw)
 
 
@@ -572,11 +590,19 @@ def _parse_fuzzy(rd: FieldReader, value: Any, p: str) -> FuzzyConfig:
             continue
         if key.endswith("centres"):
             items = d[key]
-            if not isinstance(items, list) or not items:
-                raise rd.fail(f"{p}.{key}", f"expected a non-empty list of numbers, got {items!r}")
-            kw[key] = tuple(rd.number(v, f"{p}.{key}[{i}]") for i, v in enumerate(items))
+            if not isinstance(items, list) or not 1 <= len(items) <= MAX_CENTRES:
+                raise rd.fail(
+                    f"{p}.{key}",
+                    f"expected a list of 1 to {MAX_CENTRES} numbers, got {plain(items)}",
+                )
+            kw[key] = tuple(
+                rd.number(v, f"{p}.{key}[{i}]", low=-MAX_POSITION, high=MAX_POSITION)
+                for i, v in enumerate(items)
+            )
+        elif key.endswith("width"):
+            kw[key] = length(rd, d[key], f"{p}.{key}", high=MAX_POSITION)
         else:
-            kw[key] = rd.number(d[key], f"{p}.{key}", positive=True)
+            kw[key] = gain(rd, d[key], f"{p}.{key}", high=1.0e12)
     return FuzzyConfig(**kw)
 
 
@@ -592,6 +618,23 @@ _SECTIONS: dict[str, Callable[[FieldReader, Any, str], Any]] = {
 
 def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) -> FuzzySmcConfig:
     """Validate the ``scenario:`` mapping (without ``type``) into a :class:`FuzzySmcConfig`.
+
+    Bounds (:mod:`hocil_control.scenarios.base`): ``duration`` in (0, 1e4] s,
+    ``timestep`` in [1e-6, 1] s, at most 1e6 steps; ``initial_joints`` within
+    2 pi rad; ``trajectory``: ``demo_displacement``, ``demo_hump``, ``goal``
+    within 10 m, ``start_offset`` within 1 m, ``demo_count`` in [1, 100],
+    ``demo_noise`` in [0, 1] m, ``tau`` in (0, 1e4] s, ``n_basis`` in
+    [2, 500], ``seed`` in [0, 2^63 - 1], at most 100 ``obstacles`` with
+    ``radius`` in (0, 10] m and ``center`` within 10 m, ``coupling.gain`` and
+    ``alpha`` in (0, 1e9], ``distance_scale`` in (0, 10] m; ``disturbance``
+    forces within 1e6 N, ``frequency`` in [0, 1e4] Hz, ``phase`` within 1e4
+    rad; ``plant`` masses and ``armature`` in [0, 1e3], ``tool_length`` and
+    ``payload_offset`` within 1 m, ``joint_damping`` in [0, 1e9]; ``smc``,
+    ``posture``, ``pd`` gains in (0, 1e9] ([0, 1e9] for ``boundary_layer``
+    and ``posture``); ``fuzzy``: 1 to 20 centres within 10, widths in
+    (0, 10], ``adaptation_rate`` and ``theta_bound`` in (0, 1e12];
+    ``acceptance.max_error_mm`` in (0, 1e6], ``steady_window`` in (0, 1e4] s.
+    An optional section given as ``null`` is absent; of another type, an error.
 
     Parameters
     ----------
@@ -616,31 +659,34 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
     """
     m = rd.mapping(section, path, _TOP_KEYS)
     kw: dict[str, Any] = {}
-    for key in ("duration", "timestep"):
-        if key in m:
-            kw[key] = rd.number(m[key], f"{path}.{key}", positive=True)
+    if "duration" in m:
+        kw["duration"] = duration(rd, m["duration"], f"{path}.duration")
+    if "timestep" in m:
+        kw["timestep"] = period(rd, m["timestep"], f"{path}.timestep")
     if "initial_joints" in m:
-        kw["initial_joints"] = rd.vector(m["initial_joints"], f"{path}.initial_joints", 7)
-    if "trajectory" in m:
+        kw["initial_joints"] = rd.vector(
+            m["initial_joints"], f"{path}.initial_joints", 7, low=-MAX_ANGLE, high=MAX_ANGLE
+        )
+    if m.get("trajectory") is not None:
         kw["trajectory"] = _parse_trajectory(rd, m["trajectory"], f"{path}.trajectory", folder)
     for key, parse_section in _SECTIONS.items():
-        if key in m:
+        if m.get(key) is not None:
             kw[key] = parse_section(rd, m[key], f"{path}.{key}")
-    for part, keys, prefix, sign in (
-        ("posture", ("stiffness", "damping"), "posture_", {"nonneg": True}),
-        ("pd", ("kp", "kd"), "pd_", {"positive": True}),
-        ("acceptance", ("max_error_mm", "steady_window"), "", {"positive": True}),
+    for part, keys, prefix, zero, high in (
+        ("posture", ("stiffness", "damping"), "posture_", True, MAX_GAIN),
+        ("pd", ("kp", "kd"), "pd_", False, MAX_GAIN),
+        ("acceptance", ("max_error_mm", "steady_window"), "", False, 1.0e6),
     ):
-        if part in m:
-            p = f"{path}.{part}"
-            d = rd.mapping(m[part], p, keys)
-            for key in keys:
-                if key in d:
-                    kw[prefix + key] = rd.number(d[key], f"{p}.{key}", **sign)
+        d = rd.section(m, part, path, keys)
+        for key in keys:
+            if key in d:
+                limit = MAX_DURATION if key == "steady_window" else high
+                kw[prefix + key] = gain(rd, d[key], f"{path}.{part}.{key}", zero=zero, high=limit)
     if "steady_window" in kw and kw["steady_window"] >= kw.get("duration", 5.0):
         raise rd.fail(f"{path}.acceptance.steady_window", "must be shorter than the duration")
     if round(kw.get("duration", 5.0) / kw.get("timestep", 1e-3)) < 2:
         raise rd.fail(f"{path}.timestep", "must be much shorter than the duration")
+    check_periods(rd, f"{path}.timestep", kw.get("duration", 5.0), kw.get("timestep", 1e-3))
     variants = kw.get("variants", FuzzySmcConfig.variants)
     phi = np.asarray(kw["smc"].phi if "smc" in kw else 0.05)
     if "smc_fuzzy" in variants and not (phi > 0).all():
@@ -675,53 +721,57 @@ def _parse_trajectory(rd: FieldReader, value: Any, path: str, folder: Path) -> T
     if m.get("demo") is not None:
         demo = Path(rd.string(m["demo"], f"{path}.demo"))
         demo = demo if demo.is_absolute() else folder / demo
-        if not demo.is_file():
+        try:
+            exists = demo.is_file()
+        except OSError as exc:  # a name too long for the file system, ...
+            raise rd.fail(f"{path}.demo", f"cannot read {demo}: {exc.strerror or exc}") from None
+        if not exists:
             raise rd.fail(f"{path}.demo", f"file does not exist: {demo}")
         kw["demo_file"] = demo
-    for key in ("demo_displacement", "demo_hump", "goal", "start_offset"):
+    for key in ("demo_displacement", "demo_hump", "goal"):
         if key in m:
-            kw[key] = rd.vector(m[key], f"{path}.{key}", 3)
+            kw[key] = position(rd, m[key], f"{path}.{key}")
+    if "start_offset" in m:
+        kw["start_offset"] = position(rd, m["start_offset"], f"{path}.start_offset", MAX_LENGTH)
     if "demo_count" in m:
-        kw["demo_count"] = rd.integer(m["demo_count"], f"{path}.demo_count", minimum=1)
+        kw["demo_count"] = count(rd, m["demo_count"], f"{path}.demo_count", maximum=MAX_DEMOS)
     if "n_basis" in m:
-        kw["n_basis"] = rd.integer(m["n_basis"], f"{path}.n_basis", minimum=2)
+        kw["n_basis"] = count(rd, m["n_basis"], f"{path}.n_basis", 2, MAX_BASIS)
     if "seed" in m:
-        kw["seed"] = rd.integer(m["seed"], f"{path}.seed", minimum=0)
+        kw["seed"] = count(rd, m["seed"], f"{path}.seed", 0, 2**63 - 1)
     if "demo_noise" in m:
-        kw["demo_noise"] = rd.number(m["demo_noise"], f"{path}.demo_noise", nonneg=True)
+        kw["demo_noise"] = rd.number(m["demo_noise"], f"{path}.demo_noise", nonneg=True, high=1.0)
     if "tau" in m:
-        kw["tau"] = rd.number(m["tau"], f"{path}.tau", positive=True)
-    if "coupling" in m:
-        p = f"{path}.coupling"
-        c = rd.mapping(m["coupling"], p, ("gain", "alpha", "distance_scale"))
-        if "gain" in c:
-            kw["coupling_gain"] = rd.number(c["gain"], f"{p}.gain", positive=True)
-        if "alpha" in c:
-            kw["coupling_alpha"] = rd.number(c["alpha"], f"{p}.alpha", positive=True)
-        if "distance_scale" in c:
-            ds = c["distance_scale"]
-            kw["coupling_distance_scale"] = (
-                None if ds is None else rd.number(ds, f"{p}.distance_scale", positive=True)
-            )
-    if "obstacles" in m:
+        kw["tau"] = duration(rd, m["tau"], f"{path}.tau")
+    c = rd.section(m, "coupling", path, ("gain", "alpha", "distance_scale"))
+    p = f"{path}.coupling"
+    if "gain" in c:
+        kw["coupling_gain"] = gain(rd, c["gain"], f"{p}.gain")
+    if "alpha" in c:
+        kw["coupling_alpha"] = gain(rd, c["alpha"], f"{p}.alpha")
+    if "distance_scale" in c:
+        ds = c["distance_scale"]
+        kw["coupling_distance_scale"] = (
+            None if ds is None else length(rd, ds, f"{p}.distance_scale", high=MAX_POSITION)
+        )
+    if m.get("obstacles") is not None:
         p = f"{path}.obstacles"
-        if not isinstance(m["obstacles"], list):
-            raise rd.fail(p, f"expected a list, got {type(m['obstacles']).__name__}")
+        items = m["obstacles"]
+        if not isinstance(items, list) or len(items) > MAX_OBSTACLES:
+            raise rd.fail(p, f"expected a list of at most {MAX_OBSTACLES}, got {plain(items)}")
         obstacles = []
-        for i, item in enumerate(m["obstacles"]):
+        for i, item in enumerate(items):
             pi = f"{p}[{i}]"
             o = rd.mapping(item, pi, ("radius", "center", "on_path"))
-            radius = rd.number(rd.require(o, "radius", pi), f"{pi}.radius", positive=True)
+            radius = length(rd, rd.require(o, "radius", pi), f"{pi}.radius", high=MAX_POSITION)
             if ("center" in o) == ("on_path" in o):
                 raise rd.fail(pi, "give exactly one of center and on_path")
             if "center" in o:
                 obstacles.append(
-                    ObstacleSpec(radius, center=rd.vector(o["center"], f"{pi}.center", 3))
+                    ObstacleSpec(radius, center=position(rd, o["center"], f"{pi}.center"))
                 )
             else:
-                frac = rd.number(o["on_path"], f"{pi}.on_path", nonneg=True)
-                if frac > 1.0:
-                    raise rd.fail(f"{pi}.on_path", f"must be in [0, 1], got {frac}")
+                frac = rd.number(o["on_path"], f"{pi}.on_path", low=0.0, high=1.0)
                 obstacles.append(ObstacleSpec(radius, on_path=frac))
         kw["obstacles"] = tuple(obstacles)
     if kw.get("demo_file") is None and "demo_displacement" in kw:

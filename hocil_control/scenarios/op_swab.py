@@ -65,7 +65,7 @@ from typing import Any
 import numpy as np
 
 from hocil.errors import ModelParameterError, ScenarioSetupError
-from hocil.fields import FieldReader
+from hocil.fields import FieldReader, plain
 from hocil.io import atomic_open
 from hocil.report import OpSwabControllerReport, OpSwabReport
 from hocil.trajectory import minimum_jerk
@@ -84,9 +84,22 @@ from hocil_control.multitask.op_swab import (
 )
 from hocil_control.robots.rfc_swab import JOINT_NAMES
 from hocil_control.scenarios.base import (
+    MAX_DURATION,
+    MAX_GAIN,
+    MAX_LENGTH,
+    MAX_NETWORK_GAIN,
     ScenarioResult,
+    bounded,
+    check_network_steps,
+    check_periods,
     controller_names,
+    count,
+    duration,
+    gain,
+    length,
     part_progress,
+    period,
+    position,
     solver_section,
 )
 from hocil_control.solvers import SOLVERS, SolverOptions, make_solver
@@ -308,27 +321,47 @@ VPZNN_DEFAULTS: dict[str, Any] = {"proximal": 1e-4}
 
 
 # ----------------------------------------------------------------------- parsing
-def _phantom(rd: FieldReader, value: Any, path: str) -> Phantom:
-    section = rd.mapping(value, path, PHANTOM_KEYS)
+def _phantom(rd: FieldReader, section: Mapping[str, Any], path: str) -> Phantom:
     ph = Phantom()
     if "occ_point" in section:
-        ph.occ_point = rd.vector(section["occ_point"], f"{path}.occ_point", 3)
+        ph.occ_point = position(rd, section["occ_point"], f"{path}.occ_point")
     for key in ("mouth_width", "mouth_height"):
         if key in section:
-            setattr(ph, key, rd.number(section[key], f"{path}.{key}", positive=True))
+            setattr(ph, key, length(rd, section[key], f"{path}.{key}"))
     for key in ("palate", "left_tonsil", "right_tonsil"):
         if key in section:
-            point = rd.vector(section[key], f"{path}.{key}", 3)
+            point = position(rd, section[key], f"{path}.{key}", MAX_LENGTH)
             if point[0] <= 0.0:
                 raise rd.fail(
-                    f"{path}.{key}[0]", f"depth must be positive (inside the mouth), got {point[0]}"
+                    f"{path}.{key}[0]",
+                    f"depth must be positive (inside the mouth), got {float(point[0]):g}",
                 )
             setattr(ph, key, point)
     return ph
 
 
+def _bounded_vector(rd: FieldReader, value: Any, path: str, n: int, high: float) -> list[float]:
+    """``n`` numbers, each in ``(0, high]``."""
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise rd.fail(path, f"expected a list of {n} numbers, got {plain(value)}")
+    return [bounded(rd, v, f"{path}[{i}]", high) for i, v in enumerate(value)]
+
+
 def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) -> OpSwabConfig:
     """Validate the ``scenario:`` mapping of an ``op_swab`` file (``type`` already removed).
+
+    Bounds (:mod:`hocil_control.scenarios.base`): ``dt`` in [1e-6, 1] s;
+    ``eps0``, ``eps1``, ``eps2``, ``k1``, ``k2``, ``sigma`` and
+    ``joint_weights`` in (0, 1e9]; ``mu`` in (0, 1e6]; ``initial_pressure``
+    in the MPA's [5, 120] kPa; ``convergence_tolerance``, ``ee_error_bound``,
+    ``occ_error_bound``, ``phantom.mouth_width`` and ``mouth_height`` in
+    (0, 1] m; ``hold_start``, ``hold_end`` and ``settle_time`` in [0, 1e4] s,
+    ``segment_durations`` in (0, 1e4] s; ``network_time`` in [1e-6, 1] s;
+    ``phantom.occ_point`` within 10 m, the head-frame targets and
+    ``initial_offset`` within 1 m; ``collision_check_every`` in [1, 1e7]; at
+    most 1e6 control periods per run and 1e4 network steps per period; the
+    solver sections by :data:`~hocil_control.scenarios.base.SOLVER_FIELD_BOUNDS`.
+    An optional section given as ``null`` is absent; of another type, an error.
 
     Parameters
     ----------
@@ -344,8 +377,8 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
     Raises
     ------
     WorldFileError
-        Naming the offending field: an unknown key, a wrong type, a
-        non-positive duration or gain, an unknown controller.
+        Naming the offending field: an unknown key, a wrong type, a number
+        out of its range, an unknown controller.
     """
     del folder
     s = rd.mapping(section, path, KEYS)
@@ -359,53 +392,63 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
     if "accept" in s:
         value = s["accept"]
         cfg.accept = () if value == [] else controller_names(rd, value, at("accept"), CONTROLLERS)
-    for key in ("dt", "eps0", "eps1", "eps2", "k1", "k2", "mu", "sigma", "initial_pressure"):
+    if "dt" in s:
+        cfg.dt = period(rd, s["dt"], at("dt"))
+    for key in ("eps0", "eps1", "eps2", "k1", "k2", "sigma"):
         if key in s:
-            setattr(cfg, key, rd.number(s[key], at(key), positive=True))
+            setattr(cfg, key, gain(rd, s[key], at(key)))
+    if "mu" in s:
+        cfg.mu = gain(rd, s["mu"], at("mu"), high=MAX_NETWORK_GAIN)
+    if "initial_pressure" in s:
+        mpa = mpa_module.MPAParameters()
+        cfg.initial_pressure = rd.number(
+            s["initial_pressure"],
+            at("initial_pressure"),
+            low=mpa.pressure_min,
+            high=mpa.pressure_max,
+        )
     for key in ("convergence_tolerance", "ee_error_bound", "occ_error_bound"):
         if key in s:
-            setattr(cfg, key, rd.number(s[key], at(key), positive=True))
-    for key in ("hold_start", "hold_end"):
+            setattr(cfg, key, length(rd, s[key], at(key)))
+    for key in ("hold_start", "hold_end", "settle_time"):
         if key in s:
-            setattr(cfg, key, rd.number(s[key], at(key), nonneg=True))
-    if "settle_time" in s:
-        cfg.settle_time = rd.number(s["settle_time"], at("settle_time"), nonneg=True)
+            setattr(cfg, key, duration(rd, s[key], at(key), zero=True))
     if "joint_weights" in s:
-        cfg.joint_weights = tuple(
-            float(v)
-            for v in rd.vector(s["joint_weights"], at("joint_weights"), N_JOINTS, positive=True)
-        )
+        weights = _bounded_vector(rd, s["joint_weights"], at("joint_weights"), N_JOINTS, MAX_GAIN)
+        cfg.joint_weights = tuple(weights)
     for kind in SOLVER_SECTIONS:
-        if kind in s:
+        if s.get(kind) is not None:
             defaults = {"vpznn": {"mu": cfg.mu}}.get(kind)
             cfg.solvers[kind] = solver_section(rd, s[kind], at(kind), kind, defaults)
-    if "phantom" in s:
-        cfg.phantom = _phantom(rd, s["phantom"], at("phantom"))
+    cfg.phantom = _phantom(rd, rd.section(s, "phantom", path, PHANTOM_KEYS), at("phantom"))
     if "segment_durations" in s:
+        value = s["segment_durations"]
         cfg.segment_durations = tuple(
-            float(v)
-            for v in rd.vector(s["segment_durations"], at("segment_durations"), 2, positive=True)
+            _bounded_vector(rd, value, at("segment_durations"), 2, MAX_DURATION)
         )
     if "initial_offset" in s:
-        cfg.initial_offset = rd.vector(s["initial_offset"], at("initial_offset"), 3)
+        cfg.initial_offset = position(rd, s["initial_offset"], at("initial_offset"), MAX_LENGTH)
     if "collision_check_every" in s:
-        cfg.collision_check_every = rd.integer(
-            s["collision_check_every"], at("collision_check_every"), minimum=1
+        cfg.collision_check_every = count(
+            rd, s["collision_check_every"], at("collision_check_every")
         )
     if "plots" in s:
         cfg.plots = rd.boolean(s["plots"], at("plots"))
     if "settle_network" in s:
         cfg.settle_network = rd.boolean(s["settle_network"], at("settle_network"))
-    if "network_time" in s:
-        cfg.network_time = rd.number(s["network_time"], at("network_time"), positive=True)
+    if s.get("network_time") is not None:
+        cfg.network_time = period(rd, s["network_time"], at("network_time"))
     if cfg.steady_state_start >= cfg.duration:
         raise rd.fail(
             at("settle_time"),
-            f"steady state starts at {cfg.steady_state_start} s, "
-            f"after the run ends ({cfg.duration} s)",
+            f"steady state starts at {cfg.steady_state_start:g} s, "
+            f"after the run ends ({cfg.duration:g} s)",
         )
     if cfg.sigma * cfg.dt > 1.0:
-        raise rd.fail(at("sigma"), f"sigma * dt must be <= 1 (got {cfg.sigma} * {cfg.dt})")
+        raise rd.fail(at("sigma"), f"sigma * dt must be <= 1 (got {cfg.sigma:g} * {cfg.dt:g})")
+    check_periods(rd, at("dt"), cfg.duration, cfg.dt)
+    network_time = cfg.network_time if cfg.network_time is not None else cfg.dt
+    check_network_steps(rd, path, network_time, cfg.solvers)
     return cfg
 
 

@@ -124,10 +124,22 @@ from hocil_control.multitask.ramis import (
 )
 from hocil_control.robots import surgical_iiwa
 from hocil_control.scenarios.base import (
+    MAX_ANGLE,
+    MAX_LENGTH,
+    MAX_NETWORK_GAIN,
     ScenarioResult,
+    bounded,
+    check_network_steps,
+    check_periods,
     check_solver_config,
     controller_names,
+    count,
+    duration,
+    gain,
+    length,
     part_progress,
+    period,
+    position,
     solver_section,
 )
 from hocil_control.solvers import SOLVERS, SolverOptions, make_solver
@@ -407,10 +419,22 @@ SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
 def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) -> RamisConfig:
     """Validate the ``scenario:`` mapping (without ``type``) into a :class:`RamisConfig`.
 
+    Bounds (:mod:`hocil_control.scenarios.base`): ``dt`` in [1e-6, 1] s;
+    ``move_time`` in (0, 1e4] s, ``hold_time`` and ``settle_time`` in
+    [0, 1e4] s; ``depth``, ``ee_tolerance``, ``rcm_tolerance``,
+    ``sinusoid.amplitude``, ``sinusoid.length`` and ``angle.leg`` in (0, 1] m;
+    ``sinusoid.cycles`` in (0, 1000]; ``angle.angle_deg`` in (0, 180);
+    ``rcm`` within 10 m; ``initial_joint_offset`` within 2 pi rad; ``beta``
+    in (0, 1e6], ``alpha`` in (0, 1e9] (and ``alpha dt <= 1``), the weights in
+    [0, 1e9] (``h1``, ``k1``, ``k2`` > 0); ``collision_every`` in [1, 1e7];
+    at most 1e6 control periods and 1e4 network steps per period; the solver
+    sections by :data:`~hocil_control.scenarios.base.SOLVER_FIELD_BOUNDS`.
+    An optional section given as ``null`` is absent; of another type, an error.
+
     Raises
     ------
     WorldFileError
-        Naming the field: unknown key, wrong type, non-positive number,
+        Naming the field: unknown key, wrong type, a number out of its range,
         unknown task or controller.
     """
     keys = (
@@ -427,58 +451,65 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
         return f"{path}.{key}" if path else key
 
     if "task" in sec:
-        task = rd.string(sec["task"], field_path("task"))
-        if task not in TASKS:
-            raise rd.fail(field_path("task"), f"unknown task {task!r}; known: {', '.join(TASKS)}")
-        kw["task"] = task
-    if "sinusoid" in sec:
+        kw["task"] = rd.choice(sec["task"], field_path("task"), TASKS, "task")
+    if sec.get("sinusoid") is not None:
         p = field_path("sinusoid")
-        m = rd.mapping(sec["sinusoid"], p, ("amplitude", "length", "cycles"))
+        m = rd.section(sec, "sinusoid", path, ("amplitude", "length", "cycles"))
         d = default.sinusoid
         kw["sinusoid"] = SinusoidTask(
             amplitude=_num(rd, m, "amplitude", p, d.amplitude),
             length=_num(rd, m, "length", p, d.length),
-            cycles=_num(rd, m, "cycles", p, d.cycles),
+            cycles=_num(rd, m, "cycles", p, d.cycles, high=1000.0),
         )
-    if "angle" in sec:
+    if sec.get("angle") is not None:
         p = field_path("angle")
-        m = rd.mapping(sec["angle"], p, ("leg", "angle_deg"))
-        angle = _num(rd, m, "angle_deg", p, default.angle.angle_deg)
+        m = rd.section(sec, "angle", path, ("leg", "angle_deg"))
+        angle = _num(rd, m, "angle_deg", p, default.angle.angle_deg, high=180.0)
         if not angle < 180.0:
-            raise rd.fail(f"{p}.angle_deg", f"must be below 180 degrees, got {angle}")
+            raise rd.fail(f"{p}.angle_deg", f"must be below 180 degrees, got {angle:g}")
         kw["angle"] = AngleTask(leg=_num(rd, m, "leg", p, default.angle.leg), angle_deg=angle)
-    for key in ("depth", "move_time", "dt", "beta", "alpha", "ee_tolerance", "rcm_tolerance"):
-        if key in sec:
-            kw[key] = rd.number(sec[key], field_path(key), positive=True)
+    if "dt" in sec:
+        kw["dt"] = period(rd, sec["dt"], field_path("dt"))
+    if "move_time" in sec:
+        kw["move_time"] = duration(rd, sec["move_time"], field_path("move_time"))
     for key in ("hold_time", "settle_time"):
         if key in sec:
-            kw[key] = rd.number(sec[key], field_path(key), nonneg=True)
+            kw[key] = duration(rd, sec[key], field_path(key), zero=True)
+    for key in ("depth", "ee_tolerance", "rcm_tolerance"):
+        if key in sec:
+            kw[key] = length(rd, sec[key], field_path(key))
+    if "beta" in sec:
+        kw["beta"] = gain(rd, sec["beta"], field_path("beta"), high=MAX_NETWORK_GAIN)
+    if "alpha" in sec:
+        kw["alpha"] = gain(rd, sec["alpha"], field_path("alpha"))
     if "rcm" in sec:
-        kw["rcm"] = tuple(float(v) for v in rd.vector(sec["rcm"], field_path("rcm"), 3))
+        kw["rcm"] = tuple(float(v) for v in position(rd, sec["rcm"], field_path("rcm")))
     if "initial_joint_offset" in sec:
-        kw["initial_joint_offset"] = tuple(
-            float(v)
-            for v in rd.vector(sec["initial_joint_offset"], field_path("initial_joint_offset"), 7)
+        offset = rd.vector(
+            sec["initial_joint_offset"],
+            field_path("initial_joint_offset"),
+            7,
+            low=-MAX_ANGLE,
+            high=MAX_ANGLE,
         )
+        kw["initial_joint_offset"] = tuple(float(v) for v in offset)
     for key in ("controllers", "judged"):
         if key in sec:
             kw[key] = controller_names(
                 rd, sec[key], field_path(key), CONTROLLERS, allow_empty=key == "judged"
             )
     for key in ("weights", "rnn_weights"):
-        if key in sec:
+        if sec.get(key) is not None:
             kw[key] = _weights(rd, sec[key], field_path(key), getattr(default, key))
     solvers = {
         kind: solver_section(rd, sec[kind], field_path(kind), kind)
         for kind in SOLVER_SECTIONS
-        if kind in sec
+        if sec.get(kind) is not None
     }
     if solvers:
         kw["solvers"] = solvers
     if "collision_every" in sec:
-        kw["collision_every"] = rd.integer(
-            sec["collision_every"], field_path("collision_every"), minimum=1
-        )
+        kw["collision_every"] = count(rd, sec["collision_every"], field_path("collision_every"))
     if "plot" in sec:
         kw["plot"] = rd.boolean(sec["plot"], field_path("plot"))
     judged = kw.get("judged", default.judged)
@@ -493,13 +524,22 @@ def parse(rd: FieldReader, section: Mapping[str, Any], path: str, folder: Path) 
     except ValueError as exc:
         # Cross-field conditions (alpha * dt, settle_time < duration) name their fields.
         raise rd.fail(path, str(exc)) from exc
+    check_periods(rd, field_path("dt"), config.duration, config.dt)
+    check_network_steps(rd, path, config.dt, solvers)
     for kind in SOLVER_SECTIONS:
         check_solver_config(rd, field_path(kind), kind, config.solver_options(kind))
     return config
 
 
-def _num(rd: FieldReader, m: Mapping[str, Any], key: str, path: str, default: float) -> float:
-    return rd.number(m[key], f"{path}.{key}", positive=True) if key in m else default
+def _num(
+    rd: FieldReader,
+    m: Mapping[str, Any],
+    key: str,
+    path: str,
+    default: float,
+    high: float = MAX_LENGTH,
+) -> float:
+    return bounded(rd, m[key], f"{path}.{key}", high) if key in m else default
 
 
 def _weights(rd: FieldReader, value: Any, path: str, default: RamisWeights) -> RamisWeights:
@@ -507,8 +547,7 @@ def _weights(rd: FieldReader, value: Any, path: str, default: RamisWeights) -> R
     kw = {}
     for key in _WEIGHT_KEYS:
         if key in m:
-            positive = key in ("h1", "k1", "k2")
-            kw[key] = rd.number(m[key], f"{path}.{key}", positive=positive, nonneg=not positive)
+            kw[key] = gain(rd, m[key], f"{path}.{key}", zero=key not in ("h1", "k1", "k2"))
         else:
             kw[key] = getattr(default, key)
     return RamisWeights(**kw)

@@ -444,7 +444,10 @@ class _Fields:
 
     def dimension(self, value: Any, path: str) -> float:
         """A size or scale in ``(0, MAX_DIMENSION]``."""
-        return self.number(value, path, positive=True, low=None, high=MAX_DIMENSION)
+        v = self.number(value, path, positive=True, low=None, high=None)
+        if v > MAX_DIMENSION:
+            raise self.fail(path, f"must be at most {MAX_DIMENSION:g}, got {v:g}")
+        return v
 
     def string(self, value: Any, path: str, max_length: int = 4096) -> str:
         """A string (may be empty: a frame ``""`` is the root) of at most ``max_length``."""
