@@ -38,10 +38,18 @@ Example, two 3-D demonstrations::
 * optional ``columns`` (d,) of strings, the coordinate names.
 
 Checks (each raises :class:`DemonstrationError` naming the file, the
-demonstration and the problem): a missing ``t`` or position column or array,
-a CSV row with the wrong number of fields or a non-numeric value, ``t`` and
-``x`` of different lengths (ragged), NaN or infinite values, a single sample,
-non-increasing time, and demonstrations of different dimension.
+demonstration and the problem): a missing, unreadable, binary or non-UTF-8
+file (a CSV is read through :func:`hocil.fields.read_text`, an NPZ through
+:func:`hocil_learn.npz.read_npz`: bounded, nothing unpickled, a corrupted
+archive refused), a missing ``t`` or position column or array, an empty or
+repeated column name, a CSV row with the wrong number of fields or a value
+that is not a plain decimal number, NaN or infinite values (with the line
+and column), ``t`` and ``x`` of different lengths (ragged), a single sample,
+non-increasing time, and demonstrations of different dimension. Sizes and
+values are bounded: at most :data:`MAX_SAMPLES` samples and
+:data:`MAX_DEMOS` demonstrations per file, :data:`MAX_COLUMNS` coordinates,
+positions within :data:`MAX_VALUE` m, times within :data:`MAX_TIME` s and
+a demonstration at most :data:`MAX_DURATION` s long.
 
 Synthetic kinesthetic demonstrations
 ------------------------------------
@@ -59,7 +67,9 @@ the end effector of the planned trajectory.
 from __future__ import annotations
 
 import csv
+import io
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,15 +78,39 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
-from hocil.errors import DemonstrationError
+from hocil.errors import DemonstrationError, WorldFileError
+from hocil.fields import plain, read_text
+from hocil_learn.npz import read_npz
 
 __all__ = [
+    "MAX_COLUMNS",
+    "MAX_DEMOS",
+    "MAX_DURATION",
+    "MAX_SAMPLES",
+    "MAX_TIME",
+    "MAX_VALUE",
     "Demonstration",
     "as_demonstrations",
     "demos_from_trajectory",
     "load_demonstrations",
     "save_demonstrations",
 ]
+
+
+#: Most samples (CSV rows) in one file.
+MAX_SAMPLES = 1_000_000
+#: Most demonstrations in one file.
+MAX_DEMOS = 10_000
+#: Most position coordinates.
+MAX_COLUMNS = 100
+#: Largest magnitude of a position, m.
+MAX_VALUE = 1.0e4
+#: Largest magnitude of a time, s.
+MAX_TIME = 1.0e6
+#: Longest demonstration, s (a learner rolls out at 1 ms over it).
+MAX_DURATION = 1.0e4
+
+_NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*\Z")
 
 
 @dataclass
@@ -212,32 +246,55 @@ def load_demonstrations(paths: str | Path | Sequence[str | Path]) -> list[Demons
         raise DemonstrationError("load_demonstrations: no files given")
     demos: list[Demonstration] = []
     for file in files:
-        if not file.is_file():
-            raise DemonstrationError(f"{file}: no such file")
         suffix = file.suffix.lower()
         if suffix == ".csv":
             demos.extend(_load_csv(file))
         elif suffix == ".npz":
             demos.extend(_load_npz(file))
         else:
+            try:
+                missing = not file.exists()
+            except OSError:
+                missing = True
+            if missing:
+                raise DemonstrationError(f"{file}: no such file")
             raise DemonstrationError(f"{file}: unknown format {suffix!r}; use .csv or .npz")
     return as_demonstrations(demos, owner=", ".join(str(f) for f in files))
 
 
 def _load_csv(file: Path) -> list[Demonstration]:
-    with file.open(newline="") as fh:
-        rows = [
-            (n, row)
-            for n, row in enumerate(csv.reader(fh), start=1)
-            if row and not row[0].lstrip().startswith("#")
-        ]
+    try:
+        text = read_text(file)
+    except WorldFileError as exc:  # read_text's errors, as a demonstration file's
+        reason = "no such file" if exc.reason == "file not found" else exc.reason
+        raise DemonstrationError(f"{file}: {reason}") from None
+    rows: list[tuple[int, list[str]]] = []
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    try:
+        for row in reader:
+            n = reader.line_num
+            if not row or row[0].lstrip().startswith("#"):
+                continue
+            if len(rows) > MAX_SAMPLES:
+                raise DemonstrationError(
+                    f"{file}: more than {MAX_SAMPLES} samples (line {n}); split the file"
+                )
+            rows.append((n, row))
+    except csv.Error as exc:  # a field beyond csv's size limit, a stray quote
+        line = reader.line_num
+        raise DemonstrationError(f"{file}: line {line}: not valid CSV ({exc})") from None
     if not rows:
         raise DemonstrationError(f"{file}: empty file (a header row with a 't' column is needed)")
     header_line, header = rows[0]
     header = [h.strip() for h in header]
     if "t" not in header:
         raise DemonstrationError(
-            f"{file}: missing column 't' (header on line {header_line}: {','.join(header)})"
+            f"{file}: missing column 't' (header on line {header_line}: {plain(','.join(header))})"
+        )
+    if any(not h for h in header):
+        j = header.index("")
+        raise DemonstrationError(
+            f"{file}: line {header_line}: column {j + 1} of the header has no name"
         )
     if len(set(header)) != len(header):
         raise DemonstrationError(f"{file}: repeated column names in header {','.join(header)}")
@@ -248,6 +305,10 @@ def _load_csv(file: Path) -> list[Demonstration]:
         raise DemonstrationError(
             f"{file}: no position columns; the header needs e.g. t,x,y,z (got {','.join(header)})"
         )
+    if len(pos_cols) > MAX_COLUMNS:
+        raise DemonstrationError(
+            f"{file}: {len(pos_cols)} position columns (at most {MAX_COLUMNS})"
+        )
     groups: dict[str, list[tuple[int, list[float]]]] = {}
     for line, row in rows[1:]:
         if len(row) != len(header):
@@ -255,15 +316,12 @@ def _load_csv(file: Path) -> list[Demonstration]:
                 f"{file}: line {line} has {len(row)} fields, the header has {len(header)} "
                 "(ragged rows)"
             )
-        values: list[float] = []
-        for j in [t_col, *pos_cols]:
-            try:
-                values.append(float(row[j]))
-            except ValueError:
-                raise DemonstrationError(
-                    f"{file}: line {line}, column '{header[j]}': {row[j]!r} is not a number"
-                ) from None
+        values = [_csv_number(file, line, header[j], row[j]) for j in [t_col, *pos_cols]]
         label = row[demo_col].strip() if demo_col is not None else ""
+        if label not in groups and len(groups) >= MAX_DEMOS:
+            raise DemonstrationError(
+                f"{file}: line {line}: more than {MAX_DEMOS} demonstrations in one file"
+            )
         groups.setdefault(label, []).append((line, values))
     if not groups:
         raise DemonstrationError(f"{file}: header only, no samples")
@@ -271,48 +329,110 @@ def _load_csv(file: Path) -> list[Demonstration]:
     demos = []
     for label, samples in groups.items():
         data = np.array([v for _, v in samples], dtype=float)
-        name = f"{file} (demo {label})" if demo_col is not None else str(file)
+        shown = label if len(label) <= 40 else label[:35] + " ..."
+        name = f"{file} (demo {shown})" if demo_col is not None else str(file)
+        _check_duration(name, data[:, 0])
         demos.append(Demonstration(data[:, 0], data[:, 1:], name=name, columns=columns))
     return demos
 
 
-def _load_npz(file: Path) -> list[Demonstration]:
-    try:
-        archive = np.load(file, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise DemonstrationError(f"{file}: not a readable .npz archive ({exc})") from None
-    with archive:
-        keys = set(archive.files)
-        columns: tuple[str, ...] = ()
-        if "columns" in keys:
-            columns = tuple(str(c) for c in np.atleast_1d(archive["columns"]))
-        if "t" in keys or "x" in keys:
-            for key in ("t", "x"):
-                if key not in keys:
-                    raise DemonstrationError(f"{file}: array '{key}' is missing")
-            return [Demonstration(archive["t"], archive["x"], name=str(file), columns=columns)]
-        indices = sorted(
-            int(k[2:]) for k in keys if k[:2] in ("t_", "x_") and k[2:].isdigit() and k[2:]
+def _csv_number(file: Path, line: int, column: str, text: str) -> float:
+    """A CSV field as a plain decimal number within the bounds, or an error naming it."""
+    where = f"{file}: line {line}, column {plain(column)}"
+    if not _NUMBER.match(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise DemonstrationError(f"{where}: {plain(text)} is not a number") from None
+        if not math.isfinite(value):
+            raise DemonstrationError(f"{where}: {plain(text)} is NaN or infinite")
+        raise DemonstrationError(f"{where}: {plain(text)} is not a plain decimal number")
+    value = float(text)
+    bound = MAX_TIME if column == "t" else MAX_VALUE
+    if not abs(value) <= bound:
+        raise DemonstrationError(f"{where}: {text.strip()} is outside [-{bound:g}, {bound:g}]")
+    return value
+
+
+def _check_duration(name: str, t: np.ndarray) -> None:
+    span = float(t.max() - t.min()) if t.size else 0.0
+    if span > MAX_DURATION:
+        raise DemonstrationError(
+            f"{name}: lasts {span:g} s (at most {MAX_DURATION:g} s: learners roll out at 1 ms)"
         )
-        if not indices:
-            raise DemonstrationError(
-                f"{file}: no demonstrations; expected arrays 't' and 'x', or 't_0', 'x_0', ... "
-                f"(found {', '.join(sorted(keys)) or 'nothing'})"
-            )
-        n = max(indices) + 1
-        demos = []
-        for i in range(n):
-            for key in (f"t_{i}", f"x_{i}"):
-                if key not in keys:
-                    raise DemonstrationError(
-                        f"{file}: array '{key}' is missing (indices must run from 0 to {n - 1})"
-                    )
-            demos.append(
-                Demonstration(
-                    archive[f"t_{i}"], archive[f"x_{i}"], name=f"{file} (demo {i})", columns=columns
+
+
+def _npz_array(file: Path, name: str, arr: np.ndarray, where: str) -> np.ndarray:
+    """A demonstration array: real numbers within the bounds, finite (naming the index)."""
+    if arr.dtype.kind not in "biuf":
+        raise DemonstrationError(f"{where}: array {name!r} has dtype {arr.dtype}, not numbers")
+    values = np.asarray(arr, dtype=float)
+    if values.ndim not in (1, 2):
+        raise DemonstrationError(f"{where}: array {name!r} has shape {values.shape}")
+    if values.shape[0] > MAX_SAMPLES or (values.ndim == 2 and values.shape[1] > MAX_COLUMNS):
+        raise DemonstrationError(
+            f"{where}: array {name!r} has shape {values.shape} "
+            f"(at most {MAX_SAMPLES} samples of {MAX_COLUMNS} coordinates)"
+        )
+    bound = MAX_TIME if name.startswith("t") else MAX_VALUE
+    bad = ~(np.abs(values) <= bound)  # NaN compares False
+    if bad.any():
+        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        value = values[index]
+        what = "not finite" if not math.isfinite(value) else f"outside [-{bound:g}, {bound:g}]"
+        row = f"sample {index[0]}" + (f", column {index[1]}" if len(index) > 1 else "")
+        raise DemonstrationError(
+            f"{where}: array {name!r}, {row}: {plain(float(value))} is {what} "
+            f"({int(bad.sum())} bad values)"
+        )
+    return values
+
+
+def _load_npz(file: Path) -> list[Demonstration]:
+    arrays = read_npz(file, lambda reason: DemonstrationError(f"{file}: {reason}"))
+    keys = set(arrays)
+    columns: tuple[str, ...] = ()
+    if "columns" in keys:
+        raw = np.atleast_1d(arrays["columns"])
+        if raw.dtype.kind not in "U" or raw.ndim != 1:
+            raise DemonstrationError(f"{file}: array 'columns' must be a list of names")
+        columns = tuple(str(c) for c in raw)
+    if "t" in keys or "x" in keys:
+        for key in ("t", "x"):
+            if key not in keys:
+                raise DemonstrationError(f"{file}: array '{key}' is missing")
+        t = _npz_array(file, "t", arrays["t"], str(file))
+        _check_duration(str(file), t)
+        x = _npz_array(file, "x", arrays["x"], str(file))
+        return [Demonstration(t, x, name=str(file), columns=columns)]
+    indices = sorted(
+        int(k[2:]) for k in keys if k[:2] in ("t_", "x_") and k[2:].isdigit() and len(k) <= 12
+    )
+    if not indices:
+        raise DemonstrationError(
+            f"{file}: no demonstrations; expected arrays 't' and 'x', or 't_0', 'x_0', ... "
+            f"(found {plain(', '.join(sorted(keys)) or 'nothing')})"
+        )
+    n = max(indices) + 1
+    if n > MAX_DEMOS:
+        raise DemonstrationError(f"{file}: {n} demonstrations (at most {MAX_DEMOS})")
+    demos = []
+    total = 0
+    for i in range(n):
+        for key in (f"t_{i}", f"x_{i}"):
+            if key not in keys:
+                raise DemonstrationError(
+                    f"{file}: array '{key}' is missing (indices must run from 0 to {n - 1})"
                 )
-            )
-        return demos
+        name = f"{file} (demo {i})"
+        t = _npz_array(file, f"t_{i}", arrays[f"t_{i}"], name)
+        _check_duration(name, t)
+        x = _npz_array(file, f"x_{i}", arrays[f"x_{i}"], name)
+        total += t.shape[0]
+        if total > MAX_SAMPLES:
+            raise DemonstrationError(f"{file}: more than {MAX_SAMPLES} samples")
+        demos.append(Demonstration(t, x, name=name, columns=columns))
+    return demos
 
 
 def save_demonstrations(path: str | Path, demos: Demonstration | Sequence[Demonstration]) -> Path:

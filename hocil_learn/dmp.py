@@ -177,6 +177,10 @@ __all__ = [
     "zoh_second_order",
 ]
 
+#: Longest time constant ``tau`` a model file may hold, s (a roll-out's step
+#: count grows with it; the longest demonstration :mod:`hocil_learn.demos` reads).
+MAX_TAU = 1.0e4
+
 #: A coupling term: ``(x (d,), x_dot (d,)) -> acceleration (d,)``, m/s².
 Coupling = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -966,7 +970,7 @@ class _PrimitiveBase:
         n = model.n_basis
         vec = (d,)
         model.n_dims_ = d
-        model.tau_ = float(reader.number("attributes", "tau_"))
+        model.tau_ = float(reader.number("attributes", "tau_", low=0.0, high=MAX_TAU))
         model.weights_ = reader.array("weights_", (d, n))
         model.centers_ = reader.array("centers_", (n,))
         model.variances_ = reader.array("variances_", (n,))
@@ -982,7 +986,7 @@ class _PrimitiveBase:
         model.start_velocity = reader.array("start_velocity", vec)
         model.start = reader.array("start", vec)
         model.goal = reader.array("goal", vec)
-        model._tau = float(reader.number("configuration", "tau"))
+        model._tau = float(reader.number("configuration", "tau", low=0.0, high=MAX_TAU))
         if model._tau <= 0:
             raise reader.fail(f"header key 'configuration.tau' must be positive, got {model._tau}")
         coupling = reader.section("configuration").get("coupling")

@@ -70,10 +70,15 @@ of plain numeric arrays plus one string array, readable with
     (K, d), ``covariances_`` (K, d, d), ``A_`` (K, d, d), ``b_`` (K, d),
     ``start``, ``goal`` (d,) (the configuration).
 
-Loading checks the header keys, the format, the version, the model name,
-every listed array's presence, shape and finiteness (``NaN`` is refused),
-and for a stable dynamical system Eq. (4.40); each problem raises
-:class:`ModelFileError` naming the file and the key. A loaded model is the
+Loading reads the archive through :func:`hocil_learn.npz.read_npz` (at
+most 256 MiB of arrays, plain dtypes only, nothing unpickled, every
+``.npy`` header checked before NumPy allocates, a corrupted or truncated
+archive refused) and checks the header (strict JSON: no ``NaN`` or
+``Infinity``), its keys, the format, the version, the model name, every
+listed array's presence, shape and finiteness (``NaN`` is refused), the
+time constants (in (0, 1e4] s), and for a stable dynamical system
+Eq. (4.40); each problem raises :class:`ModelFileError` naming the file
+and the key. A loaded model is the
 same class with the same learned and configured state, so its roll-outs are
 identical to the saved model's. The random generator of a learner
 (``GMMDMP``, ``GMMDynamicalSystem``) is only used by ``fit`` and is not
@@ -90,7 +95,6 @@ from __future__ import annotations
 import importlib
 import json
 import math
-import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -101,6 +105,7 @@ import numpy as np
 from hocil.errors import ModelFileError
 from hocil.io import atomic_open, to_jsonable
 from hocil.registry import Registry
+from hocil_learn.npz import read_npz
 from hocil_learn.state import StateReader
 
 if TYPE_CHECKING:
@@ -470,35 +475,25 @@ class LoadedModel:
 
 
 def _read_archive(file: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    if not file.is_file():
-        raise ModelFileError(file, "no such file")
-    if not zipfile.is_zipfile(file):
-        raise ModelFileError(file, "not a model file: not an .npz (zip) archive")
-    try:
-        archive = np.load(file, allow_pickle=False)
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+    def fail(reason: str) -> ModelFileError:
+        if reason.startswith("not an .npz"):
+            reason = f"not a model file: {reason}"
+        return ModelFileError(file, reason)
+
+    arrays = read_npz(file, fail)  # bounded, pickle-free (hocil_learn.npz)
+    if "header" not in arrays:
         raise ModelFileError(
-            file, f"not a model file: not a readable .npz archive ({exc})"
-        ) from None
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        archive_type = type(archive).__name__
-        raise ModelFileError(file, f"not a model file: a single array ({archive_type}), not .npz")
-    try:
-        with archive:
-            if "header" not in archive.files:
-                raise ModelFileError(
-                    file, "missing key 'header' (not a hocil model file; see hocil_learn.io)"
-                )
-            arrays = {name: archive[name] for name in archive.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise ModelFileError(file, f"corrupted archive ({exc})") from None
+            file, "missing key 'header' (not a hocil model file; see hocil_learn.io)"
+        )
     raw = arrays.pop("header")
     if raw.dtype.kind != "U" or raw.shape != ():
         raise ModelFileError(file, "key 'header' must be a JSON string")
     try:
-        header = json.loads(str(raw[()]))
-    except json.JSONDecodeError as exc:
+        header = json.loads(str(raw[()]), parse_constant=_no_constant)
+    except ValueError as exc:  # invalid JSON, NaN or Infinity, an integer too long
         raise ModelFileError(file, f"key 'header' is not valid JSON ({exc})") from None
+    except RecursionError:
+        raise ModelFileError(file, "key 'header' is not valid JSON (nested too deeply)") from None
     if not isinstance(header, dict):
         raise ModelFileError(file, "key 'header' must hold a JSON object")
     for key in _HEADER_KEYS:
@@ -522,6 +517,11 @@ def _read_archive(file: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         if name not in arrays:
             raise ModelFileError(file, f"missing key '{name}' (listed in the header's arrays)")
     return header, arrays
+
+
+def _no_constant(name: str) -> Any:
+    # save_model writes allow_nan=False: a NaN or Infinity was not written by hocil.
+    raise ValueError(f"{name} is not a finite number")
 
 
 def read_model_file(path: str | Path, rng: np.random.Generator | None = None) -> LoadedModel:

@@ -25,6 +25,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from hocil.errors import ModelFileError
+from hocil.fields import plain
 
 __all__ = ["ModelState", "StateReader", "floats"]
 
@@ -95,15 +96,30 @@ class StateReader:
             raise self.fail(f"missing key '{section}.{key}' in the header")
         return values[key]
 
-    def number(self, section: str, key: str, integer: bool = False) -> Any:
-        """A finite number (an integer with ``integer``) from the header."""
+    def number(
+        self,
+        section: str,
+        key: str,
+        integer: bool = False,
+        low: float | None = None,
+        high: float | None = None,
+    ) -> Any:
+        """A finite number (an integer with ``integer``) from the header, within ``[low, high]``."""
         value = self.value(section, key)
         ok = isinstance(value, int) if integer else isinstance(value, (int, float))
         if isinstance(value, bool) or not ok:
             kind = "an integer" if integer else "a number"
-            raise self.fail(f"header key '{section}.{key}' must be {kind}, got {value!r}")
-        if not math.isfinite(value):
-            raise self.fail(f"header key '{section}.{key}' is NaN or infinite")
+            raise self.fail(f"header key '{section}.{key}' must be {kind}, got {plain(value)}")
+        try:
+            finite = math.isfinite(value)
+        except OverflowError:  # an integer beyond the floats
+            finite = False
+        if not finite:
+            raise self.fail(f"header key '{section}.{key}' is NaN, infinite or out of range")
+        if (low is not None and value < low) or (high is not None and value > high):
+            lo = "-inf" if low is None else f"{low:g}"
+            hi = "inf" if high is None else f"{high:g}"
+            raise self.fail(f"header key '{section}.{key}' must be in [{lo}, {hi}], got {value:g}")
         return value
 
     def array(self, name: str, shape: tuple[int, ...] | None = None, boolean: bool = False) -> Any:

@@ -301,7 +301,7 @@ def test_csv_and_npz_round_trip(tmp_path) -> None:
         ("x,y\n0,1\n1,2\n", "missing column 't'"),
         ("t\n0\n1\n", "no position columns"),
         ("t,x\n0,1\n1\n", r"line 3 has 1 fields, the header has 2 \(ragged rows\)"),
-        ("t,x\n0,1\n1,nan\n", "NaN or infinite at sample 1"),
+        ("t,x\n0,1\n1,nan\n", "line 3, column 'x': 'nan' is NaN or infinite"),
         ("t,x\n0,1\n", "at least 2 samples"),
         ("t,x\n0,1\n0,2\n", "strictly increasing"),
         ("t,x\n0,1\n1,abc\n", "'abc' is not a number"),
