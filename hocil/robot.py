@@ -6,6 +6,13 @@ base is modelled, as in thesis Sec. 2.3.2, by two prismatic joints and one
 revolute joint ``(base_x, base_y, base_yaw)`` in front of the URDF's root link,
 so every configuration coordinate is one real number and the planning space
 is a flat ``R^n`` (Eq. 2.80 for the mobile iiwa).
+
+A URDF or SRDF is read through :func:`hocil.fields.read_text` (strict UTF-8,
+no binary files) and validated element by element (:func:`check_urdf`,
+:func:`check_srdf`) before Pinocchio parses the same text, so a malformed
+file raises :class:`~hocil.errors.RobotFileError` naming the file, the
+element and the value, never a parser's traceback or a silently dropped
+element.
 """
 
 from __future__ import annotations
@@ -513,6 +520,16 @@ class RobotModel:
         Named states (``zero``, ``nominal`` and those of the SRDF).
     ee_frame : str
         End-effector frame name.
+
+    Raises
+    ------
+    RobotModelError
+        On every failure: :class:`~hocil.errors.RobotFileError` (naming the
+        file and the element) for a URDF or SRDF that cannot be read or that
+        :func:`check_urdf` / :func:`check_srdf` refuse, a mesh that cannot be
+        loaded, a joint with more than one coordinate or without a positive
+        velocity limit, no movable joint; a plain ``RobotModelError`` for an
+        unknown built-in name or base type or a missing end-effector frame.
     """
 
     def __init__(self, spec: RobotSpec) -> None:
