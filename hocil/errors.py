@@ -133,8 +133,8 @@ class RobotModelError(InputError):
 class RobotFileError(RobotModelError):
     """A URDF or SRDF file is malformed.
 
-    A subclass of :class:`RobotModelError`, so the command line reports it
-    like any robot that cannot be loaded.
+    A subclass of :class:`RobotModelError`; the command line reports it as
+    an invalid input file (exit code 3, like a world file).
 
     Attributes
     ----------

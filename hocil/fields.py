@@ -68,6 +68,7 @@ _BINARY_SIGNATURES: dict[bytes, str] = {
 
 _BaseLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 _INT_DIGITS = re.compile(r"[0-9a-fA-F]")
+_YAML11_FLOAT_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
 
 
 def plain(value: Any, limit: int = 80) -> str:
@@ -139,6 +140,20 @@ def read_text(path: str | Path, error: type[WorldFileError] = WorldFileError) ->
 class _StrictLoader(_BaseLoader):  # type: ignore[misc, valid-type]
     """The safe loader, refusing duplicate keys and over-long integers."""
 
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+        # A tag can force any text through a constructor (``!!float abc``, an
+        # impossible ``!!timestamp``); their Python errors become YAML errors with the line.
+        try:
+            return super().construct_object(node, deep=deep)
+        except (ValueError, TypeError, AttributeError, OverflowError, IndexError) as exc:
+            if isinstance(exc, yaml.YAMLError):
+                raise
+            text = node.value if isinstance(node, yaml.ScalarNode) else node.tag
+            kind = node.tag.rsplit(":", 1)[-1]
+            raise yaml.constructor.ConstructorError(
+                None, None, f"cannot read {plain(text)} as {kind}: {exc}", node.start_mark
+            ) from None
+
 
 def _construct_mapping(loader: Any, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
     seen: dict[Any, yaml.Node] = {}
@@ -173,6 +188,12 @@ def _construct_int(loader: Any, node: yaml.ScalarNode) -> int:
     return int(yaml.constructor.SafeConstructor.construct_yaml_int(loader, node))
 
 
+# YAML 1.2 floats (1e5, 1E-3, 2e+8) that YAML 1.1 reads as text: numbers, as a user means them.
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?([0-9][0-9_]*(\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 _StrictLoader.add_constructor("tag:yaml.org,2002:map", _construct_mapping)
 _StrictLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 
@@ -212,6 +233,13 @@ def _check_events(text: str, file: str, error: type[WorldFileError]) -> None:
             if aliases > MAX_ALIASES:
                 raise error(
                     file, "", f"{_where(event.start_mark)}: more than {MAX_ALIASES} aliases"
+                )
+            if any(entry[1] == event.anchor for entry in stack):
+                raise error(
+                    file,
+                    "",
+                    f"{_where(event.start_mark)}: alias *{event.anchor} refers to a collection "
+                    "that contains it (a recursive structure)",
                 )
             stack[-1][0] += sizes.get(event.anchor or "", 1)
         else:
@@ -329,7 +357,11 @@ class FieldReader:
     ) -> float:
         """A finite number (optionally > 0, >= 0, and within ``[low, high]``); no booleans."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(path, f"expected a number, got {plain(value)}")
+            hint = ""
+            if isinstance(value, str) and _YAML11_FLOAT_TEXT.fullmatch(value.strip()):
+                # YAML 1.1 (PyYAML) needs a dot and a signed exponent: 1e5 is text.
+                hint = "; YAML reads this as text: write it as e.g. 1.0e+5"
+            raise self.fail(path, f"expected a number, got {plain(value)}{hint}")
         try:
             v = float(value)
         except OverflowError:

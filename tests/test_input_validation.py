@@ -334,3 +334,29 @@ def test_bundled_meshes_load_as_trimesh_does(name: str) -> None:
     reference: Any = trimesh.load(str(WORLDS / "meshes" / name), force="mesh")
     np.testing.assert_array_equal(mesh.vertices, reference.vertices)
     np.testing.assert_array_equal(mesh.faces, reference.faces)
+
+
+@pytest.mark.parametrize(
+    ("text", "reason"),
+    [
+        ("a: &x [*x]\n", "recursive"),
+        ("a: &x {b: *x}\n", "recursive"),
+        ("a: 2001-13-45\n", "as timestamp"),
+        ("a: !!float abc\n", "as float"),
+        ("a: !!int 1.5\n", "as int"),
+        ("a: !!timestamp x\n", "as timestamp"),
+        ("a: !!python/object:os.system x\n", "constructor"),
+        ("? [a]\n: 1\n", "plain value"),
+    ],
+)
+def test_crafted_yaml_is_a_clean_error(tmp_path: Path, text: str, reason: str) -> None:
+    path = tmp_path / "crafted.yaml"
+    path.write_text(SMALL + text)
+    assert reason in refused(path).reason
+
+
+def test_yaml12_exponent_floats_are_numbers(tmp_path: Path) -> None:
+    """``1e-3`` is a number to a user (YAML 1.2), though YAML 1.1 reads it as text."""
+    path = tmp_path / "exp.yaml"
+    path.write_text(SMALL.replace("time_limit: 1.0", "time_limit: 5e-1"))
+    assert load_world(path).planner.time_limit == 0.5

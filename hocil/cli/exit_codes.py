@@ -34,6 +34,7 @@ from hocil.errors import (
     ModelFileError,
     NonholonomicConversionError,
     NoPlanError,
+    RobotFileError,
     RobotModelError,
     SuiteError,
     TimeParameterizationError,
@@ -57,6 +58,7 @@ EXIT_CRITERION = 10
 #: an exception's MRO that is listed decides (see :func:`classify`).
 EXIT_CODES: dict[type[HocilError], tuple[int, str]] = {
     WorldFileError: (EXIT_INVALID_WORLD, "invalid world file"),
+    RobotFileError: (EXIT_INVALID_WORLD, "invalid robot file"),
     RobotModelError: (EXIT_USAGE, "invalid robot"),
     InvalidStateError: (EXIT_INVALID_QUERY, "invalid query"),
     NoPlanError: (EXIT_NO_SOLUTION, "no solution"),

@@ -190,6 +190,12 @@ def discover(paths: Sequence[str | Path], robot: RobotConfig | None = None) -> l
     refs: list[ProblemRef] = []
     for raw in paths:
         path = Path(raw)
+        try:
+            path.stat()
+        except FileNotFoundError:
+            raise SuiteError(str(path), "no such file or folder") from None
+        except OSError as exc:  # a name too long for the file system, a loop of links, ...
+            raise SuiteError(str(path), f"cannot use the path: {exc.strerror or exc}") from None
         if path.is_dir():
             found = _folder_refs(path, default)
             if not found:
