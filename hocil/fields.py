@@ -68,6 +68,7 @@ _BINARY_SIGNATURES: dict[bytes, str] = {
 
 _BaseLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 _INT_DIGITS = re.compile(r"[0-9a-fA-F]")
+_YAML11_FLOAT_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
 
 
 def plain(value: Any, limit: int = 80) -> str:
@@ -139,6 +140,20 @@ def read_text(path: str | Path, error: type[WorldFileError] = WorldFileError) ->
 class _StrictLoader(_BaseLoader):  # type: ignore[misc, valid-type]
     """The safe loader, refusing duplicate keys and over-long integers."""
 
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+        # A tag can force any text through a constructor (``!!float abc``, an
+        # impossible ``!!timestamp``); their Python errors become YAML errors with the line.
+        try:
+            return super().construct_object(node, deep=deep)
+        except (ValueError, TypeError, AttributeError, OverflowError, IndexError) as exc:
+            if isinstance(exc, yaml.YAMLError):
+                raise
+            text = node.value if isinstance(node, yaml.ScalarNode) else node.tag
+            kind = node.tag.rsplit(":", 1)[-1]
+            raise yaml.constructor.ConstructorError(
+                None, None, f"cannot read {plain(text)} as {kind}: {exc}", node.start_mark
+            ) from None
+
 
 def _construct_mapping(loader: Any, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
     seen: dict[Any, yaml.Node] = {}
@@ -173,6 +188,12 @@ def _construct_int(loader: Any, node: yaml.ScalarNode) -> int:
     return int(yaml.constructor.SafeConstructor.construct_yaml_int(loader, node))
 
 
+# YAML 1.2 floats (1e5, 1E-3, 2e+8) that YAML 1.1 reads as text: numbers, as a user means them.
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?([0-9][0-9_]*(\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 _StrictLoader.add_constructor("tag:yaml.org,2002:map", _construct_mapping)
 _StrictLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 
@@ -194,8 +215,7 @@ def _check_events(text: str, file: str, error: type[WorldFileError]) -> None:
                 raise error(
                     file,
                     "",
-                    f"{_where(event.start_mark)}: nested {depth} levels deep "
-                    f"(at most {MAX_DEPTH})",
+                    f"{_where(event.start_mark)}: nested {depth} levels deep (at most {MAX_DEPTH})",
                 )
             stack.append([1, event.anchor])
         elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
@@ -213,6 +233,13 @@ def _check_events(text: str, file: str, error: type[WorldFileError]) -> None:
             if aliases > MAX_ALIASES:
                 raise error(
                     file, "", f"{_where(event.start_mark)}: more than {MAX_ALIASES} aliases"
+                )
+            if any(entry[1] == event.anchor for entry in stack):
+                raise error(
+                    file,
+                    "",
+                    f"{_where(event.start_mark)}: alias *{event.anchor} refers to a collection "
+                    "that contains it (a recursive structure)",
                 )
             stack[-1][0] += sizes.get(event.anchor or "", 1)
         else:
@@ -295,7 +322,7 @@ class FieldReader:
     def mapping(self, value: Any, path: str, allowed: Sequence[str]) -> Mapping[str, Any]:
         """``value`` as a mapping whose keys are all in ``allowed``."""
         if not isinstance(value, Mapping):
-            raise self.fail(path, f"expected a mapping, got {_kind(value)}")
+            raise self.fail(path, f"expected a mapping, got {describe(value)}")
         unknown = [k for k in value if k not in allowed]
         if unknown:
             raise self.fail(
@@ -330,7 +357,11 @@ class FieldReader:
     ) -> float:
         """A finite number (optionally > 0, >= 0, and within ``[low, high]``); no booleans."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(path, f"expected a number, got {plain(value)}")
+            hint = ""
+            if isinstance(value, str) and _YAML11_FLOAT_TEXT.fullmatch(value.strip()):
+                # YAML 1.1 (PyYAML) needs a dot and a signed exponent: 1e5 is text.
+                hint = "; YAML reads this as text: write it as e.g. 1.0e+5"
+            raise self.fail(path, f"expected a number, got {plain(value)}{hint}")
         try:
             v = float(value)
         except OverflowError:
@@ -344,7 +375,12 @@ class FieldReader:
         if (low is not None and v < low) or (high is not None and v > high):
             lo = "-inf" if low is None else f"{low:g}"
             hi = "inf" if high is None else f"{high:g}"
-            raise self.fail(path, f"must be in [{lo}, {hi}], got {v:g}")
+            sign = ""
+            if low is not None and low > 0 and v <= 0:
+                sign = "must be positive: "
+            elif low is not None and low == 0 and v < 0:
+                sign = "must be non-negative: "
+            raise self.fail(path, f"{sign}must be in [{lo}, {hi}], got {v:g}")
         return v
 
     def integer(
@@ -400,8 +436,8 @@ class FieldReader:
         return text
 
 
-def _kind(value: Any) -> str:
-    """What a wrongly typed value is, for messages."""
+def describe(value: Any) -> str:
+    """What a wrongly typed value is, for messages (``a list of 3 items``, ``a number (5)``)."""
     if value is None:
         return "nothing (null)"
     if isinstance(value, bool):
@@ -409,7 +445,7 @@ def _kind(value: Any) -> str:
     if isinstance(value, (int, float)):
         return f"a number ({plain(value)})"
     if isinstance(value, str):
-        return f"a string ({plain(value)})" if value else "an empty string"
+        return f"text ({plain(value)})" if value else "an empty string"
     if isinstance(value, list):
         return f"a list of {len(value)} items" if value else "an empty list"
     return type(value).__name__
