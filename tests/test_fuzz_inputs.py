@@ -72,7 +72,7 @@ CI_CLASSES: tuple[tuple[str, str, str], ...] = (
 CANDIDATES = 12
 
 
-class _Timeout(Exception):
+class _Timeout(BaseException):  # not an Exception: main() catches those
     pass
 
 

@@ -2151,7 +2151,14 @@ class CaseMaker:
             if command == "learn":
                 argv = command_argv("learn", world, bad)
         mutant = Mutant(b"", f"{role}: {label}", expect)
-        return self._case(index, "path", klass, role, mutant, command, argv, folder, Path(ref))
+        # A path inside a file: the message names that file (and the field).
+        carrier = {
+            "urdf": folder / "panda_world.yaml",
+            "srdf": folder / "panda_world.yaml",
+            "package_dir": folder / "panda_world.yaml",
+            "robot_yaml_urdf": folder / "robot.yaml",
+        }.get(role, Path(argv[1]) if role in ("mesh", "scene_mesh") else Path(ref))
+        return self._case(index, "path", klass, role, mutant, command, argv, folder, carrier)
 
     def _demos(
         self, rng: np.random.Generator, index: int, klass: str, command: str, folder: Path
@@ -2252,9 +2259,11 @@ def _read(path: Path) -> str:
         return ""
 
 
-def run_subprocess(argv: Sequence[str], cwd: Path, timeout: float, mem_mb: int) -> RunResult:
+def run_subprocess(
+    argv: Sequence[str], cwd: Path, timeout: float, mem_mb: int, tag: str = ""
+) -> RunResult:
     """Run ``python -m hocil.cli argv`` in ``cwd``; kill its process group after ``timeout``."""
-    out_file, err_file = cwd / "stdout.txt", cwd / "stderr.txt"
+    out_file, err_file = cwd / f"stdout{tag}.txt", cwd / f"stderr{tag}.txt"
     start = time.perf_counter()
     timed_out = False
     with open(out_file, "wb") as out, open(err_file, "wb") as err:
@@ -2287,11 +2296,13 @@ class _suppress_oserror:
         return exc[0] is not None and issubclass(exc[0], OSError)  # type: ignore[arg-type]
 
 
-def run_forked(argv: Sequence[str], cwd: Path, timeout: float, mem_mb: int) -> RunResult:
+def run_forked(
+    argv: Sequence[str], cwd: Path, timeout: float, mem_mb: int, tag: str = ""
+) -> RunResult:
     """Fork a child that calls :func:`hocil.cli.main` (imported once, in this process)."""
     from hocil.cli import main
 
-    out_file, err_file = cwd / "stdout.txt", cwd / "stderr.txt"
+    out_file, err_file = cwd / f"stdout{tag}.txt", cwd / f"stderr{tag}.txt"
     sys.stdout.flush()
     sys.stderr.flush()
     start = time.perf_counter()
@@ -2339,7 +2350,7 @@ def run_forked(argv: Sequence[str], cwd: Path, timeout: float, mem_mb: int) -> R
     )
 
 
-RUNNERS: dict[str, Callable[[Sequence[str], Path, float, int], RunResult]] = {
+RUNNERS: dict[str, Callable[..., RunResult]] = {
     "subprocess": run_subprocess,
     "fork": run_forked,
 }
@@ -2359,6 +2370,8 @@ def names_file(stderr: str, blame: str) -> bool:
     if not name:
         return "''" in stderr or '""' in stderr or "empty" in stderr
     visible = name.split("\x00")[0].split("\n")[0]
+    if len(visible) > 60:  # messages shorten long values
+        visible = visible[:40]
     if visible and (visible in stderr or repr(name)[1:-1] in stderr):
         return True
     # hocil bench names a MoveIt problem by its id, <folder>/<number>
@@ -2540,6 +2553,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+#: Whether ``hocil --debug`` prints the traceback of an internal error (newer hocil).
+DEBUG_FLAG = '"--debug"' in (ROOT / "hocil" / "cli" / "__init__.py").read_text()
+
+
 def run_case(
     maker: CaseMaker, index: int, runner: str, timeout: float, mem_mb: int, keep_all: bool
 ) -> dict[str, Any]:
@@ -2548,12 +2565,16 @@ def run_case(
     folder = Path(case.folder)
     result = RUNNERS[runner](case.argv, folder, timeout, mem_mb)
     outcome = classify(case, result)
+    located = result
+    if outcome == "traceback" and "Traceback (most recent" not in result.stderr and DEBUG_FLAG:
+        # main() caught a bug ("internal error in ..."): again with --debug for its traceback
+        located = RUNNERS[runner](["--debug", *case.argv], folder, timeout, mem_mb, "-debug")
     record = asdict(case)
     record.update(
         outcome=outcome,
         code=result.code,
         seconds=round(result.seconds, 2),
-        signature=signature(case, outcome, result) if outcome in FAILURES else "",
+        signature=signature(case, outcome, located) if outcome in FAILURES else "",
         last_line=_last_line(result.stderr),
         extra_stderr_lines=extra_lines(result.stderr),
         warnings=bool(WARNING.search(result.stderr)),
