@@ -32,9 +32,11 @@ subclass, so the command line reports it with exit code 3.
 from __future__ import annotations
 
 import codecs
+import contextlib
+import gc
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -194,8 +196,7 @@ def _check_events(text: str, file: str, error: type[WorldFileError]) -> None:
                 raise error(
                     file,
                     "",
-                    f"{_where(event.start_mark)}: nested {depth} levels deep "
-                    f"(at most {MAX_DEPTH})",
+                    f"{_where(event.start_mark)}: nested {depth} levels deep (at most {MAX_DEPTH})",
                 )
             stack.append([1, event.anchor])
         elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
@@ -226,11 +227,30 @@ def _check_events(text: str, file: str, error: type[WorldFileError]) -> None:
             )
 
 
+@contextlib.contextmanager
+def paused_gc() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector for the ``with`` block.
+
+    Building a large document allocates millions of containers, none of them
+    garbage, and every full collection traverses all of them: pausing it
+    took ``load_world`` of a 100,000-obstacle world file from 29 s to 17 s.
+    Reference counting still frees everything as usual.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def parse_yaml(text: str, file: str, error: type[WorldFileError] = WorldFileError) -> Any:
     """Parse YAML text (see the module docstring for the bounds); errors give the line."""
     try:
-        _check_events(text, file, error)
-        return yaml.load(text, Loader=_StrictLoader)  # CSafeLoader or SafeLoader underneath
+        with paused_gc():
+            _check_events(text, file, error)
+            return yaml.load(text, Loader=_StrictLoader)  # CSafeLoader or SafeLoader underneath
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]

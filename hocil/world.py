@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from hocil.errors import RobotModelError
-from hocil.fields import FieldReader, read_yaml
+from hocil.fields import FieldReader, paused_gc, read_yaml
 from hocil.robot import (
     BASE_TYPES,
     BUILTIN_ROBOTS,
@@ -278,9 +278,11 @@ def load_world(path: str | Path) -> World:
     obstacles_raw = top.get("obstacles", [])
     if not isinstance(obstacles_raw, list):
         raise rd.fail("obstacles", "expected a list")
-    obstacles = [
-        _parse_obstacle(rd, o, f"obstacles[{i}]", path.parent) for i, o in enumerate(obstacles_raw)
-    ]
+    with paused_gc():  # a large scene's Obstacles (see hocil.fields.paused_gc)
+        obstacles = [
+            _parse_obstacle(rd, o, f"obstacles[{i}]", path.parent)
+            for i, o in enumerate(obstacles_raw)
+        ]
     seen: set[str] = set()
     for i, o in enumerate(obstacles):
         if o.name in seen:

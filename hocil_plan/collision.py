@@ -18,12 +18,30 @@ pairs not yet proven safe (conservative advancement, as in Schwarzer, Saha &
 Latombe, IEEE T-RO 2005, for joint-space segments). This is a certificate,
 not a sampled check: unlike checking at a resolution, it cannot miss a thin
 obstacle between samples.
+
+Large scenes (more than :data:`LARGE_SCENE_OBSTACLES` obstacles): Pinocchio's
+``GeometryModel`` keeps a geometries x geometries pair-index matrix that every
+``addGeometryObject`` copies into a larger one, so building it is cubic in the
+obstacles (500, 1000, 2000 spheres: 0.04, 0.42, 4.3 s; 100,000 would need a
+10^10-entry matrix), and its broadphase refits every static obstacle, and
+walks every pair, on every check. Above the threshold the checker therefore
+keeps only the robot (and the few obstacles named in ``allowed_contacts``) in
+Pinocchio, for the self-collision pairs, and holds the other obstacles in
+:class:`StaticObstacles`: a coal AABB tree that validity checks query with the
+robot's own tree (one C++ call, logarithmic in the obstacles), and their
+AABBs in numpy arrays sorted along x, from which distance queries take the
+obstacles within a given distance of each robot geometry. Both take time and
+memory linear in the obstacles to build. Every query keeps its meaning: the
+same pairs, in the same order, and a pair left out of a distance query is
+provably farther than the distance that matters (its AABBs are).
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import coal
 import numpy as np
@@ -64,6 +82,126 @@ def obstacle_placement(obstacle: Obstacle) -> pin.SE3:
     return pin.SE3(obstacle.rotation(), np.asarray(obstacle.position, dtype=float))
 
 
+#: Above this many obstacles :class:`CollisionChecker` holds them in
+#: :class:`StaticObstacles` instead of one Pinocchio geometry object each (see
+#: the module docstring). Measured on the mobile iiwa: with 16 obstacles or
+#: fewer Pinocchio's pairs answer ``check_batch`` and ``min_clearance`` faster
+#: than the tree; from 32 on the tree is as fast or faster on every query, and
+#: at 256 it is 3.6x faster on ``is_valid`` and 10x on ``min_clearance``.
+LARGE_SCENE_OBSTACLES = 32
+#: Padding of every AABB query, m: a pair whose AABBs are farther apart than the
+#: query distance plus this is left out (coal's AABBs are exact for primitives).
+AABB_PAD = 1e-9
+#: An obstacle wider along x than this many times the median width is kept out
+#: of the sorted sweep (a wall or a floor would widen every query's x window).
+WIDE_FACTOR = 8.0
+
+
+class StaticObstacles:
+    """Static obstacles in a coal AABB tree and in x-sorted AABB arrays.
+
+    Parameters
+    ----------
+    obstacles : sequence of Obstacle
+        The obstacles.
+    names_index : sequence of int
+        Index of each obstacle in :attr:`CollisionChecker.geometry_names`.
+    margin : float
+        Safety margin, m: the tree's AABBs are inflated by it, so that a tree
+        query passes every pair closer than the margin to the narrow phase.
+
+    Attributes
+    ----------
+    geometries : list of coal.CollisionGeometry
+        The obstacles' shapes, in the given order.
+    placements : list of pinocchio.SE3
+        Their world placements.
+    lower, upper : ndarray, shape (N, 3)
+        Their exact world AABBs (not inflated), m.
+    tree : coal.DynamicAABBTreeCollisionManager
+        The obstacles' collision objects with inflated AABBs.
+    """
+
+    def __init__(
+        self, obstacles: Sequence[Obstacle], names_index: Sequence[int], margin: float
+    ) -> None:
+        n = len(obstacles)
+        self.names_index = np.asarray(names_index, dtype=int)
+        self.geometries: list[coal.CollisionGeometry] = []
+        self.placements: list[pin.SE3] = []
+        self._objects: list[coal.CollisionObject] = []
+        self.lower = np.empty((n, 3))
+        self.upper = np.empty((n, 3))
+        for k, ob in enumerate(obstacles):
+            geometry = obstacle_geometry(ob)
+            placement = obstacle_placement(ob)
+            obj = coal.CollisionObject(geometry, placement.rotation, placement.translation)
+            obj.computeAABB()
+            box = obj.getAABB()
+            self.lower[k] = box.min_
+            self.upper[k] = box.max_
+            box.expand(margin + AABB_PAD)
+            self.geometries.append(geometry)
+            self.placements.append(placement)
+            self._objects.append(obj)
+        self.tree = coal.DynamicAABBTreeCollisionManager()
+        self.tree.registerObjects(self._objects)
+        self.tree.setup()
+        width = self.upper[:, 0] - self.lower[:, 0]
+        wide = width > WIDE_FACTOR * max(float(np.median(width)), 1e-6) if n else width > 0
+        self._wide = np.flatnonzero(wide)
+        order = np.flatnonzero(~wide)
+        order = order[np.argsort(self.lower[order, 0], kind="stable")]
+        self._order = order
+        self._sorted_lower = np.ascontiguousarray(self.lower[order])
+        self._sorted_upper = np.ascontiguousarray(self.upper[order])
+        self._sorted_x = self._sorted_lower[:, 0].copy()
+        self._max_width = float(width[order].max()) if len(order) else 0.0
+
+    def __len__(self) -> int:
+        return len(self.geometries)
+
+    def near(
+        self, lower: np.ndarray, upper: np.ndarray, pad: np.ndarray | float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Obstacles whose AABB comes within ``pad`` of each query box.
+
+        Parameters
+        ----------
+        lower, upper : ndarray, shape (G, 3)
+            Query boxes, m.
+        pad : float or ndarray, shape (G,)
+            Distance per box, m (:data:`AABB_PAD` is added).
+
+        Returns
+        -------
+        box, obstacle : ndarray of int
+            Every pair (query box, obstacle index) whose AABBs, the query box
+            grown by ``pad``, overlap; every obstacle closer than ``pad`` to
+            the box is among them. Sorted by box, then obstacle.
+        """
+        grow = (np.broadcast_to(np.asarray(pad, dtype=float), (len(lower),)) + AABB_PAD)[:, None]
+        lo, hi = lower - grow, upper + grow
+        a = int(np.searchsorted(self._sorted_x, float(lo[:, 0].min()) - self._max_width, "left"))
+        b = int(np.searchsorted(self._sorted_x, float(hi[:, 0].max()), "right"))
+        boxes, found = [], []
+        for index, low, high in (
+            (self._order[a:b], self._sorted_lower[a:b], self._sorted_upper[a:b]),
+            (self._wide, self.lower[self._wide], self.upper[self._wide]),
+        ):
+            if len(index) == 0:
+                continue
+            hit = np.all((low[None] <= hi[:, None]) & (high[None] >= lo[:, None]), axis=2)
+            g, s = np.nonzero(hit)
+            boxes.append(g)
+            found.append(index[s])
+        if not boxes:
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        g, k = np.concatenate(boxes), np.concatenate(found)
+        order = np.lexsort((k, g))
+        return g[order], k[order]
+
+
 @dataclass(frozen=True)
 class Clearance:
     """Minimum distance between any checked pair, m, and the pair that attains it."""
@@ -82,7 +220,7 @@ class CollisionChecker:
     obstacles : sequence of Obstacle
         Static obstacles, attached to the world.
     num_threads : int
-        Threads for :meth:`check_batch`.
+        Threads for :meth:`check_batch` (a large scene checks on one thread).
     margin : float
         Safety margin, m: :meth:`is_valid` and :meth:`check_batch` report a
         collision when two bodies come closer than this (coal's
@@ -96,12 +234,26 @@ class CollisionChecker:
         hand and the object it holds (a MoveIt allowed-collision matrix).
         An obstacle matches by its name or, for the parts of a
         multi-primitive object named ``"<object>#<k>"``, by ``<object>``.
+    large_scene : bool or None
+        Hold the obstacles in :class:`StaticObstacles` (True) or as one
+        Pinocchio geometry object each (False); None (the default) chooses
+        the first above :data:`LARGE_SCENE_OBSTACLES` obstacles. Both answer
+        every query alike (see the module docstring).
 
     Attributes
     ----------
     calls : int
         Number of configurations checked (single and batch), reset with
         :meth:`reset_counter`.
+    geometry_names : list of str
+        The robot's geometries, then ``obstacle:NAME`` for every obstacle in
+        order; :attr:`pairs` index into it.
+    geom_model, geom_data : pinocchio.GeometryModel, pinocchio.GeometryData
+        The Pinocchio geometry: the robot's geometries first, then every
+        obstacle, or in a large scene only the obstacles named in
+        ``allowed_contacts``.
+    scene : StaticObstacles or None
+        The other obstacles of a large scene.
     """
 
     def __init__(
@@ -111,6 +263,7 @@ class CollisionChecker:
         num_threads: int = 1,
         margin: float = 0.0,
         allowed_contacts: Collection[tuple[str, str]] = (),
+        large_scene: bool | None = None,
     ) -> None:
         if not margin >= 0.0:
             raise ValueError(f"margin must be >= 0, got {margin}")
@@ -119,38 +272,61 @@ class CollisionChecker:
         self.obstacles = list(obstacles)
         self.model = robot.model
         self.data = self.model.createData()
+        if large_scene is None:
+            large_scene = len(self.obstacles) > LARGE_SCENE_OBSTACLES
+        self.large_scene = bool(large_scene)
+        robot_geoms = robot.collision_model.geometryObjects
+        n_robot = self.n_robot_geoms = len(robot_geoms)
+        names = [str(g.name) for g in robot_geoms] + [
+            f"obstacle:{ob.name}" for ob in self.obstacles
+        ]
+        self.geometry_names = names
+        pairs: list[tuple[int, int]] = []
+        for i in range(n_robot):
+            for j in range(i + 1, n_robot):
+                if (min(names[i], names[j]), max(names[i], names[j])) not in robot.allowed_pairs:
+                    pairs.append((i, j))
+        self.n_self_pairs = len(pairs)
+        allowed = {(str(link), str(obj)) for link, obj in allowed_contacts}
+        links = [str(self.model.frames[g.parentFrame].name) for g in robot_geoms]
+        self.allowed_contacts = sorted(allowed)
+        allowed_objects = {obj for _, obj in allowed}
+        # Obstacles that some link may touch; a multi-primitive object's parts are "<object>#<k>".
+        touchable = [
+            k
+            for k, ob in enumerate(self.obstacles)
+            if ob.name in allowed_objects or ob.name.split("#")[0] in allowed_objects
+        ]
+        #: (robot geometry, geometry_names index) pairs that are never checked.
+        self._skipped = {
+            (i, n_robot + k)
+            for k in touchable
+            for i in range(n_robot)
+            if (links[i], self.obstacles[k].name) in allowed
+            or (links[i], self.obstacles[k].name.split("#")[0]) in allowed
+        }
+        # The obstacles held by Pinocchio, as indices into self.obstacles.
+        in_pinocchio = touchable if self.large_scene else list(range(len(self.obstacles)))
         gm = pin.GeometryModel()
-        for geom in robot.collision_model.geometryObjects:
+        for geom in robot_geoms:
             gm.addGeometryObject(pin.GeometryObject(geom))
-        self.n_robot_geoms = len(robot.collision_model.geometryObjects)
-        for ob in self.obstacles:
+        for k in in_pinocchio:
+            ob = self.obstacles[k]
             gm.addGeometryObject(
                 pin.GeometryObject(
                     f"obstacle:{ob.name}", 0, 0, obstacle_placement(ob), obstacle_geometry(ob)
                 )
             )
-        names = [g.name for g in gm.geometryObjects]
-        self.geometry_names = names
-        pairs: list[tuple[int, int]] = []
-        for i in range(self.n_robot_geoms):
-            for j in range(i + 1, self.n_robot_geoms):
-                if (min(names[i], names[j]), max(names[i], names[j])) not in robot.allowed_pairs:
-                    pairs.append((i, j))
-        self.n_self_pairs = len(pairs)
-        allowed = {(str(link), str(obj)) for link, obj in allowed_contacts}
-        robot_geoms = robot.collision_model.geometryObjects
-        links = [str(self.model.frames[g.parentFrame].name) for g in robot_geoms]
-        self.allowed_contacts = sorted(allowed)
-        for i in range(self.n_robot_geoms):
-            for j in range(self.n_robot_geoms, len(names)):
-                obstacle = self.obstacles[j - self.n_robot_geoms].name
-                # A multi-primitive object's parts are named "<object>#<k>".
-                if (links[i], obstacle) in allowed or (links[i], obstacle.split("#")[0]) in allowed:
-                    continue
-                pairs.append((i, j))
+        #: geometry_names index of each geometry of geom_model.
+        self._names_of = list(range(n_robot)) + [n_robot + k for k in in_pinocchio]
+        for i in range(n_robot):
+            for slot, k in enumerate(in_pinocchio):
+                if (i, n_robot + k) not in self._skipped:
+                    pairs.append((i, n_robot + slot))
         for i, j in pairs:
             gm.addCollisionPair(pin.CollisionPair(i, j))
-        self.pairs = pairs
+        #: The pairs of geom_model, as indices into its geometries.
+        self._gm_pairs = pairs
         self.geom_model = gm
         self.geom_data = pin.GeometryData(gm)
         self._set_margin(self.geom_data, self.margin)
@@ -165,17 +341,78 @@ class CollisionChecker:
         # Per pair: the robot geometry (or geometries) whose motion bound applies;
         # -1 for an obstacle, which does not move.
         self._pair_first = np.array([i for i, _ in pairs], dtype=int)
-        self._pair_second = np.array(
-            [j if j < self.n_robot_geoms else -1 for _, j in pairs], dtype=int
-        )
+        self._pair_second = np.array([j if j < n_robot else -1 for _, j in pairs], dtype=int)
         self._dist_request = coal.DistanceRequest()
         self._dist_result = coal.DistanceResult()
+        self.scene: StaticObstacles | None = None
+        if self.large_scene:
+            kept = set(touchable)
+            self._build_scene([k for k in range(len(self.obstacles)) if k not in kept])
         self.calls = 0
+
+    def _build_scene(self, held: list[int]) -> None:
+        """Hold the obstacles ``held`` (indices into :attr:`obstacles`) in :attr:`scene`."""
+        n_robot = self.n_robot_geoms
+        self.scene = StaticObstacles(
+            [self.obstacles[k] for k in held], [n_robot + k for k in held], self.margin
+        )
+        # Pinocchio warm-starts GJK from a pair's previous query, so its distances depend on
+        # the history within GJK's tolerance; a large scene's come from fresh queries, as its
+        # obstacle pairs' (and as the pairs of a fresh GeometryData).
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for request in self.geom_data.distanceRequests:
+                request.enable_cached_gjk_guess = False
+        objs = self.geom_model.geometryObjects
+        self._robot_geometries = [objs[g].geometry for g in range(n_robot)]
+        boxes = [g.aabb_local for g in self._robot_geometries]  # computed by _motion_bound_matrix
+        lo = np.array([np.asarray(b.min_) for b in boxes]).reshape(-1, 3)
+        hi = np.array([np.asarray(b.max_) for b in boxes]).reshape(-1, 3)
+        self._local_center, self._local_half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        # The robot's collision objects, placed by the broadphase on every check, in a tree of
+        # their own that the scene's tree is queried with. Pinocchio deactivates degenerate ones.
+        collision_objects = self._broadphase.getCollisionObjects()
+        self._robot_tree = coal.DynamicAABBTreeCollisionManager()
+        for g in range(n_robot):
+            if boxes[g].volume() > 0.0:
+                self._robot_tree.registerObject(collision_objects[g])
+        self._robot_tree.setup()
+        self._callback = coal.CollisionCallBackDefault()
+        request = coal.CollisionRequest(coal.NO_REQUEST, 1)
+        request.security_margin = self.margin
+        request.distance_upper_bound = self.margin + 1e-6  # as Pinocchio's pairs
+        self._callback.data.request = request
+        self._callback_data = self._callback.data
+        self._callback_result = self._callback_data.result
 
     @staticmethod
     def _set_margin(geom_data: pin.GeometryData, margin: float) -> None:
         for request in geom_data.collisionRequests:
             request.security_margin = margin
+
+    @cached_property
+    def pairs(self) -> list[tuple[int, int]]:
+        """Every checked pair, as indices into :attr:`geometry_names`.
+
+        The robot's self-collision pairs first, then (robot geometry,
+        obstacle) for every robot geometry and every obstacle in order, less
+        the allowed contacts. :meth:`pair_distances` follows this order.
+        """
+        if self.scene is None:
+            return self._gm_pairs
+        n_robot = self.n_robot_geoms
+        return self._gm_pairs[: self.n_self_pairs] + [
+            (i, j)
+            for i in range(n_robot)
+            for j in range(n_robot, len(self.geometry_names))
+            if (i, j) not in self._skipped
+        ]
+
+    @property
+    def n_pairs(self) -> int:
+        """Number of checked pairs (``len(pairs)``, without listing them)."""
+        n_robot, n_obstacles = self.n_robot_geoms, len(self.obstacles)
+        return self.n_self_pairs + n_robot * n_obstacles - len(self._skipped)
 
     # ---------------------------------------------------------------- checks
     def reset_counter(self) -> None:
@@ -191,7 +428,20 @@ class CollisionChecker:
         self.calls += 1
         if not self.in_bounds(q):
             return False
-        return not pin.computeCollisions(self.model, self.data, self._broadphase, q, True)
+        if self.scene is None:
+            return not pin.computeCollisions(self.model, self.data, self._broadphase, q, True)
+        return self._scene_free(q)
+
+    def _scene_free(self, q: np.ndarray) -> bool:
+        """Large scene: no pair closer than the margin at ``q`` (limits not checked)."""
+        if pin.computeCollisions(self.model, self.data, self._broadphase, q, True):
+            return False
+        # The broadphase has placed the robot's collision objects; refit their tree.
+        self._robot_tree.update()
+        self._callback_result.clear()
+        self._callback_data.done = False
+        self.scene.tree.collide(self._robot_tree, self._callback)  # type: ignore[union-attr]
+        return not self._callback_result.isCollision()
 
     def check_batch(self, qs: np.ndarray) -> np.ndarray:
         """Validity of many configurations.
@@ -210,6 +460,10 @@ class CollisionChecker:
         if len(qs) == 0:
             return np.zeros(0, dtype=bool)
         ok = np.all((qs >= self._lower) & (qs <= self._upper), axis=1)
+        if self.scene is not None:
+            return np.array(
+                [bool(o) and self._scene_free(q) for q, o in zip(qs, ok, strict=True)], dtype=bool
+            )
         if self._pool is None:
             self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
                 self.model, self.geom_model, self.num_threads
@@ -224,27 +478,138 @@ class CollisionChecker:
     def colliding_pairs(self, q: np.ndarray, margin: float | None = None) -> list[tuple[str, str]]:
         """Pairs closer than ``margin`` (default: the checker's) at ``q``.
 
-        Names are geometry names; obstacles appear as ``obstacle:NAME``.
+        Names are geometry names; obstacles appear as ``obstacle:NAME``. The
+        pairs come in the order of :attr:`pairs`.
         """
-        d = self.pair_distances(q)
         limit = self.margin if margin is None else margin
-        return [
-            (self.geometry_names[i], self.geometry_names[j])
-            for k, (i, j) in enumerate(self.pairs)
-            if d[k] < limit or (limit == 0.0 and d[k] <= 0.0)
+
+        def close(d: float) -> bool:
+            return bool(d < limit or (limit == 0.0 and d <= 0.0))
+
+        names = self.geometry_names
+        d = self._gm_distances(q)
+        if self.scene is None:
+            return [(names[i], names[j]) for k, (i, j) in enumerate(self._gm_pairs) if close(d[k])]
+        found = [
+            (self._pair_key(k, i, j), i, j)
+            for k, (i, j) in enumerate(self._gm_names_pairs())
+            if close(d[k])
         ]
+        near_g, near_j, near_d = self._scene_pairs_near(max(limit, 0.0))
+        found += [
+            (self._pair_key(-1, a, b), a, b)
+            for a, b, e in zip(near_g.tolist(), near_j.tolist(), near_d, strict=True)
+            if close(e)
+        ]
+        return [(names[i], names[j]) for _, i, j in sorted(found)]
+
+    def _gm_names_pairs(self) -> list[tuple[int, int]]:
+        """The pairs of geom_model, as indices into :attr:`geometry_names`."""
+        return [(self._names_of[i], self._names_of[j]) for i, j in self._gm_pairs]
+
+    def _pair_key(self, k: int, i: int, j: int) -> tuple[int, int, int]:
+        """Sort key of a pair in the order of :attr:`pairs` (``k``: its geom_model index)."""
+        return (0, k, 0) if j < self.n_robot_geoms else (1, i, j)
 
     def pair_distances(self, q: np.ndarray) -> np.ndarray:
-        """Signed distance of every checked pair at ``q``, shape (n_pairs,), m."""
+        """Signed distance of every checked pair at ``q``, shape (n_pairs,), m.
+
+        In a large scene this computes every (robot geometry, obstacle)
+        distance, in time linear in the obstacles; :meth:`min_clearance` and
+        :meth:`colliding_pairs` only compute the pairs near the robot.
+        """
+        d = self._gm_distances(q)
+        if self.scene is None:
+            return d
+        n_robot, n_obstacles = self.n_robot_geoms, len(self.obstacles)
+        table = np.full((n_robot, n_obstacles), np.nan)
+        for k, (i, j) in enumerate(self._gm_names_pairs()):
+            if j >= n_robot:
+                table[i, j - n_robot] = d[k]
+        g = np.repeat(np.arange(n_robot), len(self.scene))
+        held = np.tile(np.arange(len(self.scene)), n_robot)
+        table[g, self.scene.names_index[held] - n_robot] = self._scene_distances(g, held)
+        keep = np.ones((n_robot, n_obstacles), dtype=bool)
+        for i, j in self._skipped:
+            keep[i, j - n_robot] = False
+        return np.concatenate([d[: self.n_self_pairs], table[keep]])
+
+    def _gm_distances(self, q: np.ndarray) -> np.ndarray:
+        """Distance of every pair of geom_model at ``q`` (places its geometries), m."""
         pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
         return np.array([r.min_distance for r in self.geom_data.distanceResults])
 
     def min_clearance(self, q: np.ndarray) -> Clearance:
         """Minimum distance over all checked pairs at ``q`` (negative: penetration)."""
-        d = self.pair_distances(q)
-        k = int(np.argmin(d))
-        i, j = self.pairs[k]
-        return Clearance(float(d[k]), (self.geometry_names[i], self.geometry_names[j]))
+        d = self._gm_distances(q)
+        names = self.geometry_names
+        if self.scene is None:
+            k = int(np.argmin(d))
+            i, j = self._gm_pairs[k]
+            return Clearance(float(d[k]), (names[i], names[j]))
+        best = float(np.min(d)) if len(d) else np.inf
+        # Widen the query until it holds the nearest obstacle pair, or every pair that could
+        # beat the robot's own nearest pair: a pair left out is farther than the radius.
+        radius = max(best, 0.0) if np.isfinite(best) else 0.1
+        for _ in range(64):
+            near_g, near_j, near_d = self._scene_pairs_near(radius)
+            nearest = float(np.min(near_d)) if len(near_d) else np.inf
+            if nearest <= radius or radius >= best:
+                break
+            radius = nearest if len(near_d) else 4.0 * radius
+        low = min(best, nearest)
+        ties = [(self._pair_key(k, i, b), i, b) for k, (i, b) in enumerate(self._gm_names_pairs())]
+        candidates = [t for t, e in zip(ties, d, strict=True) if e == low]
+        candidates += [
+            (self._pair_key(-1, a, b), a, b)
+            for a, b, e in zip(near_g.tolist(), near_j.tolist(), near_d, strict=True)
+            if e == low
+        ]
+        if not candidates:  # NaN distances (a NaN configuration)
+            return Clearance(float("nan"), (names[0], names[-1]))
+        _, i, b = min(candidates)
+        return Clearance(float(low), (names[i], names[b]))
+
+    # ------------------------------------------------------ large-scene queries
+    def _robot_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """World AABBs of the robot's geometries as placed in geom_data, shape (G, 3) each."""
+        oMg = self.geom_data.oMg
+        n_robot = self.n_robot_geoms
+        rotation = np.array([oMg[g].rotation for g in range(n_robot)]).reshape(-1, 3, 3)
+        translation = np.array([oMg[g].translation for g in range(n_robot)]).reshape(-1, 3)
+        centre = np.einsum("gij,gj->gi", rotation, self._local_center) + translation
+        half = np.einsum("gij,gj->gi", np.abs(rotation), self._local_half)
+        return centre - half, centre + half
+
+    def _scene_distances(self, geometry: np.ndarray, held: np.ndarray) -> np.ndarray:
+        """Distances between robot geometries and scene obstacles (pairwise arrays), m."""
+        scene = self.scene
+        assert scene is not None
+        oMg = self.geom_data.oMg
+        robot = self._robot_geometries
+        out = np.empty(len(geometry))
+        for n, (g, k) in enumerate(zip(geometry.tolist(), held.tolist(), strict=True)):
+            self._dist_result.clear()
+            out[n] = coal.distance(
+                robot[g],
+                oMg[g],
+                scene.geometries[k],
+                scene.placements[k],
+                self._dist_request,
+                self._dist_result,
+            )
+        return out
+
+    def _scene_pairs_near(self, pad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Scene pairs whose AABBs are within ``pad`` at the current placements.
+
+        Returns the robot geometry, the obstacle's :attr:`geometry_names`
+        index and the distance of each; every pair closer than ``pad`` is
+        among them.
+        """
+        assert self.scene is not None
+        g, held = self.scene.near(*self._robot_boxes(), pad)
+        return g, self.scene.names_index[held], self._scene_distances(g, held)
 
     # --------------------------------------------------- motion certificate
     def _motion_bound_matrix(self) -> np.ndarray:
@@ -277,16 +642,16 @@ class CollisionChecker:
         return A
 
     def _distances(self, q: np.ndarray, active: np.ndarray) -> np.ndarray:
-        """Distances of the pairs ``active`` (indices into :attr:`pairs`) at ``q``, m."""
-        if len(active) > len(self.pairs) // 3:
-            return self.pair_distances(q)[active]
+        """Distances of the geom_model pairs ``active`` at ``q`` (places its geometries), m."""
+        if len(active) > len(self._gm_pairs) // 3:
+            return self._gm_distances(q)[active]
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data)
         objs = self.geom_model.geometryObjects
         oMg = self.geom_data.oMg
         out = np.empty(len(active))
         for n, k in enumerate(active):
-            i, j = self.pairs[k]
+            i, j = self._gm_pairs[k]
             self._dist_result.clear()
             out[n] = coal.distance(
                 objs[i].geometry,
@@ -307,7 +672,9 @@ class CollisionChecker:
         point ``x``, a pair with clearance ``d`` above ``tolerance`` and motion
         bound ``need`` over the rest of the segment is safe for the fraction
         ``(d - tolerance) / need`` of it. Pairs safe for the whole rest are
-        dropped; the others advance ``x`` by the smallest safe fraction.
+        dropped; the others advance ``x`` by the smallest safe fraction. In a
+        large scene the obstacle pairs start as those whose AABBs are within
+        ``tolerance + need`` (the others are safe for the whole segment).
 
         Parameters
         ----------
@@ -327,24 +694,43 @@ class CollisionChecker:
         q_b = np.asarray(q_b, dtype=float)
         if not (self.in_bounds(q_a) and self.in_bounds(q_b)):
             return False
-        active = np.arange(len(self.pairs))
+        active = np.arange(len(self._gm_pairs))
+        # Large scene: the active obstacle pairs (robot geometry, scene obstacle index).
+        near_g = near_k = np.zeros(0, dtype=int)
         x = q_a
+        first = True
         while True:
             self.calls += 1
             d = self._distances(x, active)
+            delta_g = self.displacement_bounds @ np.abs(q_b - x)
+            if self.scene is not None:
+                if first:
+                    near_g, near_k = self.scene.near(*self._robot_boxes(), tolerance + delta_g)
+                d_scene = self._scene_distances(near_g, near_k)
+                if np.any(d_scene <= tolerance):
+                    return False
+            first = False
             if np.any(d <= tolerance):
                 return False
-            delta_g = self.displacement_bounds @ np.abs(q_b - x)
             need = delta_g[self._pair_first[active]] + np.where(
                 self._pair_second[active] >= 0,
                 delta_g[np.maximum(self._pair_second[active], 0)],
                 0.0,
             )
             unsafe = d - tolerance <= need
-            if not np.any(unsafe):
+            if self.scene is not None:
+                need_scene = delta_g[near_g]
+                unsafe_scene = d_scene - tolerance <= need_scene
+                if not (np.any(unsafe) or np.any(unsafe_scene)):
+                    return True
+                near_g, near_k = near_g[unsafe_scene], near_k[unsafe_scene]
+                d_scene, need_scene = d_scene[unsafe_scene], need_scene[unsafe_scene]
+            elif not np.any(unsafe):
                 return True
             active, d, need = active[unsafe], d[unsafe], need[unsafe]
-            fraction = float(np.min((d - tolerance) / need))
+            fraction = float(np.min((d - tolerance) / need)) if len(d) else np.inf
+            if self.scene is not None and len(d_scene):
+                fraction = min(fraction, float(np.min((d_scene - tolerance) / need_scene)))
             step = fraction * (q_b - x)
             if float(np.max(np.abs(step))) < min_step:
                 return False
@@ -366,6 +752,36 @@ class CollisionChecker:
         return True, -1
 
 
+def scene_is_free(
+    checker: CollisionChecker, oMg: Sequence[pin.SE3], margin: float | None = None
+) -> bool:
+    """True if no robot geometry placed at ``oMg`` comes within ``margin`` of a scene obstacle.
+
+    Pair by pair through ``coal.collide``, for the obstacles of
+    :attr:`CollisionChecker.scene` whose AABBs are within ``margin`` of the
+    geometry's (not through the scene's tree). True without a scene.
+    """
+    scene = checker.scene
+    if scene is None:
+        return True
+    req = coal.CollisionRequest()
+    req.security_margin = checker.margin if margin is None else float(margin)
+    n_robot = checker.n_robot_geoms
+    rotation = np.array([oMg[g].rotation for g in range(n_robot)]).reshape(-1, 3, 3)
+    translation = np.array([oMg[g].translation for g in range(n_robot)]).reshape(-1, 3)
+    centre = np.einsum("gij,gj->gi", rotation, checker._local_center) + translation
+    half = np.einsum("gij,gj->gi", np.abs(rotation), checker._local_half)
+    g, held = scene.near(centre - half, centre + half, max(req.security_margin, 0.0))
+    objs = checker.geom_model.geometryObjects
+    for a, k in zip(g.tolist(), held.tolist(), strict=True):
+        res = coal.CollisionResult()
+        if coal.collide(
+            objs[a].geometry, oMg[a], scene.geometries[k], scene.placements[k], req, res
+        ):
+            return False
+    return True
+
+
 def pairwise_is_valid(
     checker: CollisionChecker, q: np.ndarray, margin: float | None = None
 ) -> bool:
@@ -373,6 +789,7 @@ def pairwise_is_valid(
 
     Used by the tests and by the independent fine-resolution path check.
     ``margin`` defaults to the checker's safety margin; 0 checks for contact.
+    In a large scene the obstacle pairs are those of :func:`scene_is_free`.
     """
     if not checker.in_bounds(q):
         return False
@@ -382,7 +799,7 @@ def pairwise_is_valid(
     req = coal.CollisionRequest()
     req.security_margin = checker.margin if margin is None else float(margin)
     objs = checker.geom_model.geometryObjects
-    for i, j in checker.pairs:
+    for i, j in checker._gm_pairs:
         res = coal.CollisionResult()
         if coal.collide(
             objs[i].geometry,
@@ -393,7 +810,7 @@ def pairwise_is_valid(
             res,
         ):
             return False
-    return True
+    return scene_is_free(checker, checker.geom_data.oMg, req.security_margin)
 
 
 def fine_check_path(
@@ -403,8 +820,9 @@ def fine_check_path(
 
     Every segment is sampled so that no coordinate moves more than
     ``resolution`` (m or rad) between samples, and each sample is checked for
-    contact (margin 0) with :func:`pairwise_is_valid` (no broadphase), so it
-    shares no code path with the planner's checker beyond coal itself.
+    contact (margin 0) with :func:`pairwise_is_valid` (no broadphase; in a
+    large scene the obstacles near each geometry by their AABBs), so it shares
+    no code path with the planner's checker beyond coal itself.
 
     Returns
     -------

@@ -87,7 +87,7 @@ from hocil_plan.bench.problems import (
     discover,
     load_suite,
 )
-from hocil_plan.collision import CollisionChecker
+from hocil_plan.collision import CollisionChecker, scene_is_free
 from hocil_plan.nonholonomic import DriveMotionValidator
 from hocil_plan.planning import PLANNERS, PlanningProblem, PlanStatus, benchmark_planners
 from hocil_plan.shortcut import path_length, shortcut_path
@@ -431,7 +431,9 @@ def independent_check(checker: CollisionChecker, states: np.ndarray) -> bool:
     ``GeometryData``: no broadphase and no safety margin, so it shares
     neither the planner checker's data structure nor its tolerance (like
     :func:`hocil_plan.collision.fine_check_path`, whose Python pair loop is
-    five times slower; a benchmark checks thousands of states per run).
+    five times slower; a benchmark checks thousands of states per run). In a
+    large scene the obstacles outside ``geom_model`` are checked pair by pair
+    (:func:`hocil_plan.collision.scene_is_free`, without the scene's tree).
     """
     gdata = pin.GeometryData(checker.geom_model)
     model, data, gmodel = checker.model, checker.data, checker.geom_model
@@ -439,6 +441,8 @@ def independent_check(checker: CollisionChecker, states: np.ndarray) -> bool:
         if not checker.in_bounds(q):
             return False
         if pin.computeCollisions(model, data, gmodel, gdata, q, True):
+            return False
+        if checker.scene is not None and not scene_is_free(checker, gdata.oMg, margin=0.0):
             return False
     return True
 
