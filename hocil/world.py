@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from hocil.errors import RobotModelError
-from hocil.fields import FieldReader, describe, plain, read_yaml
+from hocil.fields import FieldReader, describe, paused_gc, plain, read_yaml
 from hocil.meshes import Mesh, load_mesh
 from hocil.robot import (
     BASE_TYPES,
@@ -346,9 +346,11 @@ def load_world(path: str | Path) -> World:
         obstacles_raw = []
     if not isinstance(obstacles_raw, list):
         raise rd.fail("obstacles", f"expected a list, got {describe(obstacles_raw)}")
-    obstacles = [
-        _parse_obstacle(rd, o, f"obstacles[{i}]", path.parent) for i, o in enumerate(obstacles_raw)
-    ]
+    with paused_gc():  # a large scene's Obstacles (see hocil.fields.paused_gc)
+        obstacles = [
+            _parse_obstacle(rd, o, f"obstacles[{i}]", path.parent)
+            for i, o in enumerate(obstacles_raw)
+        ]
     seen: set[str] = set()
     for i, o in enumerate(obstacles):
         if o.name in seen:

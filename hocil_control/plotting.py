@@ -57,10 +57,17 @@ def tracking_figure(
     ax3.plot(ref[:, 0], ref[:, 1], ref[:, 2], "r-", lw=1.5, label="desired")
     ax3.plot(act[:, 0], act[:, 1], act[:, 2], "b--", lw=1.2, label="actual")
     base_z = float(min(np.nanmin(ref[:, 2]), np.nanmin(act[:, 2]), 0.0))
+    outlines = []
     for obstacle in obstacles:
         foot = obstacle_footprint(obstacle)
         closed = np.vstack([foot, foot[:1]])
-        ax3.plot(closed[:, 0], closed[:, 1], np.full(closed.shape[0], base_z), color="0.4", lw=1)
+        outlines.append(np.column_stack([closed, np.full(closed.shape[0], base_z)]))
+    if outlines:  # one artist, so a scene of thousands of obstacles draws in linear time
+        from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+        ax3.add_collection3d(Line3DCollection(outlines, colors="0.4", linewidths=1))
+        corners = np.vstack(outlines)
+        ax3.auto_scale_xyz(corners[:, 0], corners[:, 1], corners[:, 2], had_data=True)
     ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="(c) end-effector path")
     ax3.legend(fontsize=8)
     ax = axes[1, 1]

@@ -19,9 +19,11 @@ from typing import Any
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from hocil.errors import WorldFileError
 from hocil.io import atomic_open
 from hocil.world import Obstacle, obstacle_footprint
 
@@ -114,12 +116,19 @@ class PlanPlot:
         object.__setattr__(self, "waypoints_base_xy", way)
 
 
+#: Most obstacles whose names are written on the top view (beyond, the labels hide the scene).
+MAX_LABELLED_OBSTACLES = 60
+
+
 def _draw_obstacles(ax: Axes, obstacles: Sequence[Obstacle]) -> None:
-    labelled = False
+    """Obstacle footprints as one polygon and one line collection (linear in their number)."""
+    polygons: list[np.ndarray] = []
+    segments: list[np.ndarray] = []
+    labels: list[tuple[float, float, str]] = []
     for ob in obstacles:
         try:
             outline = obstacle_footprint(ob)
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, WorldFileError) as exc:
             if ob.kind != "mesh":
                 raise
             # An unreadable mesh must not lose the figure of a finished plan.
@@ -130,26 +139,40 @@ def _draw_obstacles(ax: Axes, obstacles: Sequence[Obstacle]) -> None:
             ax.plot(p[0], p[1], "x", color="0.3", ms=8)
             ax.annotate(ob.name + " (mesh?)", (p[0], p[1]), fontsize=8, ha="center", va="bottom")
             continue
-        label = None if labelled else "obstacles"
-        labelled = True
-        if len(outline) >= 3:
-            ax.fill(
-                outline[:, 0],
-                outline[:, 1],
-                facecolor="0.75",
-                edgecolor="0.25",
+        (polygons if len(outline) >= 3 else segments).append(outline)
+        cx, cy = outline.mean(axis=0)
+        labels.append((float(cx), float(cy), ob.name))
+    if polygons:
+        ax.add_collection(
+            PolyCollection(
+                polygons,
+                facecolors="0.75",
+                edgecolors="0.25",
                 alpha=0.7,
-                lw=1.0,
-                label=label,
+                linewidths=1.0,
+                label="obstacles",
                 zorder=1,
             )
-        else:
-            ax.plot(outline[:, 0], outline[:, 1], "-o", color="0.25", lw=2, ms=3, label=label)
-        cx, cy = outline.mean(axis=0)
+        )
+    if segments:
+        ax.add_collection(
+            LineCollection(
+                segments,
+                colors="0.25",
+                linewidths=2,
+                label=None if polygons else "obstacles",
+                zorder=1,
+            )
+        )
+    if polygons or segments:
+        ax.autoscale_view()
+    if len(labels) > MAX_LABELLED_OBSTACLES:
+        return
+    for cx, cy, name in labels:
         ax.text(
             cx,
             cy,
-            ob.name,
+            name,
             fontsize=8,
             ha="center",
             va="center",
@@ -223,7 +246,9 @@ def _draw_top_view(ax: Axes, plot: PlanPlot) -> None:
     ax.set_ylabel("y (m)")
     ax.set_title("top view")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8, framealpha=0.85)
+    # "best" tests every obstacle vertex against each candidate place: quadratic in a big scene.
+    many = len(plot.obstacles) > MAX_LABELLED_OBSTACLES
+    ax.legend(loc="upper right" if many else "best", fontsize=8, framealpha=0.85)
 
 
 def _draw_joints(ax: Axes, plot: PlanPlot) -> None:
