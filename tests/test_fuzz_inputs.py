@@ -186,6 +186,8 @@ def test_regression_input_is_rejected_cleanly(
         copy = folder
     for name in spec.get("fifos", []):  # a FIFO cannot be committed: it is made here
         os.mkfifo(tmp_path / name)
+    for name, target in spec.get("symlinks", {}).items():  # nor a path that must not exist
+        (tmp_path / name).symlink_to(target)
     result = run_cli([_expand(a, copy, tmp_path) for a in spec["argv"]], capsys)
     tail = "\n".join(result.stderr.strip().splitlines()[-6:])
     message = f"{folder.name} ({spec['signature']}): exit {result.code}\n  stderr:\n{tail}"

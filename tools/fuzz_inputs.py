@@ -276,7 +276,6 @@ REQUEST_SPEC = Spec(
         "goal_constraints",
         "goal_constraints[*]",
         "goal_constraints[*].joint_constraints",
-        "goal_constraints[*].joint_constraints[*]",
         "goal_constraints[*].joint_constraints[*].joint_name",
         "goal_constraints[*].joint_constraints[*].position",
         "*.joint_state.name",
@@ -305,7 +304,6 @@ HEADER_SPEC = Spec(
         "model",
         "kind",
         "arrays",
-        "arrays[*]",
         "hyperparameters",
         "attributes",
         "attributes.*",
@@ -908,7 +906,9 @@ XML_BOMB = (
 )
 
 
-def urdf_mutant(rng: np.random.Generator, urdf: str, corrupt_mesh: Path | None) -> Mutant:
+def urdf_mutant(
+    rng: np.random.Generator, urdf: str, corrupt_mesh: Path | None, mesh: Mutant | None = None
+) -> Mutant:
     """A corrupt URDF (or, for a few variants, a valid one)."""
     variants = (
         "empty",
@@ -1006,6 +1006,8 @@ def urdf_mutant(rng: np.random.Generator, urdf: str, corrupt_mesh: Path | None) 
         target = str(corrupt_mesh) if corrupt_mesh is not None else "/dev/null"
         text, what = _attr_swap(rng, text, r'<mesh\s+filename="([^"]*)"', target)
         detail = f"corrupt_mesh: {Path(target).name}"
+        if mesh is not None:  # the collision mesh's own corruption decides
+            return Mutant(text.encode("utf-8"), f"URDF: {detail}: {mesh.detail}", mesh.expect)
     elif v == "deep_xml":
         i = text.find("<link")
         text = text[:i] + _deep_xml() + "\n" + text[i:]
@@ -1549,6 +1551,7 @@ def model_mutant(rng: np.random.Generator, klass: str, path: Path) -> Mutant:
             data = gzip.compress(raw, mtime=0)
         else:
             data = b"\x89PNG\r\n\x1a\n" + raw
+            expect = "any"  # a zip archive may carry a prefix (self-extracting archives)
         return Mutant(data, f"model bytes: {label}", expect)
     if klass == "model_header":
         label = pick(
@@ -1945,8 +1948,9 @@ class CaseMaker:
         urdf, srdf = self._panda_files(folder)
         if klass == "urdf_corrupt":
             mesh = folder / "corrupt_link.stl"
-            mesh.write_bytes(stl_mutant(rng, self.bases.stl)[0].data)
-            mutant = urdf_mutant(rng, self.bases.urdf, mesh)
+            mesh_mutant = stl_mutant(rng, self.bases.stl)[0]
+            mesh.write_bytes(mesh_mutant.data)
+            mutant = urdf_mutant(rng, self.bases.urdf, mesh, mesh_mutant)
             urdf.write_bytes(mutant.data)
             target = urdf
         else:
@@ -2374,9 +2378,11 @@ def names_file(stderr: str, blame: str) -> bool:
         visible = visible[:40]
     if visible and (visible in stderr or repr(name)[1:-1] in stderr):
         return True
-    # hocil bench names a MoveIt problem by its id, <folder>/<number>
-    number = re.fullmatch(r"(?:scene|request)(\d+)\.ya?ml", name)
-    return number is not None and f"{Path(blame).parent.name}/{number.group(1)}" in stderr
+    # hocil bench names a MoveIt problem (scene, request, robot.yaml) by its id, <folder>/<number>
+    moveit = re.fullmatch(r"(?:scene|request)\d+\.ya?ml|robot\.yaml", name)
+    return (
+        moveit is not None and re.search(rf"\b{Path(blame).parent.name}/\d+\b", stderr) is not None
+    )
 
 
 def expected_codes(case: Case) -> frozenset[int]:
@@ -2385,8 +2391,10 @@ def expected_codes(case: Case) -> frozenset[int]:
         case.family == "path" and case.base in ("cli_demos", "cli_model")
     ):
         return LEARN_CODES
-    if case.command == "learn" and case.family == "world":
-        return FILE_CODES
+    if case.family == "path" and case.command == "bench" and case.base.startswith("cli_"):
+        return frozenset({2, 3})  # hocil bench: a SUITE argument it cannot use is bad usage
+    if case.family == "path" and case.base == "cli_out":
+        return frozenset({2, 3})  # an output folder that cannot be made
     return FILE_CODES
 
 
