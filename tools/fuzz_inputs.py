@@ -202,9 +202,15 @@ class Spec:
     strict: bool = True
 
     def matches(self, path: TreePath, patterns: Sequence[str]) -> bool:
-        """Whether ``path`` matches one of ``patterns`` (``*`` matches anything)."""
+        """Whether ``path`` matches one of ``patterns`` (:func:`_pattern_regex`)."""
         text = pattern(path)
-        return any(re.fullmatch(re.escape(p).replace(r"\*", ".*"), text) for p in patterns)
+        return any(re.fullmatch(_pattern_regex(p), text) for p in patterns)
+
+
+def _pattern_regex(pattern_text: str) -> str:
+    """``[*]`` is any list index (already ``[*]`` in :func:`pattern`), ``*`` anything else."""
+    parts = pattern_text.split("[*]")
+    return r"\[\*\]".join(re.escape(part).replace(r"\*", ".*") for part in parts)
 
 
 WORLD_SPEC = Spec(
