@@ -126,6 +126,24 @@ class SceneFileError(WorldFileError):
     """
 
 
+class OutputError(InputError):
+    """An output path cannot be written (a file where a folder is needed, no permission, ...).
+
+    Checked before any work starts, so a long run never ends unable to save.
+
+    Attributes
+    ----------
+    file : str
+        The output path.
+    reason : str
+        What is wrong.
+    """
+
+    def __init__(self, file: Any, reason: str) -> None:
+        super().__init__(f"{file}: {reason}", file=str(file), reason=reason)
+        self.file = str(file)
+
+
 class RobotModelError(InputError):
     """A robot description (URDF/SRDF/built-in name) cannot be loaded."""
 

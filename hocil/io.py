@@ -22,6 +22,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from hocil.errors import OutputError
+
 
 def to_jsonable(value: Any) -> Any:
     """``value`` as plain JSON data.
@@ -59,6 +61,27 @@ def to_jsonable(value: Any) -> Any:
     if callable(to_dict):
         return to_jsonable(to_dict())
     raise TypeError(f"{value!r} ({type(value).__name__}) is not JSON-serialisable")
+
+
+def output_folder(path: str | Path) -> Path:
+    """Create the folder ``path`` (with its parents) and check that files can be written in it.
+
+    Raises
+    ------
+    OutputError
+        ``path`` (or a parent) is a file, is not writable, or is not a valid path.
+    """
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".hocil-write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except FileExistsError:
+        raise OutputError(folder, "exists and is not a folder") from None
+    except OSError as exc:
+        raise OutputError(folder, f"cannot write here: {exc.strerror or exc}") from None
+    return folder
 
 
 @contextmanager

@@ -223,3 +223,17 @@ def test_same_seed_and_iteration_cap_give_the_same_trajectory(tmp_path: Path) ->
         outs.append(np.load(out / "trajectory.npz"))
     assert np.array_equal(outs[0]["path"], outs[1]["path"])
     assert np.array_equal(outs[0]["q"], outs[1]["q"])
+
+
+def test_unwritable_out_is_refused_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    a_file = tmp_path / "a_file"
+    a_file.write_text("keep me")
+    for out in (a_file, a_file / "below", tmp_path / ("x" * 300)):
+        assert main(["plan", str(WORLDS[0]), "--out", str(out)]) == EXIT_USAGE
+        err = capsys.readouterr().err
+        assert "cannot write the outputs" in err and str(out) in err and "planning" not in err
+    assert a_file.read_text() == "keep me"
+    assert main(["learn", "dmp", "--from-world", str(WORLDS[0]), "--out", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err

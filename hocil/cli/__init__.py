@@ -25,6 +25,7 @@ import os
 import sys
 import traceback
 from collections.abc import Sequence
+from pathlib import Path
 
 from hocil import __version__
 from hocil.cli import bench, learn, plan, run
@@ -42,7 +43,8 @@ from hocil.cli.exit_codes import (
     EXIT_USAGE,
     classify,
 )
-from hocil.errors import HocilError
+from hocil.errors import HocilError, OutputError
+from hocil.io import output_folder
 
 __all__ = [
     "EXIT_CONTACT",
@@ -101,6 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     source = _input_file(args)
     try:
+        _check_outputs(args)
         return int(args.handler(args))
     except HocilError as exc:
         code, label = classify(exc)
@@ -123,6 +126,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERNAL
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse an unwritable ``--out`` before any work (:class:`~hocil.errors.OutputError`)."""
+    out = getattr(args, "out", None)
+    if out is None or getattr(args, "compare", None):
+        return
+    if args.command == "learn":  # --out and --save-demos are files
+        for file in (out, getattr(args, "save_demos", None)):
+            if file is not None:
+                if Path(file).is_dir():
+                    raise OutputError(file, "is a folder; give the file to write")
+                output_folder(Path(file).parent)
+    else:
+        output_folder(out)
 
 
 #: Attributes of the parsed arguments that name a command's input file, in order.

@@ -34,6 +34,7 @@ from hocil.errors import (
     ModelFileError,
     NonholonomicConversionError,
     NoPlanError,
+    OutputError,
     RobotFileError,
     RobotModelError,
     SuiteError,
@@ -59,6 +60,7 @@ EXIT_CRITERION = 10
 EXIT_CODES: dict[type[HocilError], tuple[int, str]] = {
     WorldFileError: (EXIT_INVALID_WORLD, "invalid world file"),
     RobotFileError: (EXIT_INVALID_WORLD, "invalid robot file"),
+    OutputError: (EXIT_USAGE, "cannot write the outputs"),
     RobotModelError: (EXIT_USAGE, "invalid robot"),
     InvalidStateError: (EXIT_INVALID_QUERY, "invalid query"),
     NoPlanError: (EXIT_NO_SOLUTION, "no solution"),
