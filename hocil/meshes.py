@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -114,6 +115,18 @@ def load_mesh(
     return Mesh(vertices, faces)
 
 
+# A face token that is exactly 0 (OBJ indices start at 1; trimesh would silently wrap it).
+_OBJ_ZERO_INDEX = re.compile(rb"^f[ \t]+(?:[^\n]*?[ \t])?0(?=[/ \t\r\n]|$)", re.MULTILINE)
+
+
+def _check_obj_indices(resolved: str) -> None:
+    data = Path(resolved).read_bytes()
+    match = _OBJ_ZERO_INDEX.search(data)
+    if match is not None:
+        line = data.count(b"\n", 0, match.start()) + 1
+        raise _MeshProblem(f"face index 0 on line {line}; OBJ vertex indices start at 1")
+
+
 def _read(resolved: str, size: int, mtime_ns: int, fail: Any) -> tuple[np.ndarray, np.ndarray]:
     try:
         return _read_cached(resolved, size, mtime_ns)
@@ -130,6 +143,8 @@ def _read_cached(resolved: str, size: int, mtime_ns: int) -> tuple[np.ndarray, n
     """Parse and check; ``size`` and ``mtime_ns`` key the cache so an edited file is re-read."""
     import trimesh
 
+    if resolved.lower().endswith(".obj"):
+        _check_obj_indices(resolved)
     try:
         loaded: Any = trimesh.load(resolved, force="mesh", process=False)
     except Exception as exc:  # trimesh's parsers raise any type (even ModuleNotFoundError)

@@ -289,6 +289,7 @@ MESHES: list[tuple[str, bytes | None, str]] = [
     ("nan.obj", b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", "not finite"),
     ("inf.stl", _binary_stl(np.array([[[0, 0, 0], [1, 0, 0], [np.inf, 1, 0]]])), "not finite"),
     ("index.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "index"),
+    ("zero_index.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 0 1 2\nf 2 3 4\n", "index 0"),
     ("flat.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n", "degenerate"),
     ("far.obj", b"v 0 0 0\nv 1e9 0 0\nv 0 1 0\nf 1 2 3\n", "at most"),
     ("folder.stl", None, "directory"),
