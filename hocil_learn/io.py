@@ -36,7 +36,7 @@ of plain numeric arrays plus one string array, readable with
   - ``format``: ``"hocil-model"``;
   - ``version``: ``1`` (an integer; files of a newer version are refused);
   - ``model``: the class name, ``DMP``, ``EnhancedDMP``, ``GMMDMP`` or
-    ``GMMDynamicalSystem``; ``kind``: the model kind above (informative);
+    ``GMMDynamicalSystem``; ``kind``: the model kind above (checked against the arrays);
   - ``hyperparameters``: the constructor arguments (numbers, strings,
     lists, ``null``), e.g. ``n_basis``, ``stiffness``, ``damping``,
     ``decay``, ``width``, ``smoothing``, ``regularization`` for the DMPs
@@ -103,6 +103,7 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 import numpy as np
 
 from hocil.errors import ModelFileError
+from hocil.fields import plain
 from hocil.io import atomic_open, to_jsonable
 from hocil.registry import Registry
 from hocil_learn.npz import read_npz
@@ -556,10 +557,18 @@ def read_model_file(path: str | Path, rng: np.random.Generator | None = None) ->
             file, f"unknown model type {cls_name!r}; this hocil reads {_class_names()}"
         )
     model: LearnedModel = model_class(cls_name).from_state(StateReader(file, header, arrays), gen)
-    metadata = header.get("metadata") or {}
+    kind = kind_of(model)
+    stated = header.get("kind")
+    if stated is not None and stated != kind:  # written by save_model from the model itself
+        raise ModelFileError(
+            file, f"header kind {plain(stated)} does not match its {cls_name} arrays ({kind})"
+        )
+    metadata = header.get("metadata")
+    if metadata is None:
+        metadata = {}
     if not isinstance(metadata, dict):
         raise ModelFileError(file, "header key 'metadata' must be a JSON object")
-    return LoadedModel(model, kind_of(model), int(header["version"]), metadata, file)
+    return LoadedModel(model, kind, int(header["version"]), metadata, file)
 
 
 def load_model(path: str | Path, rng: np.random.Generator | None = None) -> LearnedModel:

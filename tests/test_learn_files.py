@@ -257,3 +257,23 @@ def test_the_bundled_model_files_still_load() -> None:
     for path in sorted(MODELS.glob("*.npz")):
         if path.stem != "rollouts":
             load_model(path)
+
+
+def test_header_kind_must_match_the_arrays(tmp_path: Path) -> None:
+    """A header whose ``kind`` disagrees with its arrays is refused, not silently re-labelled."""
+    from hocil_learn.demos import Demonstration
+    from hocil_learn.dmp import DMP
+    from hocil_learn.io import save_model
+
+    t = np.linspace(0.0, 1.0, 50)
+    model = DMP().fit(Demonstration(t, np.column_stack([t, t**2])))
+    good = save_model(model, tmp_path / "dmp.npz")
+    arrays = dict(np.load(good, allow_pickle=False))
+    header = json.loads(str(arrays["header"][()]))
+    assert header["kind"] == "dmp"
+    header["kind"] = "stable-ds"
+    arrays["header"] = np.array(json.dumps(header))
+    bad = tmp_path / "relabelled.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(ModelFileError, match="header kind 'stable-ds' does not match"):
+        load_model(bad)
