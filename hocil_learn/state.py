@@ -54,6 +54,11 @@ class ModelState:
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
 
 
+#: Largest magnitude of a model array's entry (weights, centres, goals): far beyond any fit
+#: (the bundled test models stay below 500), far below a float overflow in a roll-out.
+MAX_ARRAY_VALUE = 1e12
+
+
 def floats(value: Any) -> Any:
     """A gain (float or sequence) as JSON: float or list of float."""
     arr = np.asarray(value, dtype=float)
@@ -141,6 +146,14 @@ class StateReader:
                 raise self.fail(
                     f"array '{name}' has {int(bad.sum())} NaN or infinite values "
                     f"(first at flat index {int(np.argmax(bad.ravel()))})"
+                )
+            big = np.abs(arr) > MAX_ARRAY_VALUE
+            if big.any():
+                first = int(np.argmax(big.ravel()))
+                raise self.fail(
+                    f"array '{name}' has {int(big.sum())} values beyond {MAX_ARRAY_VALUE:g} "
+                    f"(first {arr.ravel()[first]:g} at flat index {first}); "
+                    "no fit writes such a model"
                 )
         if shape is not None and arr.shape != shape:
             raise self.fail(f"array '{name}' has shape {arr.shape}, expected {shape}")
