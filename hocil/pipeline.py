@@ -120,6 +120,10 @@ class RunConfig:
     n_components, n_kernels : int, optional
         GMM components and DMP kernels of that fit (default per kind); the
         GMM's EM initialisation uses ``seed`` (default 0).
+    goal_tolerance : float
+        Learned sources: the reference's end and the executed end effector
+        must both come within this distance of the goal, m (default 5 mm);
+        ``metrics["goal_reached"]`` says whether they did.
     """
 
     source: str = "planner"
@@ -142,8 +146,13 @@ class RunConfig:
     learner: str | None = None
     n_components: int | None = None
     n_kernels: int | None = None
+    goal_tolerance: float = 0.005
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance > 0):
+            raise ValueError(
+                f"RunConfig.goal_tolerance must be positive, got {self.goal_tolerance}"
+            )
         if int(self.tnn_steps) < 1:
             raise ValueError(f"RunConfig.tnn_steps must be >= 1, got {self.tnn_steps}")
         eps_x = self.tnn_eps_x
@@ -542,7 +551,46 @@ def run_world(
     outcome = run_trajectory(trajectory, ControlledRobot(robot), config, world, progress)
     outcome.plan = getattr(source, "plan", None)
     outcome.metrics = {**source.report(), **outcome.metrics}
+    outcome.metrics.update(goal_check(trajectory, outcome.log, config.goal_tolerance))
     return outcome
+
+
+def goal_check(
+    trajectory: TaskTrajectory, tracking_log: Any, tolerance: float
+) -> dict[str, float | bool]:
+    """Whether a source with a goal (the learned ones) got there, reference and execution.
+
+    Parameters
+    ----------
+    trajectory : TaskTrajectory
+        The reference; its ``parameters`` hold ``goal_x``, ``goal_y``,
+        ``goal_z`` (m) for a source with a goal, else nothing is checked.
+    tracking_log : TrackingLog
+        The executed run (``ee_actual``, shape (K, 3), m).
+    tolerance : float
+        The allowed distance, m.
+
+    Returns
+    -------
+    dict
+        Empty without a goal; else ``goal_tolerance_m``,
+        ``reference_goal_error_m`` (the reference's last sample),
+        ``executed_goal_error_m`` (the executed end effector's last sample)
+        and ``goal_reached`` (both within ``tolerance``).
+    """
+    params = trajectory.parameters
+    if not all(f"goal_{axis}" in params for axis in "xyz"):
+        return {}
+    goal = np.array([float(params[f"goal_{axis}"]) for axis in "xyz"])
+    reference = float(np.linalg.norm(np.asarray(trajectory.position)[-1] - goal))
+    actual = np.asarray(tracking_log.ee_actual)
+    executed = float(np.linalg.norm(actual[-1] - goal)) if actual.shape[0] else math.inf
+    return {
+        "goal_tolerance_m": float(tolerance),
+        "reference_goal_error_m": reference,
+        "executed_goal_error_m": executed,
+        "goal_reached": bool(reference <= tolerance and executed <= tolerance),
+    }
 
 
 def save_run(outcome: RunOutcome, out_dir: str | Path, plot: bool = True) -> dict[str, Path]:

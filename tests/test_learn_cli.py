@@ -15,7 +15,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hocil.cli import EXIT_CONTACT, EXIT_INVALID_INPUT, EXIT_OK, EXIT_USAGE, main
+from hocil.cli import (
+    EXIT_CONTACT,
+    EXIT_GOAL_MISSED,
+    EXIT_INVALID_INPUT,
+    EXIT_OK,
+    EXIT_USAGE,
+    main,
+)
 from hocil.errors import ModelFileError
 from hocil.pipeline import RunConfig
 from hocil.trajectory import minimum_jerk
@@ -353,6 +360,7 @@ def test_run_learned_dmp_on_the_empty_room(room_demo: Path, tmp_path: Path) -> N
     assert metrics["learned"]["kind"] == "enhanced-dmp"
     reference = metrics["reference"]
     assert reference["settled"] == "yes" and reference["goal_error_m"] <= 1e-3
+    assert metrics["goal_reached"] is True and metrics["executed_goal_error_m"] <= 5e-3
     np.testing.assert_allclose(metrics["learned"]["goal_position"], [3.0, 2.5, 1.0])
 
 
@@ -374,8 +382,11 @@ def test_run_fits_on_the_fly(source: str, learner: str, room_demo: Path, tmp_pat
     out = tmp_path / "run"
     argv = ["run", str(EMPTY_ROOM), "--source", source, "--demos", str(room_demo)]
     argv += ["--learner", learner, "--duration", "0.5", "--solver", "reference"]
-    assert main([*argv, "--no-plot", "--out", str(out)]) == EXIT_OK
+    # Cut at 0.5 s the reference stops short of the goal: an honest run says so (exit 11).
+    assert main([*argv, "--no-plot", "--out", str(out)]) == EXIT_GOAL_MISSED
     metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["goal_reached"] is False
+    assert metrics["reference_goal_error_m"] > metrics["goal_tolerance_m"] == 0.005
     assert metrics["learned"]["kind"] == learner
     assert metrics["learned"]["demos"] == [str(room_demo)]
     assert metrics["ee_error_max_m"] < 2e-3

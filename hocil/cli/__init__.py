@@ -32,6 +32,7 @@ from hocil.cli import bench, learn, plan, run
 from hocil.cli.exit_codes import (
     EXIT_CONTACT,
     EXIT_CRITERION,
+    EXIT_GOAL_MISSED,
     EXIT_INTERNAL,
     EXIT_INVALID_INPUT,
     EXIT_INVALID_QUERY,
@@ -49,6 +50,7 @@ from hocil.io import output_folder
 __all__ = [
     "EXIT_CONTACT",
     "EXIT_CRITERION",
+    "EXIT_GOAL_MISSED",
     "EXIT_INTERNAL",
     "EXIT_INVALID_INPUT",
     "EXIT_INVALID_QUERY",

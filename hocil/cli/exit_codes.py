@@ -54,6 +54,7 @@ EXIT_TRACKING_FAULT = 7
 EXIT_CONTACT = 8
 EXIT_INVALID_INPUT = 9
 EXIT_CRITERION = 10
+EXIT_GOAL_MISSED = 11
 
 #: Exception class -> (exit code, message prefix). The most specific class of
 #: an exception's MRO that is listed decides (see :func:`classify`).

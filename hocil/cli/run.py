@@ -117,6 +117,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         metavar="N",
         help="DMP kernels per coordinate",
     )
+    learned.add_argument(
+        "--goal-tolerance",
+        type=arguments.real(1e-6, 1.0, "m"),
+        default=0.005,
+        metavar="M",
+        help="distance from the goal that the reference and the end effector must reach, m "
+        "(default 0.005; exit 11 otherwise)",
+    )
     run.set_defaults(handler=run_command)
     return run
 
@@ -197,6 +205,7 @@ def _config(args: argparse.Namespace) -> RunConfig:
         learner=args.learner,
         n_components=args.components,
         n_kernels=args.kernels,
+        goal_tolerance=args.goal_tolerance,
     )
 
 
@@ -280,6 +289,7 @@ def _summary(m: dict[str, Any]) -> int:
             f"settled at the goal: {reference.get('settled', 'n/a')}, "
             f"goal error {mm(reference.get('goal_error_m'))}"
         )
+    goal_missed = m.get("goal_reached") is False
     contacts = m.get("robot_obstacle_contacts")
     if contacts:
         print(f"FAILURE: {contacts} robot-obstacle contact(s) in MuJoCo", file=sys.stderr)
@@ -295,6 +305,15 @@ def _summary(m: dict[str, Any]) -> int:
             file=sys.stderr,
         )
         return codes.EXIT_CONTACT
+    if goal_missed:
+        print(
+            f"FAILURE: the goal was missed: the reference ends "
+            f"{mm(m['reference_goal_error_m'])} and the end effector "
+            f"{mm(m['executed_goal_error_m'])} from it (tolerance {mm(m['goal_tolerance_m'])}, "
+            "--goal-tolerance)",
+            file=sys.stderr,
+        )
+        return codes.EXIT_GOAL_MISSED
     return codes.EXIT_OK
 
 
