@@ -34,6 +34,7 @@ from hocil.errors import (
     ModelFileError,
     NonholonomicConversionError,
     NoPlanError,
+    OutputError,
     RobotFileError,
     RobotModelError,
     SuiteError,
@@ -53,12 +54,14 @@ EXIT_TRACKING_FAULT = 7
 EXIT_CONTACT = 8
 EXIT_INVALID_INPUT = 9
 EXIT_CRITERION = 10
+EXIT_GOAL_MISSED = 11
 
 #: Exception class -> (exit code, message prefix). The most specific class of
 #: an exception's MRO that is listed decides (see :func:`classify`).
 EXIT_CODES: dict[type[HocilError], tuple[int, str]] = {
     WorldFileError: (EXIT_INVALID_WORLD, "invalid world file"),
     RobotFileError: (EXIT_INVALID_WORLD, "invalid robot file"),
+    OutputError: (EXIT_USAGE, "cannot write the outputs"),
     RobotModelError: (EXIT_USAGE, "invalid robot"),
     InvalidStateError: (EXIT_INVALID_QUERY, "invalid query"),
     NoPlanError: (EXIT_NO_SOLUTION, "no solution"),
