@@ -20,7 +20,7 @@ short limits and a per-run timeout. Each outcome is classified:
 ``reject-unnamed``
     rejected, but stderr does not name the mutated file;
 ``accept``
-    the command ran (exit 0, 5, 6, 7, 8, 10) on an input that may be valid;
+    the command ran (exit 0, 5, 6, 7, 8, 10, 11) on an input that may be valid;
 ``should-reject``
     the command ran on an input that must be refused (NaN, 1e308, a wrong
     type, an unknown key, a corrupt mesh, ...);
@@ -83,8 +83,8 @@ EMPTY_ROOM = WORLDS / "empty_room.yaml"
 COMMANDS = ("plan", "run", "learn", "bench")
 
 #: Exit codes of a command that ran (solved, no solution, timing, tracking fault,
-#: contact, scenario criterion): the input was accepted.
-ACCEPT_CODES = frozenset({0, 5, 6, 7, 8, 10})
+#: contact, scenario criterion, learned goal missed): the input was accepted.
+ACCEPT_CODES = frozenset({0, 5, 6, 7, 8, 10, 11})
 #: Exit codes of a clean rejection, per family of input.
 FILE_CODES = frozenset({3, 4})
 LEARN_CODES = frozenset({9})
