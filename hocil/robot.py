@@ -613,6 +613,7 @@ class RobotModel:
             )
         except (RuntimeError, ValueError) as exc:
             raise _mesh_error(file, info, str(exc)) from exc
+        _check_collision_meshes(file, info, self.collision_model)
         if spec.builtin == "mobile_iiwa":
             self._swap_in_capsules(mobile_iiwa.capsule_links())
         if self.model.nq != self.model.nv:
@@ -855,6 +856,32 @@ def check_srdf(
                 rd.numbers(js, "value", jwhere, count, (0.0,))
         states[state] = q
     return states, pairs
+
+
+def _check_collision_meshes(file: str, info: UrdfInfo, collision_model: pin.GeometryModel) -> None:
+    """Refuse collision meshes coal loaded but cannot use: no triangles, NaN or huge vertices.
+
+    Pinocchio loads them through coal's loader (any format assimp reads), so the
+    check is on the loaded BVH rather than on the file (:mod:`hocil.meshes` reads STL/OBJ).
+    """
+    for geom in collision_model.geometryObjects:
+        shape = geom.geometry
+        if not geom.meshPath or not hasattr(shape, "vertices"):
+            continue  # a primitive
+        problem = ""
+        if getattr(shape, "num_tris", 1) == 0:
+            problem = "has no triangles"
+        else:
+            vertices = np.asarray(shape.vertices(), dtype=float)
+            scaled = vertices * np.asarray(geom.meshScale, dtype=float)
+            if vertices.size == 0:
+                problem = "has no vertices"
+            elif not np.isfinite(scaled).all():
+                problem = "has vertices that are NaN or infinite"
+            elif float(np.abs(scaled).max()) > MAX_COORDINATE:
+                problem = f"has vertices beyond {MAX_COORDINATE:g} m once scaled"
+        if problem:
+            raise _mesh_error(file, info, f"{geom.meshPath} {problem}")
 
 
 def _mesh_error(file: str, info: UrdfInfo, message: str) -> RobotFileError:

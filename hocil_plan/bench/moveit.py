@@ -569,16 +569,11 @@ def _frames(rd: _Fields, raw: Mapping[str, Any], robot: RobotModel) -> dict[str,
         header = rd.optional(m, "header", path)
         parent = rd.string(header.get("frame_id", "world"), f"{path}.header.frame_id")
         child = rd.required_string(m, "child_frame_id", path)
+        # Validated even when it is skipped below: a malformed entry is an error either way.
+        tf = rd.transform(rd.require(m, "transform", path), f"{path}.transform")
         if child == parent or child in frames:
             continue
-        pending.append(
-            (
-                path,
-                parent,
-                child,
-                rd.transform(rd.require(m, "transform", path), f"{path}.transform"),
-            )
-        )
+        pending.append((path, parent, child, tf))
     # Resolve chains of transforms in any order.
     while pending:
         left = [p for p in pending if p[1] not in frames]
