@@ -269,7 +269,10 @@ def test_cli_exit_codes_for_bad_input(tmp_path: Path, capsys: pytest.CaptureFixt
     assert (
         cli.run([str(SIMPLE), "--planners", "prm", "--out", str(tmp_path / "o3")]) == cli.EXIT_USAGE
     )
-    assert cli.run([str(tmp_path / "nothing"), "--out", str(tmp_path / "o4")]) == cli.EXIT_USAGE
+    assert (
+        cli.run([str(tmp_path / "nothing"), "--out", str(tmp_path / "o4")])
+        == cli.EXIT_INVALID_INPUT
+    )
 
 
 def test_cost_plot_scales_to_finite_values_when_medians_start_infinite() -> None:

@@ -11,7 +11,8 @@
 
 Exit codes: 0 done; 1 internal error; 2 bad usage or settings (including a
 resume with different settings); 3 a malformed world file, scene or request
-(the message names the file and the field); 4 no problem could be run (every
+(the message names the file and the field), or a suite path that names no
+usable file or folder; 4 no problem could be run (every
 start or goal invalid); 130 interrupted (completed runs are kept; continue
 with ``--resume``).
 
@@ -239,9 +240,12 @@ def main(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         result = run_benchmark(config, progress=bar)
-    except (BenchConfigError, SuiteError) as exc:
+    except BenchConfigError as exc:
         print(f"hocil bench: {exc}", file=err)
         return EXIT_USAGE
+    except SuiteError as exc:  # a suite path that names nothing usable: an invalid input
+        print(f"invalid suite: {exc}", file=err)
+        return EXIT_INVALID_INPUT
     except WorldFileError as exc:
         print(f"invalid problem file: {exc}", file=err)
         return EXIT_INVALID_INPUT
