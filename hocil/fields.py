@@ -70,7 +70,6 @@ _BINARY_SIGNATURES: dict[bytes, str] = {
 
 _BaseLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 _INT_DIGITS = re.compile(r"[0-9a-fA-F]")
-_YAML11_FLOAT_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
 
 
 def plain(value: Any, limit: int = 80) -> str:
@@ -378,11 +377,7 @@ class FieldReader:
     ) -> float:
         """A finite number (optionally > 0, >= 0, and within ``[low, high]``); no booleans."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            hint = ""
-            if isinstance(value, str) and _YAML11_FLOAT_TEXT.fullmatch(value.strip()):
-                # YAML 1.1 (PyYAML) needs a dot and a signed exponent: 1e5 is text.
-                hint = "; YAML reads this as text: write it as e.g. 1.0e+5"
-            raise self.fail(path, f"expected a number, got {plain(value)}{hint}")
+            raise self.fail(path, f"expected a number, got {plain(value)}")
         try:
             v = float(value)
         except OverflowError:

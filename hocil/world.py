@@ -609,8 +609,6 @@ def _parse_planner(rd: FieldReader, top: Mapping[str, Any]) -> PlannerSettings:
         else:
             lo, hi = PLANNER_RANGES[key]
             setattr(s, key, rd.number(value, fpath, low=lo, high=hi))
-            if key in ("time_limit", "range") and getattr(s, key) <= 0:
-                raise rd.fail(fpath, f"must be positive, got {plain(value)}")
     return s
 
 

@@ -219,12 +219,8 @@ def test_every_setting_range_is_enforced_at_its_limits(
         world.setdefault(section, {})[key] = value
         return dump(tmp_path, world)
 
-    # The time limit's low end is too small to plan; the loader must still take it.
-    for ok in (low, high):
-        value = int(ok) if integer else float(ok)
-        if key in ("time_limit", "range") and value <= 0:
-            continue
-        load_world(world_with(value))
+    for ok in (low, high):  # the limits themselves load
+        load_world(world_with(int(ok) if integer else float(ok)))
     beyond = (
         [int(high) + 1] if integer else [high * 1.01 + 1e-12, 1e308, float("nan"), float("inf")]
     )
