@@ -1006,7 +1006,7 @@ def urdf_mutant(
         text, what = _attr_swap(rng, text, r'<joint\b[^>]*?\btype="([^"]*)"', "hinge")
     elif v == "missing_mesh":
         text, what = _attr_swap(
-            rng, text, r'<collision>.*?<mesh\s+filename="([^"]*)"', "package://nowhere/x.stl"
+            rng, text, r'(?s)<collision>.*?<mesh\s+filename="([^"]*)"', "package://nowhere/x.stl"
         )
     elif v == "corrupt_mesh":
         target = str(corrupt_mesh) if corrupt_mesh is not None else "/dev/null"
@@ -1024,6 +1024,8 @@ def urdf_mutant(
     elif v == "second_root":
         i = text.find("<link")
         text = text[:i] + '<link name="floating_link"/>\n' + text[i:]
+    if text == urdf:  # the variant found nothing to change
+        return Mutant(text.encode("utf-8"), f"URDF: {detail} (unchanged)", "any")
     return Mutant(text.encode("utf-8"), f"URDF: {detail}", "reject")
 
 
@@ -1093,6 +1095,8 @@ def srdf_mutant(rng: np.random.Generator, srdf: str) -> Mutant:
         i = body.find("<group")
         text = XML_BOMB + body[:i] + "<group name='bomb'>&lol9;</group>\n" + body[i:]
         detail = "XML entity bomb"
+    if text == srdf:  # the variant found nothing to change
+        expect = "any"
     return Mutant(
         text.encode("utf-8"),
         f"SRDF: {v}: {detail}" if v != "deep_xml" else f"SRDF: {detail}",
@@ -1463,6 +1467,7 @@ def demos_npz_mutant(rng: np.random.Generator, path: Path) -> Mutant:
         data = _npz_bytes({"t": t, "x": x[:-3]})
     elif label == "x_1d":
         data = _npz_bytes({"t": t, "x": x[:, 0]})
+        expect = "any"  # one coordinate
     elif label == "x_3d":
         data = _npz_bytes({"t": t, "x": x[:, :, None]})
     elif label == "object_array":
@@ -1635,7 +1640,7 @@ def model_mutant(rng: np.random.Generator, klass: str, path: Path) -> Mutant:
     )
     arrays = dict(arrays)
     if label in ("nan", "inf", "huge", "negative"):
-        b = np.array(a, dtype=float)
+        b = np.array(a, dtype=float, order="C")  # C order: reshape(-1) below is a view
         if b.size == 0:
             b = np.zeros(1)
         flat = b.reshape(-1)
