@@ -1324,13 +1324,13 @@ class GMMDynamicalSystem:
             reader.value("hyperparameters", key)
         attractor = hp["attractor"]
         kwargs = {
-            "stable": bool(hp["stable"]),
+            "stable": reader.boolean("hyperparameters", "stable"),
             "stability_margin": reader.number("hyperparameters", "stability_margin"),
             "reg_covar": reader.number("hyperparameters", "reg_covar"),
             "max_iter": reader.number("hyperparameters", "max_iter", integer=True),
             "max_samples": reader.number("hyperparameters", "max_samples", integer=True),
             "attractor": None if attractor is None else np.asarray(attractor, dtype=float),
-            "optimizer": str(hp["optimizer"]),
+            "optimizer": reader.string("hyperparameters", "optimizer", max_length=64),
             "ridge": reader.number("hyperparameters", "ridge"),
         }
         # Files written before these fit settings were stored lack them; the
@@ -1354,18 +1354,15 @@ class GMMDynamicalSystem:
         if (model.priors_ < 0).any() or not model.priors_.sum() > 0:
             raise reader.fail("array 'priors_' must be non-negative and not all zero")
         reader.cholesky("covariances_", model.covariances_)
-        info = reader.value("attributes", "fit_info")
-        try:
-            model.fit_info_ = DSFitInfo(
-                float(info["mse_initial"]),
-                float(info["mse_final"]),
-                int(info["n_iter"]),
-                bool(info["success"]),
-                str(info["message"]),
-                int(info["n_samples"]),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise reader.fail(f"bad header key 'attributes.fit_info' ({exc!r})") from None
+        info = "attributes.fit_info"
+        model.fit_info_ = DSFitInfo(
+            float(reader.number(info, "mse_initial", low=0.0)),
+            float(reader.number(info, "mse_final", low=0.0)),
+            int(reader.number(info, "n_iter", integer=True, low=0, high=2**31)),
+            reader.boolean(info, "success"),
+            reader.string(info, "message"),
+            int(reader.number(info, "n_samples", integer=True, low=0, high=2**31)),
+        )
         model._start = reader.array("start", (d,))
         model._goal = reader.array("goal", (d,))
         if model.stable:

@@ -490,7 +490,12 @@ def _read_archive(file: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     if raw.dtype.kind != "U" or raw.shape != ():
         raise ModelFileError(file, "key 'header' must be a JSON string")
     try:
-        header = json.loads(str(raw[()]), parse_constant=_no_constant)
+        header = json.loads(
+            str(raw[()]),
+            parse_constant=_no_constant,
+            parse_int=_bounded_int,
+            parse_float=_finite_float,
+        )
     except ValueError as exc:  # invalid JSON, NaN or Infinity, an integer too long
         raise ModelFileError(file, f"key 'header' is not valid JSON ({exc})") from None
     except RecursionError:
@@ -523,6 +528,25 @@ def _read_archive(file: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
 def _no_constant(name: str) -> Any:
     # save_model writes allow_nan=False: a NaN or Infinity was not written by hocil.
     raise ValueError(f"{name} is not a finite number")
+
+
+_MAX_HEADER_INT_DIGITS = 40  # as for YAML (hocil.fields): no setting needs more
+
+
+def _bounded_int(text: str) -> int:
+    # A 320-digit integer parses, and then overflows float() deep in a model.
+    if len(text.lstrip("-")) > _MAX_HEADER_INT_DIGITS:
+        raise ValueError(
+            f"an integer of {len(text.lstrip('-'))} digits (at most {_MAX_HEADER_INT_DIGITS})"
+        )
+    return int(text)
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):  # 1e400 parses as inf
+        raise ValueError(f"{text[:40]} is beyond the floating-point range")
+    return value
 
 
 def read_model_file(path: str | Path, rng: np.random.Generator | None = None) -> LoadedModel:

@@ -88,10 +88,37 @@ class StateReader:
         return ModelFileError(self.file, reason)
 
     def section(self, name: str) -> dict[str, Any]:
-        """A header section (``hyperparameters``, ...), ``{}`` if absent."""
-        value = self.header.get(name, {})
-        if not isinstance(value, dict):
-            raise self.fail(f"header key '{name}' must be a JSON object, got {value!r}")
+        """A header section (``hyperparameters``, ...), ``{}`` if absent.
+
+        A dotted name (``attributes.fit_info``) reaches a nested object.
+        """
+        value: Any = self.header
+        for depth, part in enumerate(name.split(".")):
+            value = value.get(part, {})
+            if not isinstance(value, dict):
+                where = ".".join(name.split(".")[: depth + 1])
+                raise self.fail(f"header key '{where}' must be a JSON object, got {plain(value)}")
+        return value
+
+    def string(self, section: str, key: str, max_length: int = 1000) -> str:
+        """A string of at most ``max_length`` characters from the header."""
+        value = self.value(section, key)
+        if not isinstance(value, str):
+            raise self.fail(f"header key '{section}.{key}' must be a string, got {plain(value)}")
+        if len(value) > max_length:
+            raise self.fail(
+                f"header key '{section}.{key}' is {len(value)} characters long "
+                f"(at most {max_length})"
+            )
+        return value
+
+    def boolean(self, section: str, key: str) -> bool:
+        """A JSON ``true`` or ``false`` from the header."""
+        value = self.value(section, key)
+        if not isinstance(value, bool):
+            raise self.fail(
+                f"header key '{section}.{key}' must be true or false, got {plain(value)}"
+            )
         return value
 
     def value(self, section: str, key: str) -> Any:

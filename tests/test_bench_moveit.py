@@ -152,6 +152,20 @@ def _box(scene: dict[str, Any]) -> dict[str, Any]:
             "world.collision_objects[0].header.frame_id",
             "moves with the robot",
         ),
+        (
+            lambda s: s["allowed_collision_matrix"]["entry_values"][1].__setitem__(0, False),
+            None,
+            "scene",
+            "allowed_collision_matrix.entry_values[1][0]",
+            "must be symmetric",
+        ),
+        (
+            lambda s: s["allowed_collision_matrix"]["entry_values"][1].__setitem__(0, [True]),
+            None,
+            "scene",
+            "allowed_collision_matrix.entry_values[1][0]",
+            "true or false",
+        ),
         (None, lambda r: r.pop("goal_constraints"), "request", "goal_constraints", "missing"),
         (
             None,
@@ -390,5 +404,6 @@ def test_malformed_robot_files_behind_robot_yaml(
         load_moveit_problem(scene, request, config)
     err = info.value
     robot_file = tmp_path / ("bad.urdf" if urdf is not None else "bad.srdf")
-    assert err.file == str(tmp_path / "robot.yaml") and err.field == "urdf"
+    field = "urdf" if urdf is not None else "srdf"  # the robot.yaml key naming the bad file
+    assert err.file == str(tmp_path / "robot.yaml") and err.field == field
     assert str(robot_file) in str(err) and words in str(err), str(err)

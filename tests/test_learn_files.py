@@ -226,6 +226,14 @@ _BAD_HEADERS: dict[str, tuple[Callable[[str], str], str]] = {
     "tau_ negative": (_set("attributes", "tau_", -1.0), "'attributes.tau_' must be in"),
     "huge n_dims_": (_set("attributes", "n_dims_", 10**30), "array 'weights_' has shape (3, 12)"),
     "text n_basis": (_set("hyperparameters", "n_basis", "many"), "'hyperparameters.n_basis'"),
+    "41-digit integer": (
+        lambda h: h.replace('"tau": 2.2', '"tau": ' + "9" * 41),
+        "an integer of 41 digits",
+    ),
+    "float beyond range": (
+        lambda h: h.replace('"tau": 2.2', '"tau": 1e400'),
+        "beyond the floating-point range",
+    ),
 }
 
 
@@ -277,3 +285,26 @@ def test_header_kind_must_match_the_arrays(tmp_path: Path) -> None:
     np.savez(bad, **arrays)
     with pytest.raises(ModelFileError, match="header kind 'stable-ds' does not match"):
         load_model(bad)
+
+
+@pytest.mark.parametrize(
+    ("edit", "words"),
+    [
+        (lambda h: h["hyperparameters"].update(optimizer=3.5), "must be a string"),
+        (lambda h: h["hyperparameters"].update(stable="yes"), "must be true or false"),
+        (lambda h: h["attributes"]["fit_info"].update(mse_initial=-1.0), "must be in [0"),
+        (lambda h: h["attributes"]["fit_info"].update(n_iter=-1), "'attributes.fit_info.n_iter'"),
+        (lambda h: h["attributes"].update(fit_info=[1, 2]), "must be a JSON object"),
+    ],
+)
+def test_ds_header_entries_are_typed(
+    tmp_path: Path, edit: Callable[[dict[str, Any]], None], words: str
+) -> None:
+    with np.load(MODELS / "stable-ds.npz", allow_pickle=False) as archive:
+        arrays = {name: archive[name] for name in archive.files}
+    header = json.loads(str(arrays["header"][()]))
+    edit(header)
+    arrays["header"] = np.array(json.dumps(header))
+    path = tmp_path / "model.npz"
+    np.savez(path, **arrays)
+    _error(ModelFileError, load_model, path, words)

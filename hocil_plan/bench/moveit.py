@@ -367,7 +367,10 @@ def robot_for(
         try:
             model = RobotModel(spec)
         except RobotModelError as exc:
-            raise SceneFileError(config.source, "urdf", str(exc)) from exc
+            # The URDF was read above, so a fault here is the SRDF's unless the
+            # error names the URDF (a collision mesh that coal cannot use).
+            in_srdf = srdf is not None and str(srdf) == getattr(exc, "file", None)
+            raise SceneFileError(config.source, "srdf" if in_srdf else "urdf", str(exc)) from exc
         _ROBOTS.models[key] = model
     return model
 
@@ -718,15 +721,26 @@ def _allowed_pairs(rd: _Fields, raw: Any) -> list[tuple[str, str]]:
             "allowed_collision_matrix.entry_values",
             f"has {len(rows)} rows for {len(names)} entry names",
         )
-    pairs: list[tuple[str, str]] = []
+    # The whole matrix is read: MoveIt's ACM is symmetric, and a lower triangle
+    # that disagrees with the upper one is a broken file, not a detail to skip.
+    matrix: list[list[bool]] = []
     for i, row in enumerate(rows):
         path = f"allowed_collision_matrix.entry_values[{i}]"
         values = row.get("enabled") if isinstance(row, Mapping) else row
         values = rd.sequence(values, path)
         if len(values) != len(names):
             raise rd.fail(path, f"has {len(values)} values for {len(names)} entry names")
+        matrix.append([rd.boolean(v, f"{path}[{j}]") for j, v in enumerate(values)])
+    pairs: list[tuple[str, str]] = []
+    for i in range(len(names)):
         for j in range(i + 1, len(names)):
-            if rd.boolean(values[j], f"{path}[{j}]"):
+            if matrix[i][j] != matrix[j][i]:
+                raise rd.fail(
+                    f"allowed_collision_matrix.entry_values[{j}][{i}]",
+                    f"is {str(matrix[j][i]).lower()} but [{i}][{j}] is "
+                    f"{str(matrix[i][j]).lower()}: the matrix must be symmetric",
+                )
+            if matrix[i][j]:
                 pairs.append((names[i], names[j]))
     defaults = [
         rd.string(n, f"allowed_collision_matrix.default_entry_names[{i}]")
