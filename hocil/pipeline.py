@@ -51,6 +51,7 @@ from hocil_control.kinematics import ControlledRobot
 from hocil_control.plotting import plot_tracking
 from hocil_control.references import CURVE_WARMUP, CURVES, curve_source
 from hocil_control.solvers import SOLVERS, SolverOptions, make_solver
+from hocil_control.time_scaling import TimeScalingConfig
 from hocil_control.tracker import TRACKER_SOLVER_CONFIG, Tracker, TrackerConfig
 from hocil_control.tracking import TrackingLog, track, tracking_report, write_tracking_csv
 from hocil_learn.demos import Demonstration, demos_from_trajectory, load_demonstrations
@@ -124,6 +125,14 @@ class RunConfig:
         Learned sources: the reference's end and the executed end effector
         must both come within this distance of the goal, m (default 5 mm);
         ``metrics["goal_reached"]`` says whether they did.
+    time_scaling : TimeScalingConfig or None
+        Slow the reference clock while the slack is active
+        (:mod:`hocil_control.time_scaling`), for sources that allow it (not
+        the thesis' curves); None: never.
+    dampers : bool
+        Velocity dampers from the world's collision model in the tracker's
+        QPs (:mod:`hocil_control.dampers`, parameters in
+        ``tracker.dampers``); runs without a world have none.
     """
 
     source: str = "planner"
@@ -147,6 +156,8 @@ class RunConfig:
     n_components: int | None = None
     n_kernels: int | None = None
     goal_tolerance: float = 0.005
+    time_scaling: TimeScalingConfig | None = field(default_factory=TimeScalingConfig)
+    dampers: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance > 0):
@@ -274,6 +285,9 @@ class SourceEntry:
         Default start of the steady-state window, s.
     description : str
         One line for ``--help``.
+    time_scaling : bool
+        Whether the reference clock may slow at saturation (the thesis'
+        curves keep their own clock: their figures are the thesis').
     """
 
     factory: Callable[[SourceRequest], TrajectorySource]
@@ -281,6 +295,7 @@ class SourceEntry:
     learned: bool = False
     warmup: float = 0.0
     description: str = ""
+    time_scaling: bool = True
 
 
 #: Trajectory sources by name (``hocil run --source NAME``).
@@ -330,7 +345,14 @@ def _require_world(request: SourceRequest) -> World:
 SOURCES.add("planner", SourceEntry(_planner, True, description="the planner's certified path"))
 for _name, _spec in CURVES.items():
     SOURCES.add(
-        _name, SourceEntry(_curve(_name), False, warmup=CURVE_WARMUP, description=_spec.description)
+        _name,
+        SourceEntry(
+            _curve(_name),
+            False,
+            warmup=CURVE_WARMUP,
+            description=_spec.description,
+            time_scaling=False,
+        ),
     )
 SOURCES.add("dmp", SourceEntry(_learned, True, learned=True, description="a learned DMP"))
 SOURCES.add(
@@ -498,16 +520,34 @@ def run_trajectory(
     check = None
     if config.check_solver:
         check = make_solver(SOLVERS.get(config.solver).check, options)
-    tracker = Tracker(robot, solver, config.tracker, check=check)
+    proximity = None
+    if world is not None and config.dampers and config.tracker.dampers is not None:
+        proximity = CollisionChecker(world.robot, world.obstacles, margin=0.0)
+    tracker = Tracker(robot, solver, config.tracker, check=check, proximity=proximity)
     initial = robot.initial_state(trajectory.initial_configuration)
     executor = make_executor(config.executor, world, robot, initial, dt)
+    entry = SOURCES.get(config.source)
     tracking_log, fault = track(
-        trajectory, tracker, executor, progress, use_joint_reference=config.joint_reference
+        trajectory,
+        tracker,
+        executor,
+        progress,
+        use_joint_reference=config.joint_reference,
+        time_scaling=config.time_scaling if entry.time_scaling else None,
     )
     report = dict(executor.report())
-    warmup = config.warmup if config.warmup is not None else SOURCES.get(config.source).warmup
+    warmup = config.warmup if config.warmup is not None else entry.warmup
     names = (config.source, config.solver, config.executor)
-    tracking = tracking_report(tracking_log, robot, names, warmup, report, tracker, fault)
+    tracking = tracking_report(
+        tracking_log,
+        robot,
+        names,
+        warmup,
+        report,
+        tracker,
+        fault,
+        reference_end=float(trajectory.t[-1]),
+    )
     metrics = tracking.to_dict()
     metrics["reference"] = {"source": trajectory.source, **trajectory.parameters}
     if world is not None and tracking_log.t.shape[0]:

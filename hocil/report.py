@@ -310,6 +310,21 @@ class TrackingReport(Report):
         The TNN's largest constraint violation and KKT error.
     solver_agreement_max_rad_s, solver_agreement_steady_max_rad_s : float or None
         Largest disagreement with the check solver, rad/s.
+    plan_deviation_max, plan_deviation_rms : float or None
+        ``|q - q_ref(tau)|`` over the periods and the planning coordinates
+        (rad, or m for the base position; the heading wrapped), for a source
+        with a joint-space reference (None otherwise).
+    plan_deviation_coordinate : str or None
+        The coordinate of ``plan_deviation_max``.
+    time_scaling_min : float
+        Smallest rate ``s_dot`` of the reference clock (1: never slowed).
+    extra_duration_s : float
+        How much longer the run took than the reference, s.
+    reference_completed : bool
+        The reference clock reached the reference's end.
+    damper_nearest_distance_m : float or None
+        Smallest distance the velocity dampers saw (within their influence
+        distance), m; None without dampers or when nothing came that close.
     tracker : TrackerSettings
         The controller's parameters.
     executor_metrics : dict
@@ -347,6 +362,13 @@ class TrackingReport(Report):
     tnn_kkt_error_max: float | None
     solver_agreement_max_rad_s: float | None
     solver_agreement_steady_max_rad_s: float | None
+    plan_deviation_max: float | None
+    plan_deviation_rms: float | None
+    plan_deviation_coordinate: str | None
+    time_scaling_min: float
+    extra_duration_s: float
+    reference_completed: bool
+    damper_nearest_distance_m: float | None
     tracker: TrackerSettings
     executor_metrics: dict[str, Any] = dataclasses.field(default_factory=dict)
     robot_obstacle_contacts: int | None = None

@@ -247,6 +247,18 @@ class ControlledRobot:
         Jq = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
         return p, self._controlled_jacobian(np.asarray(Jq[:3]), state)
 
+    def point_jacobian(self, state: ControlState, joint: int, point: np.ndarray) -> np.ndarray:
+        """Controlled Jacobian of a world point fixed to Pinocchio joint ``joint``, shape (3, n).
+
+        Uses the joint Jacobians of the last :meth:`position_and_jacobian`
+        (which must have been called at ``state``), so a period computes the
+        kinematics once for the end effector and every damper row.
+        """
+        J = pin.getJointJacobian(self.model, self.data, joint, pin.LOCAL_WORLD_ALIGNED)
+        r = np.asarray(point, dtype=float) - self.data.oMi[joint].translation
+        Jq = np.asarray(J[:3] - pin.skew(r) @ J[3:])
+        return self._controlled_jacobian(Jq, state)
+
     def jacobian(self, state: ControlState) -> np.ndarray:
         """``J_w`` of Eq. (2.98), shape (3, n): controlled velocities to EE velocity."""
         return self._controlled_jacobian(self.configuration_jacobian(state), state)

@@ -110,6 +110,7 @@ def run_loop(
     record: Callable[[int, float, S, C], None],
     progress: Callable[[float], None] | None = None,
     reset: bool = True,
+    finished: Callable[[], bool] | None = None,
 ) -> LoopOutcome:
     """Run ``controller`` on ``executor`` at the instants ``times``, one period ``dt`` each.
 
@@ -132,6 +133,9 @@ def run_loop(
         Called with the fraction done, every 1 % of the periods.
     reset : bool
         Reset the controller first.
+    finished : callable, optional
+        Asked after every period; True ends the run there (a reference
+        whose clock was slowed ends when it does, before ``times`` runs out).
 
     Returns
     -------
@@ -157,6 +161,8 @@ def run_loop(
             return LoopOutcome(k + 1, exc)
         if progress is not None and k % every == 0:
             progress(k / K)
+        if finished is not None and finished():
+            return LoopOutcome(k + 1)
     return LoopOutcome(K)
 
 

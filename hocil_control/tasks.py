@@ -7,11 +7,13 @@ inequality rows, box) over a :class:`~hocil_control.qp.VariableLayout`, and
 thesis are built from them:
 
 =======================  ====================================================
-tracking, stage 1        :class:`SlackTask`, :class:`JointVelocityBounds`
-(Eqs. 2.119–2.120)
-tracking, stage 2        :class:`JointRegularization` (``c0``),
-(Eqs. 2.116, 2.121–2.123)  :class:`VelocityTask` (``c1``, equality or band),
-                         :class:`InfinityNorm` (``c2``), :class:`JointVelocityBounds`
+tracking, stage 1        :class:`SlackTask`, :class:`VelocityDampers`,
+(Eqs. 2.119–2.120)       :class:`JointVelocityBounds`
+tracking, stage 2        :class:`JointRegularization` (``c0``) or
+(Eqs. 2.116, 2.121–2.123)  :class:`PlanFollowing` (``c_plan``),
+                         :class:`VelocityTask` (``c1``, equality or band),
+                         :class:`InfinityNorm` (``c2``), :class:`VelocityDampers`,
+                         :class:`JointVelocityBounds`
 RAMIS (Eqs. 2.54–2.56)   :class:`JointRegularization` (``h1``),
                          :class:`VelocityTask` (T1, ``h2``),
                          :class:`LineConstraintTask` (T2, the RCM, ``h3``),
@@ -94,6 +96,46 @@ class JointRegularization(Task):
         w = self.weight if self.joint_weights is None else self.weight * self.joint_weights
         c = None if self.reference is None else -(w * self.reference)
         return Objective(w, c, layout.slices[JOINTS])
+
+
+@dataclass
+class PlanFollowing(JointRegularization):
+    """``c_plan/2 ||theta_dot - theta_dot_ref||_W^2``: the joint-space task towards a plan.
+
+    Not in the thesis. When the source certified a joint-space trajectory
+    (the planner), ``theta_dot_ref = q_dot_ref + k (q_ref - q)``
+    (:meth:`hocil_control.tracker.Tracker.joint_velocity_reference`) and this
+    replaces the ``c0`` regularisation of Eq. (2.101) in stage 2. It sits
+    below the end-effector task (the task is stage 2's constraint, this its
+    objective) and its weight ``c_plan`` dominates the infinity norm's
+    ``c2``: a plan's joint velocities are then kept, where the thesis'
+    objective would shave the largest of them and let the redundant joints
+    drift off the certified configurations (see
+    :class:`~hocil_control.tracking_qp.TrackingWeights`).
+    """
+
+    name = "plan_following"
+
+
+@dataclass
+class VelocityDampers(Task):
+    """Collision-avoidance rows ``G theta_dot <= h`` (:mod:`hocil_control.dampers`, (D2)).
+
+    Attributes
+    ----------
+    G : ndarray, shape (k, n)
+        Rows on the joint velocities.
+    h : ndarray, shape (k,)
+        Right-hand sides, m/s.
+    """
+
+    G: np.ndarray
+    h: np.ndarray
+    name = "velocity_dampers"
+
+    def inequality(self, layout: VariableLayout) -> Inequality:
+        """The rows on the joint block."""
+        return Inequality(_joint_rows(layout, self.G), self.h)
 
 
 @dataclass

@@ -5,9 +5,13 @@ Thesis Sec. 2.3.3: per period the tracker
 1. evaluates the end effector ``r`` and ``J_w`` (Eq. 2.98),
 2. forms ``v_d = -k1 (r - r_d) + r_dot_d`` (Eq. 2.103),
 3. merges the position and velocity limits into one box (Eq. 2.100),
-4. solves stage 1 for the slack ``w`` (Eqs. 2.119–2.120) and stage 2, the
+4. with a proximity sensor, adds the velocity dampers of the nearest pairs
+   (:mod:`hocil_control.dampers`) to both stages,
+5. solves stage 1 for the slack ``w`` (Eqs. 2.119–2.120) and stage 2, the
    infinity-norm QP with that slack (Eqs. 2.121–2.123), or the single QP of
-   Eq. (2.116) when the slack is switched off,
+   Eq. (2.116) when the slack is switched off; with a joint-space reference
+   stage 2's objective follows the plan
+   (:class:`~hocil_control.tasks.PlanFollowing`),
 
 and returns the joint-velocity command. Solving is delegated to any
 registered :class:`~hocil_control.qp.QPSolver` (the reference solver, the
@@ -31,7 +35,9 @@ from hocil.errors import (
     NonFiniteInputError,
     SingularJacobianError,
 )
+from hocil.proximity import ProximityPair, ProximitySensor
 from hocil_control.checks import check_fields
+from hocil_control.dampers import DamperConfig, damper_rows
 from hocil_control.kinematics import ControlledRobot, ControlState
 from hocil_control.limits import merged_velocity_bounds
 from hocil_control.qp import QPSolver, QuadraticProgram, SolverResult
@@ -88,6 +94,9 @@ class TrackerConfig:
         Eq. (2.101) when following a joint-space reference. The planner
         certified the base's swept volume, the largest of the robot, so the
         base follows its plan and the arm absorbs the nonholonomic mismatch.
+    dampers : DamperConfig or None
+        Velocity dampers (:mod:`hocil_control.dampers`), used when the
+        tracker has a proximity sensor; None turns them off.
     """
 
     control_rate: float = 1000.0
@@ -100,6 +109,7 @@ class TrackerConfig:
     solver_warn_tolerance: float = 1e-3
     joint_feedback: float = 5.0
     base_reference_weight: float = 100.0
+    dampers: DamperConfig | None = field(default_factory=DamperConfig)
 
     def __post_init__(self) -> None:
         check_fields(self, ("control_rate", "k1", "beta", "singular_patience"))
@@ -156,6 +166,15 @@ class StepResult:
         ``max |theta_dot - theta_dot_check|`` with the check solver, or NaN.
     iterations : int
         Solver iterations / network steps of both stages.
+    nearest_distance : float
+        Smallest distance the proximity sensor reported this period
+        (within the dampers' influence distance), m; NaN without a sensor,
+        inf when nothing was that close.
+    damper_pairs : int
+        Pairs within the influence distance.
+    plan_saturation : float
+        Largest ratio of the joint-space reference's velocity to its limit
+        (0 without one; above 1 the plan is too fast for the joints).
     """
 
     command: np.ndarray
@@ -169,6 +188,9 @@ class StepResult:
     kkt_error: float
     agreement: float
     iterations: int
+    nearest_distance: float = float("nan")
+    damper_pairs: int = 0
+    plan_saturation: float = 0.0
 
 
 class Tracker:
@@ -184,6 +206,9 @@ class Tracker:
         Controller parameters.
     check : QPSolver, optional
         A second solver run on the same QPs for comparison (``--check-solver``).
+    proximity : ProximitySensor, optional
+        Near pairs of bodies for the velocity dampers (the world's collision
+        checker); without it the QPs are the thesis' (no collision rows).
     """
 
     def __init__(
@@ -192,8 +217,12 @@ class Tracker:
         solver: QPSolver,
         config: TrackerConfig | None = None,
         check: QPSolver | None = None,
+        proximity: ProximitySensor | None = None,
     ) -> None:
         self.robot = robot
+        self.proximity = proximity
+        self._near: list[ProximityPair] = []
+        self.plan_saturation = 0.0
         self.solver = solver
         self.check = check
         self.config = config or TrackerConfig()
@@ -238,7 +267,9 @@ class Tracker:
         -------
         ndarray, shape (n,)
             Reference for the controlled velocities, rad/s, clipped to the
-            velocity limits.
+            velocity limits. :attr:`plan_saturation` is set to the largest
+            ratio of the unclipped reference to its limit (above 1: the plan
+            asks for more than the joints or wheels can give).
         """
         robot = self.robot
         k = self.config.joint_feedback
@@ -257,6 +288,7 @@ class Tracker:
             out = np.concatenate([wheels, qd[3:]])
         else:
             out = qd
+        self.plan_saturation = float(np.max(np.abs(out) / robot.velocity_limit))
         return np.clip(out, -robot.velocity_limit, robot.velocity_limit)
 
     def problem(
@@ -293,10 +325,22 @@ class Tracker:
             self.config.beta,
         )
         preferred = weights = None
+        self.plan_saturation = 0.0
         if joint_reference is not None:
             preferred = self.joint_velocity_reference(state, *joint_reference)
             weights = self._reference_weights
-        return TrackingProblem(J, v_d, bounds, robot.joint_names, preferred, weights), ee
+        dampers = None
+        damping = self.config.dampers
+        if self.proximity is not None and damping is not None:
+            self._near = self.proximity.near(state.q, damping.influence)
+            dampers = damper_rows(
+                self._near,
+                lambda joint, point: robot.point_jacobian(state, joint, point),
+                robot.n,
+                damping,
+            )
+        problem = TrackingProblem(J, v_d, bounds, robot.joint_names, preferred, weights, dampers)
+        return problem, ee
 
     def step(self, state: ControlState, reference: TaskSample, t: float) -> StepResult:
         """Compute one period's command for the reference sample ``reference`` at ``t`` (s).
@@ -348,7 +392,15 @@ class Tracker:
             kkt_error=stage2.kkt_error,
             agreement=agreement,
             iterations=sum(s.iterations for s in stages),
+            nearest_distance=self._nearest(),
+            damper_pairs=len(self._near),
+            plan_saturation=self.plan_saturation,
         )
+
+    def _nearest(self) -> float:
+        if self.proximity is None or self.config.dampers is None:
+            return float("nan")
+        return self._near[0].distance if self._near else float("inf")
 
     def _slack_stage(
         self, problem: TrackingProblem, t: float

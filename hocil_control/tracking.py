@@ -30,6 +30,7 @@ from hocil.trajectory import TaskTrajectory
 from hocil_control.executors import Executor
 from hocil_control.kinematics import ControlledRobot, ControlState
 from hocil_control.loop import Recorder, run_loop
+from hocil_control.time_scaling import ReferenceClock, TimeScalingConfig
 from hocil_control.tracker import StepResult, TaskSample, Tracker
 
 
@@ -65,6 +66,17 @@ class TrackingLog:
         Solver iterations or network steps per period.
     joint_names : tuple of str
         Controlled joint names, length n.
+    reference_time : ndarray, shape (K,)
+        The reference clock ``tau`` of each period, s (equal to ``t``
+        without time scaling).
+    time_scale : ndarray, shape (K,)
+        ``s_dot`` of each period (:mod:`hocil_control.time_scaling`).
+    configuration_reference : ndarray, shape (K, n_q), optional
+        The planned configuration ``q_ref(tau)`` (sources with a joint-space
+        reference only).
+    nearest_distance : ndarray, shape (K,)
+        Smallest distance seen by the dampers' proximity sensor, m (NaN
+        without one, inf when nothing was within its influence distance).
     """
 
     t: np.ndarray
@@ -82,6 +94,10 @@ class TrackingLog:
     agreement: np.ndarray
     iterations: np.ndarray
     joint_names: tuple[str, ...]
+    reference_time: np.ndarray
+    time_scale: np.ndarray
+    configuration_reference: np.ndarray | None
+    nearest_distance: np.ndarray
 
     @property
     def ee_error(self) -> np.ndarray:
@@ -95,12 +111,16 @@ def track(
     executor: Executor,
     progress: Callable[[float, float], None] | None = None,
     use_joint_reference: bool = True,
+    time_scaling: TimeScalingConfig | None = None,
 ) -> tuple[TrackingLog, ControlError | None]:
     """Run the tracker along ``trajectory``, one period per sample.
 
     If the trajectory carries a joint-space reference (the planner's) and
     ``use_joint_reference`` is set, the redundancy is steered towards it.
-    ``progress(t, error)`` is called at most once per second of wall time.
+    With ``time_scaling`` the reference clock slows while the slack is
+    active (:mod:`hocil_control.time_scaling`) and the run lasts until the
+    clock reaches the reference's end. ``progress(t, error)`` is called at
+    most once per second of wall time.
 
     Returns the log (truncated at a fault) and the fault, if any; a fault is
     not raised so the partial log can still be saved and inspected.
@@ -113,9 +133,18 @@ def track(
         raise ControlConfigError(
             f"reference sampled every {dt} s but the tracker runs every {tracker.config.period} s"
         )
+    q_ref, qd_ref = trajectory.q, trajectory.qd
+    joints = use_joint_reference and q_ref is not None and qd_ref is not None
+    clock = ReferenceClock(trajectory, time_scaling, joints)
+    periods = clock.max_periods
     log = Recorder(
-        K,
+        periods,
         {
+            "ee_reference": (3,),
+            "reference_time": (),
+            "time_scale": (),
+            "configuration_reference": (robot.robot.n,),
+            "nearest_distance": (),
             "ee_actual": (3,),
             "joint_positions": (n,),
             "configuration": (robot.robot.n,),
@@ -131,16 +160,23 @@ def track(
         },
         {"iterations": np.int64},
     )
-    q_ref, qd_ref = trajectory.q, trajectory.qd
-    joints = use_joint_reference and q_ref is not None and qd_ref is not None
+    samples: list[TaskSample] = []
 
     def reference(k: int, t: float) -> TaskSample:
-        joint_ref = (q_ref[k], qd_ref[k]) if joints else None  # type: ignore[index]
-        return TaskSample(trajectory.position[k], trajectory.velocity[k], joint_ref)
+        sample = clock.sample()
+        samples[:] = [sample]
+        return sample
 
     last_report = [time.perf_counter()]
 
     def record(k: int, t: float, state: ControlState, step: StepResult) -> None:
+        sample = samples[0]
+        log["ee_reference"][k] = sample.position
+        log["reference_time"][k] = clock.tau
+        log["time_scale"][k] = clock.rate
+        if sample.joints is not None:
+            log["configuration_reference"][k] = sample.joints[0]
+        log["nearest_distance"][k] = step.nearest_distance
         log["ee_actual"][k] = step.ee_position
         log["joint_positions"][k] = robot.joint_positions(state)
         log["configuration"][k] = state.q
@@ -153,18 +189,28 @@ def track(
         log["kkt_error"][k] = step.kkt_error
         log["agreement"][k] = step.agreement
         log["iterations"][k] = step.iterations
+        clock.advance(log["slack_norm"][k], step.plan_saturation)
         if progress is not None and time.perf_counter() - last_report[0] >= 1.0:
             last_report[0] = time.perf_counter()
-            progress(t, float(np.linalg.norm(step.ee_position - trajectory.position[k])))
+            progress(t, float(np.linalg.norm(step.ee_position - sample.position)))
 
-    outcome = run_loop(tracker, executor, trajectory.t, dt, reference, record, reset=False)
-    done = outcome.periods
-    tracking_log = TrackingLog(
-        t=trajectory.t[:done],
-        ee_reference=trajectory.position[:done],
-        joint_names=robot.joint_names,
-        **log.trimmed(done),
+    times = trajectory.t[0] + dt * np.arange(periods)
+    times[:K] = trajectory.t  # the reference's own instants, then the extension
+    outcome = run_loop(
+        tracker,
+        executor,
+        times,
+        dt,
+        reference,
+        record,
+        reset=False,
+        finished=lambda: clock.finished,
     )
+    done = outcome.periods
+    arrays = log.trimmed(done)
+    if not joints:
+        arrays["configuration_reference"] = None  # type: ignore[assignment]
+    tracking_log = TrackingLog(t=times[:done], joint_names=robot.joint_names, **arrays)
     return tracking_log, outcome.fault
 
 
@@ -175,6 +221,23 @@ def _stat(values: np.ndarray, fn: Callable[[np.ndarray], Any]) -> float | None:
 
 def _rms(values: np.ndarray) -> float:
     return float(np.sqrt(np.mean(values**2)))
+
+
+def _plan_deviation(lg: TrackingLog, robot: ControlledRobot) -> dict[str, Any]:
+    """``plan_deviation_max/rms/coordinate``: executed minus planned configurations."""
+    empty = {"plan_deviation_max": None, "plan_deviation_rms": None}
+    if lg.configuration_reference is None or not lg.t.size:
+        return {**empty, "plan_deviation_coordinate": None}
+    error = lg.configuration - lg.configuration_reference
+    if robot.is_planar_model:
+        error[:, 2] = (error[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
+    size = np.abs(error)
+    k, j = np.unravel_index(int(np.argmax(size)), size.shape)
+    return {
+        "plan_deviation_max": float(size[k, j]),
+        "plan_deviation_rms": _rms(error),
+        "plan_deviation_coordinate": str(robot.robot.joint_names[j]),
+    }
 
 
 def limit_violations(
@@ -198,6 +261,7 @@ def tracking_report(
     tracker: Tracker,
     fault: ControlError | None,
     slack_report_threshold: float = 1e-4,
+    reference_end: float = float("nan"),
 ) -> TrackingReport:
     """The tracking part of ``metrics.json``.
 
@@ -219,7 +283,12 @@ def tracking_report(
         The fault that stopped the run, if any.
     slack_report_threshold : float
         ``||w||`` (m/s) above which a period counts as slack-active.
+    reference_end : float
+        Last instant of the reference, s (for ``reference_completed``; NaN:
+        the last logged reference time).
     """
+    if not np.isfinite(reference_end):
+        reference_end = float(tracking_log.reference_time[-1]) if tracking_log.t.size else 0.0
     source, solver, executor = names
     lg = tracking_log
     err = lg.ee_error
@@ -229,6 +298,11 @@ def tracking_report(
     solve_us = lg.solve_time * 1e6
     tnn = solver == "tnn"
     config = tracker.config
+    near = lg.nearest_distance
+    completed = bool(lg.reference_time.size) and bool(
+        lg.reference_time[-1] >= reference_end - 1e-9 * max(1.0, abs(reference_end))
+    )
+    extra = float(lg.t[-1] - lg.reference_time[-1]) if lg.t.size else 0.0
     return TrackingReport(
         tracked=fault is None,
         fault=str(fault) if fault is not None else None,
@@ -259,6 +333,11 @@ def tracking_report(
         tnn_kkt_error_max=(_stat(lg.kkt_error[np.isfinite(lg.kkt_error)], np.max) if tnn else None),
         solver_agreement_max_rad_s=_stat(lg.agreement[finite_agreement], np.max),
         solver_agreement_steady_max_rad_s=_stat(lg.agreement[steady & finite_agreement], np.max),
+        **_plan_deviation(lg, robot),
+        time_scaling_min=_stat(lg.time_scale, np.min) or 1.0,
+        extra_duration_s=extra,
+        reference_completed=completed,
+        damper_nearest_distance_m=_stat(near[np.isfinite(near)], np.min),
         tracker=TrackerSettings(
             k1=config.k1,
             beta=config.beta,
@@ -287,6 +366,7 @@ def write_tracking_csv(tracking_log: TrackingLog, path: str | Path) -> Path:
         *(f"d_{n}" for n in names),
         "varsigma", "slack_norm", "solver_time_us", "step_time_us",
         "residual", "kkt_error", "agreement", "iterations",
+        "tau", "s_dot", "nearest_distance",
     ]  # fmt: skip
     err = lg.ee_error
     csv_path = Path(path)
@@ -310,6 +390,9 @@ def write_tracking_csv(tracking_log: TrackingLog, path: str | Path) -> Path:
                     f"{lg.kkt_error[k]:.3g}",
                     f"{lg.agreement[k]:.3g}",
                     int(lg.iterations[k]),
+                    f"{lg.reference_time[k]:.6f}",
+                    f"{lg.time_scale[k]:.6g}",
+                    f"{lg.nearest_distance[k]:.6g}",
                 ]
             )
     return csv_path

@@ -39,6 +39,23 @@ is bang-bang in the joints (a face of the box), and a strict band makes
 joints that barely contribute flip between their bounds from one period to
 the next; the relative band removes that chatter at a cost of 1% of an error
 that is there anyway.
+
+Where this departs from Sec. 2.3 (issue 12)
+-------------------------------------------
+The thesis tracks the end-effector position only and resolves the
+redundancy by ``c0`` and the infinity norm. Two additions keep the execution
+on what was certified:
+
+* **Plan following.** With a joint-space reference (a planned path), the
+  ``c0`` term of stage 2 becomes the joint task
+  ``c_plan/2 ||theta_dot - theta_dot_ref||_W^2``
+  (:class:`~hocil_control.tasks.PlanFollowing`). The task equality stays
+  stage 2's constraint, so the joint task is strictly below it; the slack
+  and infinity-norm stages are kept. Without it the infinity norm moves the
+  redundant joints off the planned, collision-checked configurations.
+* **Velocity dampers** (:mod:`hocil_control.dampers`) are inequality rows
+  of *both* stages, above the task: stage 1's slack absorbs a reference
+  that would bring two bodies closer than the dampers allow.
 """
 
 from __future__ import annotations
@@ -55,7 +72,9 @@ from hocil_control.tasks import (
     InfinityNorm,
     JointRegularization,
     JointVelocityBounds,
+    PlanFollowing,
     SlackTask,
+    VelocityDampers,
     VelocityTask,
 )
 
@@ -72,14 +91,24 @@ class TrackingWeights:
         Task-velocity error ``c1/2 ||J theta_dot - v_d||^2`` (thesis: 0.4).
     c2 : float
         Infinity norm ``c2/2 varsigma^2`` (thesis: 0.5).
+    c_plan : float
+        Weight of the plan-following joint task (:class:`~hocil_control.tasks.PlanFollowing`),
+        which replaces the ``c0`` term when the source has a joint-space
+        reference. Not in the thesis. The infinity norm shaves the fastest
+        joint by about ``c2 / (c_plan + c2)`` of its planned speed, and the
+        joint feedback then holds an error of that over its gain. On
+        ``worlds/default.yaml`` (kinematic executor) the largest deviation
+        from the plan is 0.011 rad with ``c_plan = c0 = 0.5`` and 6.7e-4 rad
+        with 50.
     """
 
     c0: float = 0.5
     c1: float = 0.4
     c2: float = 0.5
+    c_plan: float = 50.0
 
     def __post_init__(self) -> None:
-        check_fields(self, ("c0", "c1", "c2"), positive=False)
+        check_fields(self, ("c0", "c1", "c2", "c_plan"), positive=False)
         if self.c0 == 0.0 and self.c1 == 0.0:
             raise ControlConfigError(
                 "TrackingWeights: c0 and c1 cannot both be 0 (the QP is unbounded)"
@@ -136,8 +165,11 @@ class TrackingProblem:
         Preferred joint velocities for the ``c0`` term (None: zero, as in
         the thesis).
     joint_weights : ndarray, shape (n,), optional
-        Diagonal of ``W`` in Eq. (2.101), relative to ``c0`` (None: identity,
-        as in the thesis).
+        Diagonal of ``W`` in Eq. (2.101), relative to ``c0`` or ``c_plan``
+        (None: identity, as in the thesis).
+    dampers : tuple of ndarray, optional
+        ``(G, h)`` of the velocity dampers (:mod:`hocil_control.dampers`),
+        shapes (k, n) and (k,); None: no collision rows (as in the thesis).
     """
 
     jacobian: np.ndarray
@@ -146,6 +178,7 @@ class TrackingProblem:
     joint_names: tuple[str, ...] = field(default=())
     joint_velocity_reference: np.ndarray | None = None
     joint_weights: np.ndarray | None = None
+    dampers: tuple[np.ndarray, np.ndarray] | None = None
     _gram: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
@@ -179,10 +212,11 @@ class TrackingQPBuilder:
     # ------------------------------------------------------------------ stage 1
     def slack_tasks(self, problem: TrackingProblem) -> list[Task]:
         """Stage 1 (Eqs. 2.119–2.120): the slack task over the box."""
-        return [
-            SlackTask(problem.jacobian, problem.desired_velocity, problem.gram),
-            JointVelocityBounds(problem.bounds),
-        ]
+        tasks: list[Task] = [SlackTask(problem.jacobian, problem.desired_velocity, problem.gram)]
+        if problem.dampers is not None:
+            tasks.append(VelocityDampers(*problem.dampers))
+        tasks.append(JointVelocityBounds(problem.bounds))
+        return tasks
 
     def slack_stage(self, problem: TrackingProblem) -> QuadraticProgram:
         """Stage 1 with ``w`` eliminated: a bounded least squares.
@@ -237,12 +271,21 @@ class TrackingQPBuilder:
         v = problem.desired_velocity
         target = v if slack is None else v - slack
         constraint: Constraint = "band" if half_width > 0.0 else "equality"
+        joint_task = (
+            JointRegularization(w.c0, None, problem.joint_weights)
+            if problem.joint_velocity_reference is None
+            else PlanFollowing(w.c_plan, problem.joint_velocity_reference, problem.joint_weights)
+        )
         tasks: list[Task] = [
-            JointRegularization(w.c0, problem.joint_velocity_reference, problem.joint_weights),
+            joint_task,
             VelocityTask(w.c1, problem.jacobian, target, constraint, half_width, problem.gram),
         ]
         if self.options.infinity_norm:
             tasks.append(InfinityNorm(w.c2, problem.bounds))
+        # Last among the rows, in a block of fixed size: a warm-started solver
+        # carries the other rows' multipliers over in order.
+        if problem.dampers is not None:
+            tasks.append(VelocityDampers(*problem.dampers))
         tasks.append(JointVelocityBounds(problem.bounds))
         return tasks
 

@@ -42,11 +42,13 @@ import warnings
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import coal
 import numpy as np
 import pinocchio as pin
 
+from hocil.proximity import ProximityPair
 from hocil.robot import RobotModel
 from hocil.world import Obstacle
 
@@ -566,6 +568,93 @@ class CollisionChecker:
             return Clearance(float("nan"), (names[0], names[-1]))
         _, i, b = min(candidates)
         return Clearance(float(low), (names[i], names[b]))
+
+    # ------------------------------------------------------ proximity (dampers)
+    def near(self, q: np.ndarray, influence: float) -> list[ProximityPair]:
+        """Every checked pair closer than ``influence`` at ``q``, with closest points.
+
+        The :class:`hocil.proximity.ProximitySensor` of the controller's
+        velocity dampers. Self pairs and robot-obstacle pairs are the ones
+        :meth:`is_valid` checks (allowed pairs and contacts excluded); in a
+        large scene only obstacles whose boxes come within ``influence`` are
+        queried.
+
+        Parameters
+        ----------
+        q : ndarray, shape (n_q,)
+            Configuration.
+        influence : float
+            Influence distance, m.
+
+        Returns
+        -------
+        list of ProximityPair
+            Nearest first; ``a`` is a robot body, ``b`` another robot body or
+            an obstacle (``joint_b = -1``).
+        """
+        d = self._gm_distances(q)
+        objects = self.geom_model.geometryObjects
+        found: list[ProximityPair] = []
+        for k in np.flatnonzero(d < influence).tolist():
+            i, j = self._gm_pairs[k]
+            result = self.geom_data.distanceResults[k]
+            found.append(self._pair(result, i, j, objects))
+        if self.scene is not None:
+            geometry, held = self.scene.near(*self._robot_boxes(), influence)
+            for g, h in zip(geometry.tolist(), held.tolist(), strict=True):
+                result = coal.DistanceResult()
+                coal.distance(
+                    self._robot_geometries[g],
+                    self.geom_data.oMg[g],
+                    self.scene.geometries[h],
+                    self.scene.placements[h],
+                    self._dist_request,
+                    result,
+                )
+                if result.min_distance < influence:
+                    name = self.geometry_names[int(self.scene.names_index[h])]
+                    found.append(self._pair(result, g, -1, objects, name))
+        found.sort(key=lambda pair: pair.distance)
+        return found
+
+    def _pair(
+        self,
+        result: coal.DistanceResult,
+        i: int,
+        j: int,
+        objects: Any,
+        obstacle_name: str = "",
+    ) -> ProximityPair:
+        """A :class:`ProximityPair` from coal's result for geometries ``i`` (robot) and ``j``."""
+        point_a = np.array(result.getNearestPoint1(), dtype=float)
+        point_b = np.array(result.getNearestPoint2(), dtype=float)
+        gap = point_a - point_b
+        length = float(np.linalg.norm(gap))
+        if result.min_distance > 0.0 and length > 0.0:
+            normal = gap / length  # coal leaves the normal of a mesh (BVH) pair at zero
+        else:
+            # In contact the witness points coincide; coal's normal points from
+            # the first object to the second, ours from b to a.
+            normal = -np.asarray(result.normal, dtype=float)
+            size = float(np.linalg.norm(normal))
+            normal = normal / size if size > 0.0 else normal
+        robot_b = 0 <= j < self.n_robot_geoms
+        name_b = (
+            obstacle_name
+            if j < 0
+            else str(objects[j].name)
+            if robot_b
+            else self.geometry_names[self._names_of[j]]
+        )
+        return ProximityPair(
+            distance=float(result.min_distance),
+            joint_a=int(objects[i].parentJoint),
+            point_a=point_a,
+            joint_b=int(objects[j].parentJoint) if robot_b else -1,
+            point_b=point_b,
+            normal=normal,
+            names=(str(objects[i].name), name_b),
+        )
 
     # ------------------------------------------------------ large-scene queries
     def _robot_boxes(self) -> tuple[np.ndarray, np.ndarray]:

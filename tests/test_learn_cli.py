@@ -364,17 +364,26 @@ def test_run_learned_dmp_on_the_empty_room(room_demo: Path, tmp_path: Path) -> N
     np.testing.assert_allclose(metrics["learned"]["goal_position"], [3.0, 2.5, 1.0])
 
 
-def test_run_learned_reference_into_an_obstacle_exits_8(
+def test_run_learned_reference_into_an_obstacle_is_kept_out_of_contact(
     room_demo: Path, tmp_path: Path, capsys
 ) -> None:
-    """A learned reference ignores obstacles: re-targeted to the default world it hits one."""
-    out = tmp_path / "run"
+    """A learned reference ignores obstacles: re-targeted to the default world it runs into one.
+
+    Without the velocity dampers the robot touches it (exit 8); with them it
+    stops short, collision-free, and the run says the goal was missed (exit 11).
+    """
     argv = ["run", str(DEFAULT), "--source", "dmp", "--demos", str(room_demo)]
-    code = main([*argv, "--solver", "reference", "--rate", "250", "--no-plot", "--out", str(out)])
-    assert code == EXIT_CONTACT
+    argv += ["--solver", "reference", "--rate", "250", "--no-plot"]
+    out = tmp_path / "undamped"
+    assert main([*argv, "--no-dampers", "--out", str(out)]) == EXIT_CONTACT
     assert "took the robot into collision" in capsys.readouterr().err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["tracked"] and metrics["executed_collision_free"] is False
+    out = tmp_path / "damped"
+    assert main([*argv, "--out", str(out)]) == EXIT_GOAL_MISSED
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["tracked"] and metrics["executed_collision_free"] is True
+    assert metrics["executed_min_clearance_m"] > 0.0 and metrics["goal_reached"] is False
 
 
 @pytest.mark.parametrize(("source", "learner"), [("dmp", "dmp"), ("ds", "gmr-ds")])

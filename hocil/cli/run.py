@@ -23,6 +23,7 @@ from hocil.scenarios import is_scenario_file, load_scenario, run_scenario
 from hocil.world import load_world
 from hocil_control.executors import EXECUTORS
 from hocil_control.solvers import SOLVERS
+from hocil_control.time_scaling import TimeScalingConfig
 from hocil_control.tracker import TrackerConfig
 from hocil_control.tracking_qp import QPOptions
 from hocil_learn.io import MODEL_KINDS
@@ -87,6 +88,21 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     run.add_argument(
         "--no-infinity-norm", action="store_true", help="QP without varsigma (Eq. 2.104)"
     )
+    run.add_argument(
+        "--no-dampers",
+        action="store_true",
+        help="no velocity dampers (collision rows) in the tracking QPs",
+    )
+    run.add_argument(
+        "--no-time-scaling",
+        action="store_true",
+        help="keep the reference's own clock when the slack is active",
+    )
+    run.add_argument(
+        "--no-plan-following",
+        action="store_true",
+        help="track the end effector only, as the thesis does (no joint-space task)",
+    )
     run.add_argument("--planner", choices=PLANNERS, help="override the world's planner")
     run.add_argument("--time", type=arguments.time_limit(), help="planning time limit, s")
     run.add_argument("--seed", type=arguments.seed(), help="random seed (planner and IK)")
@@ -142,6 +158,9 @@ _RUN_DEFAULTS: dict[str, object] = {
     "tnn_eps_x": None,
     "no_slack": False,
     "no_infinity_norm": False,
+    "no_dampers": False,
+    "no_time_scaling": False,
+    "no_plan_following": False,
     "planner": None,
     "time": None,
     "seed": None,
@@ -206,6 +225,9 @@ def _config(args: argparse.Namespace) -> RunConfig:
         n_components=args.components,
         n_kernels=args.kernels,
         goal_tolerance=args.goal_tolerance,
+        joint_reference=not args.no_plan_following,
+        dampers=not args.no_dampers,
+        time_scaling=None if args.no_time_scaling else TimeScalingConfig(),
     )
 
 

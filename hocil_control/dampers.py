@@ -1,0 +1,114 @@
+"""Velocity dampers: collision avoidance as inequality rows of the tracking QP.
+
+Faverjon & Tournassoud (1987) and Kanehiro, Lamiraux, Kanoun, Yoshida & Laumond
+(2008, "A local collision avoidance method for non-strictly convex polyhedra"):
+for every pair of bodies closer than the influence distance ``d_i`` the
+distance ``d`` may shrink no faster than
+
+    d_dot >= -xi (d - d_s) / (d_i - d_s),                              (D1)
+
+where ``d_s`` is the safety distance and ``xi`` (m/s) the approach speed
+allowed at ``d = d_i``. With ``n`` the unit vector from body ``b`` to body
+``a`` at their closest points ``p_a, p_b`` and ``J_p`` the controlled
+Jacobian of a point (m per rad or per m), ``d_dot = n^T (J_pa - J_pb) u``, so
+(D1) is the row
+
+    -n^T (J_pa - J_pb) u <= xi (d - d_s) / (d_i - d_s).               (D2)
+
+The thesis' tracker (Sec. 2.3.3) has no collision term; these rows are added
+to both levels of its slack hierarchy, *above* the end-effector task: stage 1
+finds the smallest task slack compatible with the box and the dampers, and
+stage 2 keeps the dampers as hard rows, so a conflict between the reference
+and an obstacle is resolved by the slack (the end effector lags), never by
+contact. Inside ``d_s`` the right-hand side of (D2) is clamped at 0 (the
+distance may not shrink, rather than must grow): ``u = 0`` then always
+satisfies every row, so the dampers can never make a QP infeasible that the
+box alone leaves feasible.
+
+The block has a fixed number of rows (:attr:`DamperConfig.max_pairs`, the
+nearest pairs; unused rows are ``0 u <= 1``), so a warm-started solver (the
+TNN) sees QPs of one shape from period to period.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from hocil.proximity import ProximityPair
+from hocil_control.checks import check_fields
+
+
+@dataclass(frozen=True)
+class DamperConfig:
+    """Parameters of the velocity dampers (D1).
+
+    Attributes
+    ----------
+    influence : float
+        ``d_i``, m: pairs closer than this get a row. The planner certifies
+        its paths with a clearance of a few millimetres, so the dampers of a
+        plan that is followed engage only close to its tightest passages.
+    safety : float
+        ``d_s``, m: the distance the dampers hold (below the planner's
+        default clearance of 2 mm, so they never fight a certified plan).
+    gain : float
+        ``xi``, m/s: approach speed allowed at ``d = d_i``.
+    max_pairs : int
+        Rows of the damper block (the nearest pairs).
+    """
+
+    influence: float = 0.05
+    safety: float = 0.001
+    gain: float = 0.5
+    max_pairs: int = 8
+
+    def __post_init__(self) -> None:
+        check_fields(self, ("influence", "gain", "max_pairs"))
+        if not 0.0 <= self.safety < self.influence:
+            raise ValueError(
+                f"DamperConfig: need 0 <= safety < influence, got {self.safety}, {self.influence}"
+            )
+
+
+def damper_rows(
+    pairs: list[ProximityPair],
+    point_jacobian: Callable[[int, np.ndarray], np.ndarray],
+    n: int,
+    config: DamperConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rows (D2) of the nearest ``config.max_pairs`` pairs.
+
+    Parameters
+    ----------
+    pairs : list of ProximityPair
+        Pairs within the influence distance, nearest first.
+    point_jacobian : callable
+        ``(joint, point) -> J``: the controlled Jacobian (shape (3, n), m/rad)
+        of a world point on that Pinocchio joint's body
+        (:meth:`hocil_control.kinematics.ControlledRobot.point_jacobian`).
+    n : int
+        Controlled velocities.
+    config : DamperConfig
+
+    Returns
+    -------
+    G : ndarray, shape (max_pairs, n)
+    h : ndarray, shape (max_pairs,)
+        ``G u <= h``; unused rows are zero with ``h = 1``.
+    """
+    G = np.zeros((config.max_pairs, n))
+    h = np.ones(config.max_pairs)
+    for row, pair in enumerate(pairs[: config.max_pairs]):
+        J = point_jacobian(pair.joint_a, pair.point_a)
+        if pair.joint_b >= 0:
+            J = J - point_jacobian(pair.joint_b, pair.point_b)
+        G[row] = -(pair.normal @ J)
+        gap = (pair.distance - config.safety) / (config.influence - config.safety)
+        h[row] = config.gain * max(gap, 0.0)
+    return G, h
+
+
+__all__ = ["DamperConfig", "damper_rows"]
