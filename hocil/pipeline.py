@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from hocil.errors import ControlError, DemonstrationError, ModelFileError, NoPlanError
+from hocil.geometry import ObstacleDistances
 from hocil.io import atomic_write, write_json
 from hocil.registry import Registry
 from hocil.report import TrackingReport
@@ -124,6 +125,12 @@ class RunConfig:
         Learned sources: the reference's end and the executed end effector
         must both come within this distance of the goal, m (default 5 mm);
         ``metrics["goal_reached"]`` says whether they did.
+    world_coupling : bool
+        Learned DMPs: couple the world's obstacles into the roll-out
+        (:class:`hocil_learn.dmp.ClosestPointCoupling`, closest points by
+        :class:`hocil.geometry.ObstacleDistances`); off, the reference is
+        rolled out as learned. Either way its clearance to the obstacles is
+        reported (``metrics["reference"]["reference_min_clearance_m"]``).
     """
 
     source: str = "planner"
@@ -147,6 +154,7 @@ class RunConfig:
     n_components: int | None = None
     n_kernels: int | None = None
     goal_tolerance: float = 0.005
+    world_coupling: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance > 0):
@@ -429,7 +437,10 @@ def learned_source(config: RunConfig, world: World) -> LearnedSource:
     The start configuration is the world's (validated, or solved by IK as
     the planner does, with ``config.seed`` or the world's seed); the model
     starts at its end effector and is configured to end at
-    :func:`world_goal_position`.
+    :func:`world_goal_position`. The world's obstacles are handed to the
+    source as :class:`hocil.geometry.ObstacleDistances`: a DMP is rolled out
+    with them coupled in (unless ``config.world_coupling`` is off), and the
+    reference's clearance is reported.
     """
     model = learned_model(config)
     seed = int(config.seed if config.seed is not None else world.planner.seed)
@@ -447,6 +458,8 @@ def learned_source(config: RunConfig, world: World) -> LearnedSource:
             "model_file": None if config.model_file is None else str(config.model_file),
             "demos": [str(f) for f in config.demos],
         },
+        obstacles=ObstacleDistances(world.obstacles),
+        world_coupling=config.world_coupling,
     )
 
 

@@ -133,6 +133,81 @@ none) are the steering-law constants of Hoffmann et al. (2009), whose term
 Eq. (3.30) is. ``ObstacleCoupling(distance_scale=...)`` is an optional,
 documented extension that makes the avoidance local.
 
+Obstacle coupling with world obstacles
+--------------------------------------
+:class:`ClosestPointCoupling` is the coupling for obstacles with extent (a
+world's boxes, cylinders, spheres, capsules and meshes), given as a
+:class:`ClosestPoints` object ("closest obstacle points to x";
+:class:`hocil.geometry.ObstacleDistances` implements it, the composition root
+wires the world in, and this module imports neither)::
+
+    P = sum_i [ w(d_i) mu R_i x_dot theta_i exp(-alpha theta_i)     (Eq. 3.34, M_i := c_i(x))
+              + b_i(d_i) (x - c_i) / |x - c_i| ]                     (barrier, an extension)
+
+with ``c_i(x)`` the point of obstacle i closest to ``x``, ``d_i`` its signed
+distance, and ``theta_i``, ``R_i`` those of Eq. (3.35) with ``M_i = c_i(x)``:
+the coupling acts on the vector from the closest obstacle point to the
+current position instead of from a centre.
+
+*Which point is coupled.* The primitive's state; for
+:mod:`hocil_learn.source` the end-effector position (3-D, world frame). Only
+that reference point keeps away from the obstacles: a robot's base and arm
+links are not coupled and can still hit an obstacle the end-effector
+reference clears (whole-body avoidance belongs to the tracker).
+
+*Steering.* For a sphere the nearest point lies on the line to the centre, so
+the term is the thesis' point-obstacle term, weighted. For a flat face the
+direction to the nearest point is the face normal. Unlike the bearing of a
+point obstacle, it does not turn as the motion passes, so at ``alpha = 20 /
+pi`` the law turns the velocity only to about 1 rad off the normal, where
+``theta exp(-alpha theta)`` has fallen to 3 % of its peak. The motion keeps
+approaching at ``cos(theta)`` of its speed while the DMP's spring pulls it
+back towards a goal behind the obstacle. A motion exactly along a face normal
+(``theta = 0``) is not steered at all; that is the law's unstable
+equilibrium, now met by every motion perpendicular to a face, not by one line.
+Measured (``tests/test_learn_world_coupling.py``): straight 2 m motions aimed
+through boxes, cylinders and spheres, steering alone, still enter 4 of 6
+obstacles when the motion takes 4 s and 2 of 6 when it takes 12 s.
+
+*Influence distance.* Obstacles farther than ``d_0`` (``influence_distance``,
+0.45 m) exert nothing. Inside, the steering term is weighted by
+``w = (exp(-4 u) - exp(-4)) / (1 - exp(-4))``, with ``u = (d - d_s) / (d_0 -
+d_s)`` clipped to [0, 1]: 1 at the safety distance, falling with a decay
+length of 0.1 m, and tapered to 0 at ``d_0``. As printed (no distance factor),
+Eq. (3.34) steers from any distance, and in a world every obstacle in the room
+would bend the learned path (compare ``ObstacleCoupling.distance_scale``).
+
+*Barrier (an extension, not in the thesis).* ``b_i = -dU/dd`` of
+``U = eta / 2 ((d_b - d) / (d - d_s))^2`` for ``d_s < d < d_b = d_s +
+barrier_width`` (0 beyond, C1 at ``d_b``), pushing straight away from the
+nearest point, capped at ``max_barrier_acceleration``. Defaults: ``d_s =
+0.05`` m (the end-effector point; a tool's own extent is not included),
+barrier width 0.05 m, ``eta = 0.1`` m²/s², cap 100 m/s². The steering gains
+keep the defaults of :class:`ObstacleCoupling`, ``mu = 1000`` 1/s and
+``alpha = 20 / pi`` 1/rad. The thesis gives no values; these are the
+constants of Hoffmann et al. (2009).
+
+*The goal and the safety distance (Proof 3, extended).* The steering term
+does no work (it is perpendicular to ``x_dot``). The barrier is
+conservative, ``-grad U``. With ``V' = V + tau^2 sum_i U_i``, once the phase
+has ended ``tau V'_dot = -K_d tau^2 |x_dot|^2 <= 0``. During the phase the
+forcing adds bounded power for a finite time. So ``V'`` stays finite, and
+since ``U_i -> inf`` as ``d_i -> d_s``, the motion never reaches the safety
+distance. That holds in continuous time, for a start outside ``d_s``, while
+the cap does not bind. By LaSalle the motion comes to rest where
+``K_p (g - x) / tau^2 = grad sum_i U_i``. That is the goal, where the barriers
+vanish (``goal``: an obstacle closer to the goal than ``d_b`` has its band
+shrunk to end at the goal). It can also be a point in a barrier band where
+the spring's pull balances the barrier: a local minimum in front of an
+obstacle that the steering did not take the motion around, such as a wall
+across the path or a motion exactly along a face normal. The coupling is
+reactive, not a planner. There the reference stops at a safe distance, short
+of the goal, and :class:`hocil_learn.source.LearnedSource` reports it as not
+settled. The roll-out steps the coupling explicitly (below); the source
+measures the discrete reference's clearance and reports it. Measured on the
+tests' blocked motions: clearance 66-73 mm (4 s) and 82-94 mm (12 s), with
+the goal reached to 1e-12 m.
+
 Integration
 -----------
 The linear part of every transformation system is integrated *exactly* for
@@ -155,7 +230,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from scipy.interpolate import make_interp_spline, make_smoothing_spline
@@ -169,7 +244,10 @@ from hocil_learn.state import ModelState, StateReader, floats
 __all__ = [
     "DMP",
     "GMMDMP",
+    "ClosestPointCoupling",
+    "ClosestPoints",
     "Coupling",
+    "CouplingSum",
     "EnhancedDMP",
     "ObstacleCoupling",
     "min_clearance",
@@ -333,6 +411,237 @@ def min_clearance(x: np.ndarray, coupling: ObstacleCoupling) -> float:
     assert coupling.radii is not None  # set in __post_init__
     dist = np.linalg.norm(x[:, None, :] - coupling.centers[None], axis=2) - coupling.radii
     return float(dist.min())
+
+
+# ------------------------------------------------------ world obstacles (closest points)
+@runtime_checkable
+class ClosestPoints(Protocol):
+    """A world's obstacles as :class:`ClosestPointCoupling` asks for them.
+
+    :class:`hocil.geometry.ObstacleDistances` implements it with coal (the
+    composition root, :mod:`hocil.pipeline`, wires it in); anything with the
+    same members will do, e.g. a test double. Plain floats in and out: it
+    is called at every integration step.
+    """
+
+    names: tuple[str, ...]
+
+    def __len__(self) -> int:
+        """Number of obstacles."""
+        ...
+
+    def nearest(self, x: Sequence[float], within: float) -> list[tuple[list[float], float, int]]:
+        """``(point, distance, index)`` of each obstacle closer than ``within`` (m) to ``x``.
+
+        ``point`` is the obstacle's nearest point (d floats, m); ``distance``
+        is signed (negative inside) where the geometry allows it.
+        """
+        ...
+
+    def clearance(self, path: np.ndarray) -> tuple[float, int, int]:
+        """Smallest distance from a path (K, d) to any obstacle; its path and obstacle index."""
+        ...
+
+
+#: Shape of the steering weight over the influence band: ``w`` falls as
+#: ``exp(-4 u)`` with ``u`` the depth fraction (``exp(-4) = 0.018`` at the edge,
+#: where the taper takes it to 0).
+_WEIGHT_DECAY = 4.0
+
+
+@dataclass
+class ClosestPointCoupling:
+    """Obstacle coupling for a world's boxes, cylinders, spheres, capsules and meshes.
+
+    The steering-angle term of Eqs. (3.28)-(3.30), (3.34)-(3.35), with each
+    obstacle's position ``M_i`` the point of the obstacle **closest to the
+    current position** (instead of a centre), plus an optional barrier that
+    keeps a safety distance; see the module docstring, "Obstacle coupling
+    with world obstacles". The coupled point is the DMP's state, for
+    :mod:`hocil_learn.source` the end-effector position: the robot's base
+    and links are not coupled (they can still hit obstacles the reference
+    clears; whole-body avoidance is the tracker's job).
+
+    Parameters
+    ----------
+    obstacles : ClosestPoints
+        The obstacles (e.g. :class:`hocil.geometry.ObstacleDistances`).
+    gain : float
+        ``mu`` of Eq. (3.28), 1/s (default 1000, as :class:`ObstacleCoupling`).
+    alpha : float
+        ``alpha`` of Eq. (3.28), 1/rad (default ``20 / pi``).
+    safety_distance : float
+        ``d_s``, m: the barrier keeps the point farther than this from every
+        obstacle (0.05 m: the end-effector point, not the tool's extent).
+    influence_distance : float
+        ``d_0``, m (> ``d_s``): obstacles farther than this exert nothing.
+        Between ``d_s`` and ``d_0`` the steering term is weighted by
+        ``w = (exp(-4 u) - exp(-4)) / (1 - exp(-4))``, ``u = (d - d_s) /
+        (d_0 - d_s)`` (1 at ``d_s``, 0 at ``d_0``, continuous), so the
+        avoidance is local: 0.45 m, a decay length of 0.1 m.
+    barrier_width : float
+        Width of the barrier band above ``d_s``, m (0 disables the barrier):
+        the barrier acts for ``d < d_b = d_s + barrier_width``.
+    barrier_gain : float
+        ``eta`` of the barrier potential, m²/s² (0 disables the barrier).
+    max_barrier_acceleration : float
+        Cap of each obstacle's barrier acceleration, m/s² (keeps the
+        explicit step finite if a start lies inside the band).
+    goal : ndarray, shape (d,), optional
+        The goal the motion is configured to. An obstacle closer to it than
+        ``d_b`` gets its barrier band shrunk to end at the goal (none if the
+        goal is within ``d_s``), so the goal remains the only rest point of
+        the barrier-free region (:attr:`goal_conflicts` lists the latter).
+    """
+
+    obstacles: ClosestPoints
+    gain: float = 1000.0
+    alpha: float = 20.0 / math.pi
+    safety_distance: float = 0.05
+    influence_distance: float = 0.45
+    barrier_width: float = 0.05
+    barrier_gain: float = 0.1
+    max_barrier_acceleration: float = 100.0
+    goal: np.ndarray | None = None
+    _eps: float = field(default=1e-12, repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.obstacles, ClosestPoints):
+            raise TypeError(
+                "ClosestPointCoupling.obstacles must provide names, __len__, nearest(x, within) "
+                f"and clearance(path), got {type(self.obstacles).__name__}"
+            )
+        for name in ("gain", "alpha", "max_barrier_acceleration"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ClosestPointCoupling.{name} must be positive, got {value}")
+            setattr(self, name, value)
+        for name in ("safety_distance", "barrier_width", "barrier_gain"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"ClosestPointCoupling.{name} must be >= 0, got {value}")
+            setattr(self, name, value)
+        self.influence_distance = float(self.influence_distance)
+        if not (
+            math.isfinite(self.influence_distance)
+            and self.influence_distance > self.safety_distance
+        ):
+            raise ValueError(
+                "ClosestPointCoupling.influence_distance must exceed safety_distance "
+                f"({self.safety_distance}), got {self.influence_distance}"
+            )
+        self._decay_floor = math.exp(-_WEIGHT_DECAY)
+        self._edges: dict[int, float] = {}
+        self.goal_conflicts: tuple[int, ...] = ()
+        if self.goal is not None:
+            self.set_goal(self.goal)
+
+    @property
+    def barrier_edge(self) -> float:
+        """``d_b = d_s + barrier_width``, m."""
+        return self.safety_distance + self.barrier_width
+
+    @property
+    def _barrier_on(self) -> bool:
+        return self.barrier_width > 0 and self.barrier_gain > 0
+
+    @property
+    def _reach(self) -> float:
+        """Distance beyond which an obstacle exerts nothing, m."""
+        return max(self.influence_distance, self.barrier_edge if self._barrier_on else 0.0)
+
+    def set_goal(self, goal: np.ndarray) -> None:
+        """Shrink the barrier bands of obstacles near ``goal`` (shape (d,), m); see ``goal``."""
+        g = np.asarray(goal, dtype=float).reshape(-1)
+        if not np.isfinite(g).all():
+            raise ValueError(f"ClosestPointCoupling.goal must be finite, got {g.tolist()}")
+        self.goal = g
+        self._edges = {}
+        conflicts = []
+        if self._barrier_on and len(self.obstacles):
+            for _, di, i in self.obstacles.nearest(g.tolist(), self.barrier_edge):
+                self._edges[i] = max(di, self.safety_distance)
+                if di <= self.safety_distance:
+                    conflicts.append(i)
+        self.goal_conflicts = tuple(conflicts)
+
+    def weight(self, distance: float) -> float:
+        """Steering weight ``w(d)`` in [0, 1] of an obstacle at ``distance`` m."""
+        span = self.influence_distance - self.safety_distance
+        u = min(max((distance - self.safety_distance) / span, 0.0), 1.0)
+        return (math.exp(-_WEIGHT_DECAY * u) - self._decay_floor) / (1.0 - self._decay_floor)
+
+    def barrier(self, distance: float, index: int = -1) -> float:
+        """Barrier acceleration magnitude of obstacle ``index`` at ``distance``, m/s² (>= 0).
+
+        ``-dU/dd`` of ``U = eta / 2 ((d_b - d) / (d - d_s))^2`` for
+        ``d_s < d < d_b`` (0 beyond ``d_b``), capped at
+        ``max_barrier_acceleration``.
+        """
+        if not self._barrier_on:
+            return 0.0
+        edge = self._edges.get(index, self.barrier_edge)
+        band = edge - self.safety_distance
+        if distance >= edge or band <= 0:
+            return 0.0
+        gap = distance - self.safety_distance
+        cap = self.max_barrier_acceleration
+        if gap <= 0:
+            return cap
+        return min(self.barrier_gain * band * (edge - distance) / gap**3, cap)
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``P(x, x_dot)``, shape (d,), m/s² (steering of Eq. 3.34 plus the barrier)."""
+        x = np.asarray(x, dtype=float)
+        return np.array(self.from_lists(x.tolist(), np.asarray(xd, dtype=float).tolist()))
+
+    def from_lists(self, x: list[float], xd: list[float]) -> list[float]:
+        """:meth:`__call__` on Python lists (used by the stepped roll-out)."""
+        d = len(x)
+        out = [0.0] * d
+        near = self.obstacles.nearest(x, self._reach)
+        if not near:
+            return out
+        speed2 = sum(v * v for v in xd)
+        steer = speed2 > self._eps
+        for c, di, i in near:
+            # r points from x into the obstacle: to its nearest point, or away from
+            # that surface point once inside (a signed, negative distance).
+            sign = -1.0 if di < 0 else 1.0
+            rel = [sign * (c[j] - x[j]) for j in range(d)]
+            dist2 = sum(r * r for r in rel)
+            if dist2 <= self._eps * self._eps:
+                continue  # on the surface: no direction
+            if steer and di < self.influence_distance:
+                dot = sum(rel[j] * xd[j] for j in range(d))
+                cross = math.sqrt(max(dist2 * speed2 - dot * dot, 0.0))
+                if cross > self._eps * math.sqrt(dist2 * speed2):
+                    theta = math.atan2(cross, dot)
+                    scale = self.weight(di) * self.gain * theta * math.exp(-self.alpha * theta)
+                    scale /= cross
+                    for j in range(d):
+                        out[j] += scale * (xd[j] * dot - rel[j] * speed2)
+            push = self.barrier(di, i)
+            if push > 0:
+                inv = push / math.sqrt(dist2)
+                for j in range(d):
+                    out[j] -= inv * rel[j]
+        return out
+
+    def clearance(self, x: np.ndarray) -> float:
+        """Smallest distance from a path ``x`` (shape (K, d)) to any obstacle, m."""
+        return float(self.obstacles.clearance(np.asarray(x, dtype=float))[0])
+
+
+class CouplingSum:
+    """The sum of coupling terms (e.g. a model file's point obstacles and a world's)."""
+
+    def __init__(self, *terms: Coupling) -> None:
+        self.terms = terms
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``sum_k P_k(x, x_dot)``, shape (d,), m/s²."""
+        return np.sum([np.asarray(t(x, xd), dtype=float) for t in self.terms], axis=0)
 
 
 # --------------------------------------------------------------------- helpers

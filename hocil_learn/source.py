@@ -27,6 +27,19 @@ then ``hold`` seconds at rest are appended, as
 hold is appended after a motion cut short away from the goal (the velocity
 would jump to 0); after a model that stopped itself at the goal the velocity
 steps from its final (small) value to 0.
+
+World obstacles: with ``obstacles`` (a :class:`hocil_learn.dmp.ClosestPoints`,
+e.g. :class:`hocil.geometry.ObstacleDistances` of the world, wired by
+:func:`hocil.pipeline.learned_source`) a primitive with a coupling slot (the
+DMPs) is rolled out with :class:`hocil_learn.dmp.ClosestPointCoupling` added
+to its own coupling (Eqs. 3.27-3.35 with the obstacles' closest points and a
+safety barrier; the model's coupling is restored afterwards). Only the
+end-effector reference is coupled: the base and the arm links are not, and
+can still hit an obstacle that the reference clears. A world without
+obstacles rolls out exactly as without ``obstacles``. Whatever the model, the
+reference's smallest distance to the obstacles is reported
+(``reference_min_clearance_m`` and the obstacle, in the trajectory's
+parameters), and a warning is logged below the coupling's safety distance.
 """
 
 from __future__ import annotations
@@ -40,6 +53,7 @@ import numpy as np
 
 from hocil.robot import RobotModel
 from hocil.trajectory import TaskTrajectory
+from hocil_learn.dmp import ClosestPointCoupling, ClosestPoints, CouplingSum
 from hocil_learn.rollout import RolloutModel
 
 __all__ = ["LearnedSource"]
@@ -75,6 +89,14 @@ class LearnedSource:
         Source name recorded in the trajectory.
     provenance : dict
         Where the model came from (``model_file``, ``demos``), for the report.
+    obstacles : ClosestPoints, optional
+        The world's obstacles: coupled into a DMP's roll-out (see the module
+        docstring) and used to measure the reference's clearance.
+    world_coupling : bool
+        Couple the obstacles into the roll-out (off: only measure).
+    coupling_options : dict
+        Keyword arguments of :class:`~hocil_learn.dmp.ClosestPointCoupling`
+        (``gain``, ``safety_distance``, ``influence_distance``, ...).
     """
 
     model: RolloutModel
@@ -88,6 +110,9 @@ class LearnedSource:
     hold: float = 0.5
     name: str = "learned"
     provenance: dict[str, Any] = field(default_factory=dict)
+    obstacles: ClosestPoints | None = None
+    world_coupling: bool = True
+    coupling_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot, RobotModel):
@@ -121,6 +146,13 @@ class LearnedSource:
                 "hocil_learn.rollout.RolloutModel: configure(), rollout(), start, goal, "
                 "n_dims_, time_invariant"
             )
+        if self.obstacles is not None and not isinstance(self.obstacles, ClosestPoints):
+            raise TypeError(
+                "LearnedSource.obstacles must be a hocil_learn.dmp.ClosestPoints "
+                f"(names, nearest, clearance), got {type(self.obstacles).__name__}"
+            )
+        # Fail on bad options here, not at the first roll-out.
+        self._world_coupling(None)
 
     def report(self) -> dict[str, Any]:
         """``{"learned": ...}``: which model ran, where it came from, start and goal."""
@@ -135,6 +167,16 @@ class LearnedSource:
                 "goal_position": self.goal,
             }
         }
+
+    def _world_coupling(self, goal: np.ndarray | None) -> ClosestPointCoupling | None:
+        """The world coupling for a roll-out to ``goal``, or None (no obstacles, off, or a DS)."""
+        obstacles = self.obstacles
+        if obstacles is None or not self.world_coupling or not hasattr(self.model, "coupling"):
+            return None
+        coupling = ClosestPointCoupling(obstacles, **self.coupling_options)
+        if goal is not None:
+            coupling.set_goal(goal)
+        return coupling if len(obstacles) else None
 
     def start_position(self) -> np.ndarray:
         """End effector at the start configuration, shape (3,), m."""
@@ -161,7 +203,24 @@ class LearnedSource:
         goal = np.asarray(self.model.goal, dtype=float)
         length = self.duration if self.duration is not None else self.max_duration
         tol = self.tolerance if self.model.time_invariant else None
-        roll = self.model.rollout(dt, length, tol=tol)
+        world = self._world_coupling(goal)
+        if world is None:
+            roll = self.model.rollout(dt, length, tol=tol)
+        else:
+            own = self.model.coupling  # type: ignore[attr-defined]  # a DMP's slot
+            self.model.coupling = world if own is None else CouplingSum(own, world)  # type: ignore[attr-defined]
+            try:
+                roll = self.model.rollout(dt, length, tol=tol)
+            finally:
+                self.model.coupling = own  # type: ignore[attr-defined]
+            for i in world.goal_conflicts:
+                log.warning(
+                    "%s: the goal is within the safety distance (%.3g m) of obstacle %s; "
+                    "its barrier is off",
+                    self.name,
+                    world.safety_distance,
+                    self.obstacles.names[i] if self.obstacles is not None else i,
+                )
         t, x, xd = (np.asarray(a, dtype=float) for a in (roll.t, roll.x, roll.xd))
         if x.ndim != 2 or x.shape[1] != 3 or xd.shape != x.shape:
             raise ValueError(
@@ -207,6 +266,8 @@ class LearnedSource:
             "goal_z": float(goal[2]),
             "goal_error_m": float(np.linalg.norm(x[-1] - goal)),
         }
+        if self.obstacles is not None:
+            params.update(self._clearance(x, world))
         return TaskTrajectory(
             t=times,
             position=x,
@@ -215,3 +276,27 @@ class LearnedSource:
             source=self.name,
             parameters=params,
         )
+
+    def _clearance(
+        self, x: np.ndarray, world: ClosestPointCoupling | None
+    ) -> dict[str, float | str]:
+        """The reference's clearance to the obstacles, for the trajectory's parameters."""
+        assert self.obstacles is not None
+        out: dict[str, float | str] = {"world_coupling": "yes" if world is not None else "no"}
+        if not len(self.obstacles):
+            return out
+        distance, _, index = self.obstacles.clearance(x)
+        out["reference_min_clearance_m"] = float(distance)
+        out["reference_min_clearance_obstacle"] = self.obstacles.names[index]
+        if world is not None:
+            out["safety_distance_m"] = world.safety_distance
+            if distance < world.safety_distance:
+                log.warning(
+                    "%s: the reference comes within %.3g m of obstacle %s, below the "
+                    "coupling's safety distance %.3g m",
+                    self.name,
+                    distance,
+                    self.obstacles.names[index],
+                    world.safety_distance,
+                )
+        return out

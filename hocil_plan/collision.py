@@ -47,31 +47,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from hocil.geometry import obstacle_geometry
 from hocil.robot import RobotModel
 from hocil.world import Obstacle
-
-
-def obstacle_geometry(obstacle: Obstacle) -> coal.CollisionGeometry:
-    """Coal geometry of an obstacle; meshes come checked from :meth:`Obstacle.mesh`."""
-    if obstacle.kind == "box":
-        assert obstacle.size is not None
-        return coal.Box(*map(float, obstacle.size))
-    if obstacle.kind == "sphere":
-        return coal.Sphere(float(obstacle.radius))  # type: ignore[arg-type]
-    if obstacle.kind == "cylinder":
-        return coal.Cylinder(float(obstacle.radius), float(obstacle.length))  # type: ignore[arg-type]
-    if obstacle.kind == "capsule":
-        return coal.Capsule(float(obstacle.radius), float(obstacle.length))  # type: ignore[arg-type]
-    if obstacle.kind == "mesh":
-        mesh = obstacle.mesh()
-        vertices, faces = mesh.scaled(obstacle.scale), mesh.faces
-        bvh = coal.BVHModelOBBRSS()
-        bvh.beginModel(len(faces), len(vertices))
-        bvh.addVertices(vertices)
-        bvh.addTriangles(faces)
-        bvh.endModel()
-        return bvh
-    raise ValueError(f"unknown obstacle kind {obstacle.kind!r}")
 
 
 def obstacle_placement(obstacle: Obstacle) -> pin.SE3:

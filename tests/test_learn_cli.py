@@ -367,14 +367,25 @@ def test_run_learned_dmp_on_the_empty_room(room_demo: Path, tmp_path: Path) -> N
 def test_run_learned_reference_into_an_obstacle_exits_8(
     room_demo: Path, tmp_path: Path, capsys
 ) -> None:
-    """A learned reference ignores obstacles: re-targeted to the default world it hits one."""
+    """Only the end-effector reference is coupled to the obstacles, not the base.
+
+    Re-targeted to the default world, the room's demonstration runs through
+    the pillar (uncoupled: 260 mm deep, measured). The world coupling keeps the
+    end-effector reference 65 mm from it (safety distance 50 mm), but the base
+    still drives into the pillar: exit 8.
+    """
     out = tmp_path / "run"
     argv = ["run", str(DEFAULT), "--source", "dmp", "--demos", str(room_demo)]
     code = main([*argv, "--solver", "reference", "--rate", "250", "--no-plot", "--out", str(out)])
     assert code == EXIT_CONTACT
-    assert "took the robot into collision" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "took the robot into collision" in err and "base_link" in err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["tracked"] and metrics["executed_collision_free"] is False
+    reference = metrics["reference"]
+    assert reference["world_coupling"] == "yes"
+    assert reference["reference_min_clearance_m"] >= reference["safety_distance_m"] == 0.05
+    assert metrics["goal_reached"] is True
 
 
 @pytest.mark.parametrize(("source", "learner"), [("dmp", "dmp"), ("ds", "gmr-ds")])
@@ -408,6 +419,7 @@ def test_run_learned_source_errors(room_demo: Path, tmp_path: Path, capsys) -> N
         ["--demos", str(room_demo)],
         ["--source", "dmp", "--model", str(dmp), "--kernels", "5"],
         ["--source", "dmp", "--demos", str(room_demo), "--learner", "stable-ds"],
+        ["--source", "planner", "--no-world-coupling"],
     ):
         assert main([*base, *extra]) == EXIT_USAGE, extra
 

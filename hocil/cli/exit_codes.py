@@ -13,7 +13,8 @@
       QP, unstable simulation); the partial log is written
 8     tracked, but the robot touched an obstacle (MuJoCo executor; for
       the learned sources dmp and ds also executed configurations in
-      collision, since a learned reference ignores obstacles)
+      collision, since only a DMP's end-effector reference is kept off
+      the obstacles, not the base and links)
 9     invalid demonstration or model file, or demonstrations the model
       cannot be fitted to (the message names the file and the problem)
 10    a scenario file ran, but one of its stated criteria failed (an

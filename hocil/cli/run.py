@@ -125,6 +125,12 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="distance from the goal that the reference and the end effector must reach, m "
         "(default 0.005; exit 11 otherwise)",
     )
+    learned.add_argument(
+        "--no-world-coupling",
+        action="store_true",
+        help="roll a DMP out as learned, without coupling the world's obstacles into it "
+        "(closest points, safety distance 0.05 m; hocil_learn.dmp.ClosestPointCoupling)",
+    )
     run.set_defaults(handler=run_command)
     return run
 
@@ -150,6 +156,7 @@ _RUN_DEFAULTS: dict[str, object] = {
     "learner": None,
     "components": None,
     "kernels": None,
+    "no_world_coupling": False,
 }
 
 
@@ -163,6 +170,8 @@ def _learned_usage(args: argparse.Namespace) -> str | None:
             for flag, value in {"--demos": args.demos, "--model": args.model, **fit}.items()
             if value is not None
         ]
+        if args.no_world_coupling:
+            given.append("--no-world-coupling")
         if given:
             return f"{given[0]} applies only to --source {' or '.join(learned_sources())}"
         return None
@@ -206,6 +215,7 @@ def _config(args: argparse.Namespace) -> RunConfig:
         n_components=args.components,
         n_kernels=args.kernels,
         goal_tolerance=args.goal_tolerance,
+        world_coupling=not args.no_world_coupling,
     )
 
 
@@ -289,6 +299,12 @@ def _summary(m: dict[str, Any]) -> int:
             f"settled at the goal: {reference.get('settled', 'n/a')}, "
             f"goal error {mm(reference.get('goal_error_m'))}"
         )
+        if "reference_min_clearance_m" in reference:
+            print(
+                f"  reference clearance {mm(reference['reference_min_clearance_m'])} "
+                f"(to {reference['reference_min_clearance_obstacle']}; world coupling "
+                f"{reference.get('world_coupling', 'no')})"
+            )
     goal_missed = m.get("goal_reached") is False
     contacts = m.get("robot_obstacle_contacts")
     if contacts:
@@ -296,7 +312,8 @@ def _summary(m: dict[str, Any]) -> int:
         return codes.EXIT_CONTACT
     if m.get("executed_collision_free") is False:
         # The executed configurations are checked for every source: a learned
-        # reference ignores obstacles, and tracking errors can cut corners.
+        # reference keeps only the end effector off the obstacles (the base and
+        # links are not coupled), and tracking errors can cut corners.
         what = "the learned reference took" if learned is not None else "the execution took"
         print(
             f"FAILURE: {what} the robot into collision "
