@@ -367,18 +367,26 @@ def test_run_learned_dmp_on_the_empty_room(room_demo: Path, tmp_path: Path) -> N
 def test_run_learned_reference_into_an_obstacle_is_kept_out_of_contact(
     room_demo: Path, tmp_path: Path, capsys
 ) -> None:
-    """A learned reference ignores obstacles: re-targeted to the default world it runs into one.
+    """A learned reference ignores the robot's body: re-targeted to the default world it hits.
 
-    Without the velocity dampers the robot touches it (exit 8); with them it
-    stops short, collision-free, and the run says the goal was missed (exit 11).
+    Re-targeted to the default world, the room's demonstration runs through
+    the pillar (uncoupled: 260 mm deep, measured). The world coupling keeps the
+    end-effector reference 65 mm from it (safety distance 50 mm), but without
+    the velocity dampers the base still drives into the pillar (exit 8). With
+    them the robot stops short, collision-free, and the run says the goal was
+    missed (exit 11).
     """
     argv = ["run", str(DEFAULT), "--source", "dmp", "--demos", str(room_demo)]
     argv += ["--solver", "reference", "--rate", "250", "--no-plot"]
     out = tmp_path / "undamped"
     assert main([*argv, "--no-dampers", "--out", str(out)]) == EXIT_CONTACT
-    assert "took the robot into collision" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "took the robot into collision" in err and "base_link" in err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["tracked"] and metrics["executed_collision_free"] is False
+    reference = metrics["reference"]
+    assert reference["world_coupling"] == "yes"
+    assert reference["reference_min_clearance_m"] >= reference["safety_distance_m"] == 0.05
     out = tmp_path / "damped"
     assert main([*argv, "--out", str(out)]) == EXIT_GOAL_MISSED
     metrics = json.loads((out / "metrics.json").read_text())
@@ -417,6 +425,7 @@ def test_run_learned_source_errors(room_demo: Path, tmp_path: Path, capsys) -> N
         ["--demos", str(room_demo)],
         ["--source", "dmp", "--model", str(dmp), "--kernels", "5"],
         ["--source", "dmp", "--demos", str(room_demo), "--learner", "stable-ds"],
+        ["--source", "planner", "--no-world-coupling"],
     ):
         assert main([*base, *extra]) == EXIT_USAGE, extra
 
