@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -536,9 +536,12 @@ def run_trajectory(
     proximity = None
     if world is not None and config.dampers and config.tracker.dampers is not None:
         proximity = CollisionChecker(world.robot, world.obstacles, margin=0.0)
-    tracker = Tracker(robot, solver, config.tracker, check=check, proximity=proximity)
     initial = robot.initial_state(trajectory.initial_configuration)
     executor = make_executor(config.executor, world, robot, initial, dt)
+    tracker_config = config.tracker
+    if tracker_config.k1 is None:  # the executor's gain (kinematic: the thesis' 10 /s)
+        tracker_config = replace(tracker_config, k1=executor.task_gain)
+    tracker = Tracker(robot, solver, tracker_config, check=check, proximity=proximity)
     entry = SOURCES.get(config.source)
     tracking_log, fault = track(
         trajectory,

@@ -20,9 +20,17 @@ from hocil_control.mjcf import Scene
 
 
 class Executor(Protocol):
-    """Advances the robot under a joint-velocity command held for one period."""
+    """Advances the robot under a joint-velocity command held for one period.
+
+    ``task_gain`` is the end-effector feedback gain ``k1`` (1/s, Eq. 2.103)
+    the executor is tracked with when the run does not set one: the
+    kinematic executor executes the command exactly and takes the thesis'
+    10 /s; a physics executor, whose joints and wheels lag the command, a
+    higher one.
+    """
 
     name: str
+    task_gain: float
 
     @property
     def state(self) -> ControlState:
@@ -47,6 +55,7 @@ class KinematicExecutor:
     """
 
     name = "kinematic"
+    task_gain = 10.0  # the thesis' k1 (Sec. 2.3.5)
 
     def __init__(self, robot: ControlledRobot, initial: ControlState) -> None:
         self.robot = robot

@@ -339,7 +339,7 @@ def tracking_report(
         reference_completed=completed,
         damper_nearest_distance_m=_stat(near[np.isfinite(near)], np.min),
         tracker=TrackerSettings(
-            k1=config.k1,
+            k1=tracker.k1,
             beta=config.beta,
             c0=config.weights.c0,
             c1=config.weights.c1,

@@ -97,9 +97,10 @@ class TrackingWeights:
         reference. Not in the thesis. The infinity norm shaves the fastest
         joint by about ``c2 / (c_plan + c2)`` of its planned speed, and the
         joint feedback then holds an error of that over its gain. On
-        ``worlds/default.yaml`` (kinematic executor) the largest deviation
-        from the plan is 0.011 rad with ``c_plan = c0 = 0.5`` and 6.7e-4 rad
-        with 50.
+        ``worlds/default.yaml`` (kinematic executor, one plan) the largest
+        deviation from the plan is 0.011 rad with ``c_plan = c0 = 0.5`` and
+        6.7e-4 rad with 50 at a joint feedback of 5 /s; 2.0e-3 and 3.7e-4 rad
+        at 20 /s (the default).
     """
 
     c0: float = 0.5
