@@ -467,14 +467,9 @@ def executed_clearance(
     samples = tracking_log.configuration[::stride].copy()
     if world.robot.is_planar:
         samples[:, 2] = np.angle(np.exp(1j * samples[:, 2]))  # the model's yaw range is [-pi, pi]
-    worst = None
-    worst_k = 0
-    for k, q in enumerate(samples):
-        clearance = checker.min_clearance(q)
-        if worst is None or clearance.distance < worst.distance:
-            worst, worst_k = clearance, k
-    if worst is None:
+    if len(samples) == 0:
         raise ValueError("executed_clearance needs at least one tracked period")
+    worst, worst_k = checker.min_clearance_along(samples)
     return {
         "executed_min_clearance_m": worst.distance,
         "executed_min_clearance_pair": list(worst.pair),

@@ -10,7 +10,10 @@ hangs below joints ``J`` can move further than
 ``delta = sum_{j in J} R_j |q_b[j] - q_a[j]|``, where ``R_j`` bounds the
 distance from joint j to any point of that body (1 for a prismatic joint).
 ``R_j`` comes from the kinematic tree alone (sums of link offsets plus the
-geometry's bounding radius), so the bound holds for every configuration. If
+geometry's bounding radius), so the bound holds for every configuration. For
+a self pair the joints above both bodies are left out: they move the two
+rigidly together, which leaves the pair's distance unchanged (a mobile base's
+drive would otherwise count twice its travel against every self pair). If
 the clearance of every pair at ``q_a`` exceeds the pair's ``delta`` the whole
 segment is free; otherwise the check advances by the fraction of the segment
 that the tightest pair's clearance guarantees, and repeats from there with the
@@ -339,6 +342,7 @@ class CollisionChecker:
         # -1 for an obstacle, which does not move.
         self._pair_first = np.array([i for i, _ in pairs], dtype=int)
         self._pair_second = np.array([j if j < n_robot else -1 for _, j in pairs], dtype=int)
+        self._pair_bounds = self._pair_bound_matrix()
         self._dist_request = coal.DistanceRequest()
         self._dist_result = coal.DistanceResult()
         self.scene: StaticObstacles | None = None
@@ -567,6 +571,51 @@ class CollisionChecker:
         _, i, b = min(candidates)
         return Clearance(float(low), (names[i], names[b]))
 
+    def min_clearance_along(self, samples: np.ndarray) -> tuple[Clearance, int]:
+        """The smallest :meth:`min_clearance` over configurations ``samples``, shape (K, n).
+
+        Exact, but a pair is queried at a sample only if its distance bound
+        there (its last queried distance less its motion bound since, see
+        :meth:`certify_path`) is below the smallest distance found so far; a
+        pair left out cannot be the nearest. (With a large scene every sample
+        is queried in full.)
+
+        Returns
+        -------
+        clearance : Clearance
+            The nearest pair over all samples.
+        index : int
+            The sample where it is.
+
+        Raises
+        ------
+        ValueError
+            If ``samples`` is empty.
+        """
+        q = np.atleast_2d(np.asarray(samples, dtype=float))
+        if len(q) == 0:
+            raise ValueError("min_clearance_along needs at least one configuration")
+        if self.scene is not None:
+            found = [self.min_clearance(x) for x in q]
+            k = min(range(len(found)), key=lambda i: found[i].distance)
+            return found[k], k
+        names = self.geometry_names
+        bound = self._gm_distances(q[0])
+        pair = int(np.argmin(bound))
+        best, where = float(bound[pair]), 0
+        for k in range(1, len(q)):
+            bound -= self._pair_bounds @ np.abs(q[k] - q[k - 1])
+            queried = np.flatnonzero(~(bound >= best))  # NaN bounds are queried too
+            if not len(queried):
+                continue
+            d = self._distances(q[k], queried)
+            bound[queried] = d
+            m = int(np.argmin(d))
+            if d[m] < best:
+                best, pair, where = float(d[m]), int(queried[m]), k
+        i, j = self._gm_pairs[pair]
+        return Clearance(best, (names[i], names[j])), where
+
     # ------------------------------------------------------ large-scene queries
     def _robot_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         """World AABBs of the robot's geometries as placed in geom_data, shape (G, 3) each."""
@@ -637,6 +686,35 @@ class CollisionChecker:
                 reach += lever
                 joint = model.parents[joint]
         return A
+
+    def _pair_bound_matrix(self) -> np.ndarray:
+        """P[p, j] bounds the change of the distance of geom_model pair p per unit of joint j.
+
+        An obstacle pair: its robot geometry's row of :attr:`displacement_bounds`.
+        A self pair: the sum of both geometries' rows less the joints above
+        both (a common ancestor moves the two bodies rigidly together, which
+        leaves their distance unchanged), so a mobile base's drive or turn
+        does not slow the certificate of the arm's self pairs down.
+        """
+        model, A = self.model, self.displacement_bounds
+        objs = self.geom_model.geometryObjects
+
+        def above(g: int) -> set[int]:
+            joint, out = int(objs[g].parentJoint), set()
+            while joint > 0:
+                out.add(model.joints[joint].idx_q)
+                joint = int(model.parents[joint])
+            return out
+
+        P = np.zeros((len(self._gm_pairs), A.shape[1]))
+        for p, (i, j) in enumerate(self._gm_pairs):
+            if j >= self.n_robot_geoms:
+                P[p] = A[i]
+                continue
+            shared = sorted(above(i) & above(j))
+            P[p] = A[i] + A[j]
+            P[p, shared] = 0.0
+        return P
 
     def _distances(self, q: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Distances of the geom_model pairs ``active`` at ``q`` (places its geometries), m."""
@@ -709,11 +787,7 @@ class CollisionChecker:
             first = False
             if np.any(d <= tolerance):
                 return False
-            need = delta_g[self._pair_first[active]] + np.where(
-                self._pair_second[active] >= 0,
-                delta_g[np.maximum(self._pair_second[active], 0)],
-                0.0,
-            )
+            need = self._pair_bounds[active] @ np.abs(q_b - x)
             unsafe = d - tolerance <= need
             if self.scene is not None:
                 need_scene = delta_g[near_g]
@@ -733,8 +807,51 @@ class CollisionChecker:
                 return False
             x = x + step
 
+    def _advance(
+        self,
+        q_a: np.ndarray,
+        q_b: np.ndarray,
+        active: np.ndarray,
+        tolerance: float,
+        min_step: float = 1e-5,
+    ) -> np.ndarray | None:
+        """Conservative advancement of the geom_model pairs ``active`` along ``q_a -> q_b``.
+
+        As :meth:`certify_motion` without a large scene, but returning, per
+        pair of ``active``, a lower bound of its clearance at ``q_b`` less
+        ``tolerance`` (m, > 0), or None if the segment is not certified.
+        """
+        slack = np.empty(len(active))
+        index = np.arange(len(active))
+        x = q_a
+        while True:
+            self.calls += 1
+            d = self._distances(x, active)
+            if np.any(d <= tolerance):
+                return None
+            need = self._pair_bounds[active] @ np.abs(q_b - x)
+            safe = d - tolerance > need
+            slack[index[safe]] = (d - tolerance - need)[safe]
+            if np.all(safe):
+                return slack
+            active, index, d, need = active[~safe], index[~safe], d[~safe], need[~safe]
+            step = float(np.min((d - tolerance) / need)) * (q_b - x)
+            if float(np.max(np.abs(step))) < min_step:
+                return None
+            x = x + step
+
     def certify_path(self, waypoints: np.ndarray, tolerance: float = 0.0) -> tuple[bool, int]:
         """Certify a piecewise-linear path, shape (N, n).
+
+        Each segment is certified by conservative advancement (as
+        :meth:`certify_motion`), but a pair's clearance is carried from one
+        waypoint to the next: a pair whose clearance bound at a waypoint
+        exceeds ``tolerance`` by more than its motion bound over the next
+        segment is safe on it without a distance query, and its bound at the
+        segment's end is that much smaller. Only the pairs whose bound runs
+        out are queried again, so a densely sampled trajectory costs about
+        one query per pair and per clearance used up, not per sample. (With a
+        large scene every segment is certified on its own.)
 
         Returns
         -------
@@ -743,9 +860,31 @@ class CollisionChecker:
         first_bad : int
             Index of the first segment that could not be certified, or -1.
         """
-        for k in range(len(waypoints) - 1):
-            if not self.certify_motion(waypoints[k], waypoints[k + 1], tolerance=tolerance):
+        wp = np.asarray(waypoints, dtype=float)
+        if self.scene is not None:
+            for k in range(len(wp) - 1):
+                if not self.certify_motion(wp[k], wp[k + 1], tolerance=tolerance):
+                    return False, k
+            return True, -1
+        slack: np.ndarray | None = None
+        for k in range(len(wp) - 1):
+            a, b = wp[k], wp[k + 1]
+            if not (self.in_bounds(a) and self.in_bounds(b)):
                 return False, k
+            if slack is None:
+                slack = self._advance(a, b, np.arange(len(self._gm_pairs)), tolerance)
+                if slack is None:
+                    return False, k
+                continue
+            need = self._pair_bounds @ np.abs(b - a)
+            carried = slack > need
+            slack[carried] -= need[carried]
+            queried = np.flatnonzero(~carried)
+            if len(queried):
+                fresh = self._advance(a, b, queried, tolerance)
+                if fresh is None:
+                    return False, k
+                slack[queried] = fresh
         return True, -1
 
 

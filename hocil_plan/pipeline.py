@@ -438,8 +438,7 @@ def _verify_trajectory(
     """
     q = trajectory.q
     step = max(1, len(q) // 2000)
-    clearances = [checker.min_clearance(x) for x in q[::step]]
-    worst = min(clearances, key=lambda c: c.distance)
+    worst, _ = checker.min_clearance_along(q[::step])
     t0 = time.perf_counter()
     certified, bad = (
         checker.certify_path(q, tolerance=tolerance)

@@ -384,3 +384,89 @@ def test_configuration_inside_a_cube(four_cubes: tuple[World, CollisionChecker])
     q[:2] = [-6.0, 4.0]
     assert checker.is_valid(q)
     assert checker.colliding_pairs(q) == []
+
+
+# ------------------------------------------- pair bounds and carried clearance
+def test_pair_bounds_bound_every_pair_distance_change(
+    four_cubes: tuple[World, CollisionChecker],
+) -> None:
+    _, checker = four_cubes
+    rng = np.random.default_rng(19)
+    P = checker._pair_bounds
+    n_self = checker.n_self_pairs
+    assert P.shape == (len(checker.pairs), checker.model.nq)
+    # A common ancestor (the planar base) does not move a self pair's bodies apart.
+    assert np.all(P[:n_self, :3] == 0.0) and np.all(P[n_self:, :3] > 0.0)
+    lo, hi = sampling_box(checker)
+    for k in range(60):
+        q = rng.uniform(lo, hi)
+        dq = rng.normal(size=q.shape) * (1e-3, 0.05, 0.3)[k % 3]
+        change = np.abs(checker.pair_distances(q + dq) - checker.pair_distances(q))
+        assert np.all(change <= P @ np.abs(dq) + 1e-6)  # GJK's tolerance
+        base = np.zeros_like(dq)
+        base[:3] = dq[:3]
+        moved = checker.pair_distances(q + base) - checker.pair_distances(q)
+        np.testing.assert_allclose(moved[:n_self], 0.0, atol=1e-5)
+
+
+def random_dense_paths(
+    checker: CollisionChecker, rng: np.random.Generator, count: int, chords: int = 40
+) -> list[np.ndarray]:
+    """Valid-ended segments of up to 1.5 (configuration units), cut into ``chords`` chords."""
+    out = []
+    for a, b in valid_segments(checker, rng, count, max_length=1.5):
+        out.append(a + np.linspace(0.0, 1.0, chords + 1)[:, None] * (b - a))
+    return out
+
+
+def test_certify_path_carries_clearance_and_agrees_chord_by_chord(
+    four_cubes: tuple[World, CollisionChecker], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _, checker = four_cubes
+    rng = np.random.default_rng(20)
+    queried = [0]
+    distances = checker._distances
+
+    def counted(q: np.ndarray, active: np.ndarray) -> np.ndarray:
+        queried[0] += len(active)
+        return distances(q, active)
+
+    monkeypatch.setattr(checker, "_distances", counted)
+    verdicts = []
+    carried_pairs = chord_pairs = 0
+    for path in random_dense_paths(checker, rng, 30):
+        queried[0] = 0
+        carried = checker.certify_path(path)
+        carried_pairs += queried[0]
+        queried[0] = 0
+        by_chord = next(
+            (
+                (False, k)
+                for k in range(len(path) - 1)
+                if not checker.certify_motion(*path[k : k + 2])
+            ),
+            (True, -1),
+        )
+        chord_pairs += queried[0]
+        assert carried == by_chord
+        if carried[0]:
+            assert fine_check_path(checker, path, resolution=0.005)[0]
+        verdicts.append(carried[0])
+    assert 0 < sum(verdicts) < len(verdicts)  # some paths collide, some do not
+    # Pair distance queries: the carried bounds save most of them.
+    assert carried_pairs < 0.5 * chord_pairs
+
+
+def test_min_clearance_along_is_the_smallest_clearance(
+    four_cubes: tuple[World, CollisionChecker],
+) -> None:
+    _, checker = four_cubes
+    rng = np.random.default_rng(21)
+    for path in random_dense_paths(checker, rng, 8, chords=60):
+        found, k = checker.min_clearance_along(path)
+        each = [checker.min_clearance(q) for q in path]
+        best = min(range(len(each)), key=lambda i: each[i].distance)
+        assert found.distance == pytest.approx(each[best].distance, abs=1e-9)
+        assert each[k].distance == pytest.approx(found.distance, abs=1e-9)
+    with pytest.raises(ValueError):
+        checker.min_clearance_along(np.zeros((0, checker.model.nq)))
