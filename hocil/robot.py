@@ -1,11 +1,13 @@
 """Robot models: kinematics (Pinocchio) and collision geometry (coal) for planning.
 
 A :class:`RobotModel` is built either from a built-in name (``mobile_iiwa``) or
-from any URDF (+ optional SRDF) with a ``fixed`` or ``planar`` base. A planar
-base is modelled, as in thesis Sec. 2.3.2, by two prismatic joints and one
-revolute joint ``(base_x, base_y, base_yaw)`` in front of the URDF's root link,
-so every configuration coordinate is one real number and the planning space
-is a flat ``R^n`` (Eq. 2.80 for the mobile iiwa).
+from any URDF (+ optional SRDF) with a ``fixed``, ``planar`` (holonomic) or
+``differential`` base. A mobile base is modelled, as in thesis Sec. 2.3.2, by
+two prismatic joints and one revolute joint ``(base_x, base_y, base_yaw)`` in
+front of the URDF's root link, so every configuration coordinate is one real
+number and the planning space is a flat ``R^n`` (Eq. 2.80 for the mobile
+iiwa). A differential drive's wheel joints become fixed joints of that model
+and its geometry is read off the URDF (:mod:`hocil.drive`).
 
 A URDF or SRDF is read through :func:`hocil.fields.read_text` (strict UTF-8,
 no binary files) and validated element by element (:func:`check_urdf`,
@@ -28,13 +30,16 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from hocil.drive import DriveGeometry, DriveSpec, check_finite, drive_geometry, fix_wheel_joints
 from hocil.errors import RobotFileError, RobotModelError, WorldFileError
 from hocil.fields import plain, read_text
 from hocil.robots import mobile_iiwa
 
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 BUILTIN_ROBOTS = ("mobile_iiwa",)
-BASE_TYPES = ("fixed", "planar")
+BASE_TYPES = ("fixed", "planar", "differential")
+#: Base types with the planar joints ``BASE_JOINTS`` in front of the root link.
+MOBILE_BASES = ("planar", "differential")
 
 
 @dataclass
@@ -48,7 +53,9 @@ class RobotSpec:
     urdf, srdf : Path or None
         URDF file and optional SRDF (allowed-collision set, named states).
     base : str
-        ``"fixed"`` or ``"planar"``.
+        ``"fixed"``, ``"planar"`` (holonomic) or ``"differential"``.
+    drive : DriveSpec or None
+        The wheels of a ``"differential"`` base (required for it, refused otherwise).
     ee_frame : str or None
         End-effector frame; defaults to the built-in robot's flange, or the
         last frame of the URDF.
@@ -60,6 +67,7 @@ class RobotSpec:
     urdf: Path | None = None
     srdf: Path | None = None
     base: str = "fixed"
+    drive: DriveSpec | None = None
     ee_frame: str | None = None
     package_dirs: list[Path] = field(default_factory=list)
 
@@ -507,13 +515,13 @@ class RobotModel:
     is_planar : bool
         True if the first three coordinates are ``(base_x, base_y, base_yaw)``.
     base_motion : str
-        How the base can move: ``"differential"`` (``mobile_iiwa``: a
-        differential drive whose point P_0 moves only along the heading,
-        thesis Eqs. 2.91-2.95), ``"holonomic"`` (a URDF robot with
-        ``base: planar``) or ``"fixed"``.
-    drive : BaseParameters or None
+        How the base can move: ``"differential"`` (``mobile_iiwa``, or a URDF
+        robot with a ``differential`` base: a differential drive whose point
+        P_0 moves only along the heading, thesis Eqs. 2.91-2.95),
+        ``"holonomic"`` (a URDF robot with ``base: planar``) or ``"fixed"``.
+    drive : DriveGeometry or None
         Geometry of a differential-drive base (wheel radius, half track,
-        mount offset d), None otherwise.
+        mount offset d, wheel joints and speed limit), None otherwise.
     allowed_pairs : set of tuple of str
         Geometry pairs excluded from self-collision checking.
     named_configurations : dict of str to ndarray
@@ -567,19 +575,38 @@ class RobotModel:
             is_planar = True
             ee_default = "iiwa_flange"
             package_dirs: list[str] = []
+            # The built-in's wheel joints are fixed already; its geometry goes
+            # through the same derivation and checks as a URDF robot's.
+            drive_spec: DriveSpec | None = DriveSpec(
+                mobile_iiwa.WHEEL_JOINTS, wheel_velocity=mobile_iiwa.WHEEL_VELOCITY_LIMIT
+            )
         else:
             if spec.urdf is None:
                 raise RobotModelError("a robot needs a built-in name or a URDF path")
             if spec.base not in BASE_TYPES:
-                raise RobotModelError(f"unknown base type {plain(spec.base)}; use fixed or planar")
+                raise RobotModelError(
+                    f"unknown base type {plain(spec.base)}; use {', '.join(BASE_TYPES)}"
+                )
+            if (spec.base == "differential") != (spec.drive is not None):
+                raise RobotModelError(
+                    "a differential base needs its drive (the wheel joints), and only it takes one"
+                )
             urdf_path = Path(spec.urdf)
             file = str(urdf_path)
             urdf_xml, info = read_urdf(urdf_path)
-            is_planar = spec.base == "planar"
+            is_planar = spec.base in MOBILE_BASES
             self.name = urdf_path.stem
             ee_default = None
             package_dirs = [str(p) for p in spec.package_dirs]
             package_dirs.append(str(urdf_path.parent))
+            drive_spec = spec.drive
+        wheels = None
+        if drive_spec is not None:
+            check_finite(drive_spec)
+            # The wheels move the base; in the planning model they are fixed.
+            wheels = fix_wheel_joints(
+                info.root, info.joints, drive_spec, file, allow_fixed=spec.builtin is not None
+            )
         if is_planar:
             urdf_xml = _inject_planar_base(info, file)
         multi = [
@@ -587,22 +614,19 @@ class RobotModel:
         ]
         if multi:
             name, kind = multi[0]
+            hint = (
+                "a driving wheel's joint is declared in the base's wheel_joints"
+                if kind == "continuous"
+                else "a mobile base is declared with base: planar or differential"
+            )
             raise RobotFileError(
                 file,
                 f"joint[{name}].type",
-                f"{kind} joints are not supported (they have more than one coordinate); "
-                "use revolute/prismatic joints, and base: planar for a mobile base",
+                f"{kind} joints are not supported (they have more than one coordinate in "
+                f"Pinocchio); use revolute/prismatic joints ({hint})",
             )
         self.urdf_xml = urdf_xml
         self.is_planar = is_planar
-        # The planner treats every planar base as holonomic (x, y, yaw joints);
-        # the pipeline needs to know which bases cannot move sideways.
-        self.drive: mobile_iiwa.BaseParameters | None = (
-            mobile_iiwa.BASE_PARAMETERS if spec.builtin == "mobile_iiwa" else None
-        )
-        self.base_motion = (
-            "differential" if self.drive is not None else "holonomic" if is_planar else "fixed"
-        )
         try:
             self.model = pin.buildModelFromXML(urdf_xml)
         except (RuntimeError, ValueError) as exc:
@@ -614,6 +638,14 @@ class RobotModel:
         except (RuntimeError, ValueError) as exc:
             raise _mesh_error(file, info, str(exc)) from exc
         _check_collision_meshes(file, info, self.collision_model)
+        # The planner treats every mobile base as holonomic (x, y, yaw joints);
+        # the pipeline needs to know which bases cannot move sideways.
+        self.drive: DriveGeometry | None = None
+        if wheels is not None and drive_spec is not None:
+            self.drive = drive_geometry(self.model, self.collision_model, wheels, drive_spec, file)
+        self.base_motion = (
+            "differential" if self.drive is not None else "holonomic" if is_planar else "fixed"
+        )
         if spec.builtin == "mobile_iiwa":
             self._swap_in_capsules(mobile_iiwa.capsule_links())
         if self.model.nq != self.model.nv:
@@ -674,7 +706,12 @@ class RobotModel:
         upper = np.array(self.model.upperPositionLimit, dtype=float)
         vel = np.array(self.model.velocityLimit, dtype=float)
         acc = np.full(self.n, mobile_iiwa.ARM_ACCELERATION_LIMIT)
-        if self.is_planar:
+        if self.drive is not None:
+            vel[:2] = self.drive.linear_velocity
+            vel[2] = self.drive.angular_velocity
+            acc[:2] = self.drive.linear_acceleration
+            acc[2] = self.drive.angular_acceleration
+        elif self.is_planar:
             vel[:2] = mobile_iiwa.BASE_LINEAR_VELOCITY
             vel[2] = mobile_iiwa.BASE_ANGULAR_VELOCITY
             acc[:2] = mobile_iiwa.BASE_LINEAR_ACCELERATION

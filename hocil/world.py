@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from hocil.errors import RobotModelError
+from hocil.drive import DRIVE_RANGES, DriveSpec
+from hocil.errors import RobotFileError, RobotModelError
 from hocil.fields import FieldReader, describe, paused_gc, plain, read_yaml
 from hocil.meshes import Mesh, load_mesh
 from hocil.robot import (
@@ -384,11 +385,7 @@ def _parse_robot(rd: FieldReader, value: Any, folder: Path) -> RobotModel:
         spec.urdf = _resolve_file(rd, m["urdf"], "robot.urdf", folder)
         if "srdf" in m:
             spec.srdf = _resolve_file(rd, m["srdf"], "robot.srdf", folder)
-        spec.base = rd.string(m.get("base", "fixed"), "robot.base")
-        if spec.base not in BASE_TYPES:
-            raise rd.fail(
-                "robot.base", f"unknown base type '{spec.base}'; use {' or '.join(BASE_TYPES)}"
-            )
+        spec.base, spec.drive = _parse_base(rd, m.get("base", "fixed"))
         dirs = m.get("package_dirs", [])
         if not isinstance(dirs, list):
             raise rd.fail("robot.package_dirs", "expected a list of folders")
@@ -404,8 +401,56 @@ def _parse_robot(rd: FieldReader, value: Any, folder: Path) -> RobotModel:
     try:
         return RobotModel(spec)
     except RobotModelError as exc:
+        if not isinstance(exc, RobotFileError) and exc.field and exc.field.startswith("base."):
+            # A differential base's declaration disagrees with its URDF (hocil.drive).
+            raise rd.fail(f"robot.{exc.field}", exc.reason) from exc
         where = "robot.ee_frame" if "end-effector frame" in str(exc) else "robot"
         raise rd.fail(where, str(exc)) from exc
+
+
+#: Keys of a differential ``robot.base`` mapping besides ``type``.
+DRIVE_KEYS = ("wheel_joints", *DRIVE_RANGES)
+
+
+def _parse_base(rd: FieldReader, value: Any) -> tuple[str, DriveSpec | None]:
+    """``robot.base``: a base type, or a mapping ``{type: differential, wheel_joints: ...}``."""
+    if not isinstance(value, Mapping):
+        kind = rd.string(value, "robot.base")
+        if kind not in BASE_TYPES:
+            raise rd.fail("robot.base", f"unknown base type '{kind}'; use {', '.join(BASE_TYPES)}")
+        if kind == "differential":
+            raise rd.fail(
+                "robot.base",
+                "a differential base is a mapping: {type: differential, wheel_joints: "
+                "[LEFT_JOINT, RIGHT_JOINT], ...} (see worlds/README.md)",
+            )
+        return kind, None
+    m = rd.mapping(value, "robot.base", ("type", *DRIVE_KEYS))
+    kind = rd.choice(
+        rd.require(m, "type", "robot.base"), "robot.base.type", BASE_TYPES, "base type"
+    )
+    if kind != "differential":
+        extra = [k for k in DRIVE_KEYS if k in m]
+        if extra:
+            raise rd.fail(f"robot.base.{extra[0]}", f"only a differential base takes {extra[0]}")
+        return kind, None
+    joints = rd.require(m, "wheel_joints", "robot.base")
+    if not isinstance(joints, list) or len(joints) != 2:
+        raise rd.fail(
+            "robot.base.wheel_joints",
+            f"expected the left and the right wheel joint, [LEFT, RIGHT], got {plain(joints)}",
+        )
+    names = [rd.string(j, f"robot.base.wheel_joints[{i}]", 256) for i, j in enumerate(joints)]
+    if names[0] == names[1]:
+        raise rd.fail(
+            "robot.base.wheel_joints[1]", f"names the left wheel's joint '{names[0]}' again"
+        )
+    numbers = {
+        key: rd.number(m[key], f"robot.base.{key}", low=low, high=high)
+        for key, (low, high) in DRIVE_RANGES.items()
+        if key in m
+    }
+    return kind, DriveSpec((names[0], names[1]), **numbers)
 
 
 def _expand(text: str, folder: Path) -> str:

@@ -1,6 +1,7 @@
 """Differential-drive paths from holonomic plans: turn in place, drive straight, turn in place.
 
-The planner treats the base of ``mobile_iiwa`` as holonomic: its edges are
+The planner treats a differential-drive base (``mobile_iiwa``, or a URDF robot
+with a ``differential`` base, :mod:`hocil.drive`) as holonomic: its edges are
 straight lines in ``q = (x_m, y_m, psi, theta_1..7)`` (thesis Eq. 2.80), where
 ``(x_m, y_m)`` is the arm mount P_M, a distance ``d`` ahead of the wheel-axle
 midpoint P_0 along the heading ``psi``. A differential drive cannot follow
@@ -116,8 +117,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hocil.drive import DriveGeometry
 from hocil.errors import NonholonomicConversionError
-from hocil.robots.mobile_iiwa import BASE_PARAMETERS, BaseParameters
+from hocil.robots.mobile_iiwa import BASE_PARAMETERS
 from hocil.trajectory import JointTrajectory
 from hocil_plan.collision import CollisionChecker
 from hocil_plan.shortcut import path_length
@@ -142,7 +144,9 @@ class DriveConfig:
     Attributes
     ----------
     mount_offset : float
-        d, the distance from P_0 to P_M along the heading, m.
+        d, the distance from P_0 to P_M along the heading, m (0: P_M is the
+        axle midpoint and a turn in place does not move it; negative: P_M
+        is behind the axle).
     max_turn_step : float
         Largest heading change of one chord of a turn in place, rad. P_M
         leaves the arc by at most ``d (1 - cos(max_turn_step / 2))``.
@@ -174,7 +178,11 @@ class DriveConfig:
     certify_tolerance: float | None = None
 
     def __post_init__(self) -> None:
-        positive = ("mount_offset", "max_turn_step", "drive_tolerance", "heading_tolerance")
+        if not math.isfinite(self.mount_offset):
+            raise NonholonomicConversionError(
+                f"DriveConfig.mount_offset must be finite, got {self.mount_offset}"
+            )
+        positive = ("max_turn_step", "drive_tolerance", "heading_tolerance")
         for name in positive:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -304,7 +312,7 @@ def lateral_velocity(q: np.ndarray, qd: np.ndarray, mount_offset: float) -> np.n
     return -qd[:, 0] * np.sin(psi) + qd[:, 1] * np.cos(psi) - mount_offset * qd[:, 2]
 
 
-def wheel_rates(q: np.ndarray, qd: np.ndarray, params: BaseParameters) -> np.ndarray:
+def wheel_rates(q: np.ndarray, qd: np.ndarray, params: DriveGeometry) -> np.ndarray:
     """Wheel speeds that realise the base velocity, Eq. (2.91) inverted.
 
     The forward speed of P_0 is ``v = x_dot_m cos psi + y_dot_m sin psi``
@@ -316,8 +324,8 @@ def wheel_rates(q: np.ndarray, qd: np.ndarray, params: BaseParameters) -> np.nda
     ----------
     q, qd : ndarray, shape (K, n)
         Configurations and velocities.
-    params : BaseParameters
-        Wheel radius r and half track b, m.
+    params : DriveGeometry
+        Wheel radius r and half track b, m (``RobotModel.drive``).
 
     Returns
     -------

@@ -378,7 +378,7 @@ def test_segments_must_join(robot: RobotModel, limits: TimingLimits) -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"max_turn_step": 0.0}, {"mount_offset": -1.0}, {"max_depth": -1}]
+    "kwargs", [{"max_turn_step": 0.0}, {"mount_offset": float("nan")}, {"max_depth": -1}]
 )
 def test_config_is_validated(kwargs: dict[str, float]) -> None:
     with pytest.raises(NonholonomicConversionError):

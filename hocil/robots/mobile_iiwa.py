@@ -108,6 +108,9 @@ _LINK_RADII = (0.11, 0.10, 0.09, 0.09, 0.08, 0.08, 0.07, 0.05)
 
 #: Wheel speed limit, rad/s (1.5 m/s at r = 0.1 m).
 WHEEL_VELOCITY_LIMIT = 15.0
+#: Joints of the left and right driving wheel (fixed joints about +y: the wheels of
+#: the planning model do not turn, see :mod:`hocil.drive`).
+WHEEL_JOINTS = ("wheel_left_joint", "wheel_right_joint")
 #: Limits used for the planar base in planning, m/s, rad/s, m/s^2, rad/s^2.
 BASE_LINEAR_VELOCITY = 1.0
 BASE_ANGULAR_VELOCITY = 1.0
@@ -193,7 +196,7 @@ def mobile_iiwa_urdf(params: BaseParameters = BASE_PARAMETERS) -> str:
   </link>
   <joint name="wheel_{side}_joint" type="fixed">
     <parent link="base_link"/><child link="wheel_{side}"/>
-    <origin xyz="{-d} {sign * b} {r}"/>
+    <origin xyz="{-d} {sign * b} {r}"/><axis xyz="0 1 0"/>
   </joint>""")
     return f"""<?xml version="1.0"?>
 <robot name="mobile_iiwa">
