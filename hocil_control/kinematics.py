@@ -51,9 +51,9 @@ import pinocchio as pin
 
 from hocil.errors import ControlConfigError
 from hocil.robot import RobotModel
-from hocil.robots import mobile_iiwa
 
-#: Names of the wheel joints of the differential-drive base.
+#: Names of the controlled wheel velocities of a differential-drive base (and of
+#: the wheels' hinge joints in the MuJoCo model).
 WHEEL_JOINTS = ("wheel_left", "wheel_right")
 #: Names of the holonomic base velocities of a generic planar base.
 HOLONOMIC_JOINTS = ("base_x", "base_y", "base_yaw")
@@ -87,11 +87,20 @@ class ControlState:
 
 @dataclass(frozen=True)
 class DifferentialDrive:
-    """Differential-drive base geometry (Table 2.4), m."""
+    """Differential-drive base geometry (Table 2.4), m.
+
+    Attributes
+    ----------
+    wheel_radius, half_track, mount_offset : float
+        r, b and d, m.
+    wheel_links : tuple of str
+        The links (frames of the planning model) of the left and right wheel.
+    """
 
     wheel_radius: float
     half_track: float
     mount_offset: float
+    wheel_links: tuple[str, str] = WHEEL_JOINTS
 
     def wheel_map(self, psi: float) -> np.ndarray:
         """``B(psi)``: wheel rates to ``(x_dot_m, y_dot_m, psi_dot)``, shape (3, 2).
@@ -143,7 +152,8 @@ class ControlledRobot:
 
     Three base kinds are supported:
 
-    * ``mobile_iiwa`` (built in): differential drive, ``u = (wheels, arm)``;
+    * a differential drive (``mobile_iiwa``, or a URDF robot with a
+      ``differential`` base: ``RobotModel.drive``), ``u = (wheels, arm)``;
     * a URDF robot with ``base: planar``: holonomic base velocities
       ``(x_dot, y_dot, psi_dot)`` in the world frame, then the arm;
     * a fixed base: the arm joints only.
@@ -153,21 +163,39 @@ class ControlledRobot:
     robot : RobotModel
         The planning model (Pinocchio).
     drive : DifferentialDrive, optional
-        Base geometry; defaults to the built-in one for ``mobile_iiwa``.
-    wheel_velocity_limit : float
-        Wheel speed limit, rad/s (wheels have no position limit, Sec. 2.3.3).
+        Base geometry; defaults to the robot's (``RobotModel.drive``).
+    wheel_velocity_limit : float, optional
+        Wheel speed limit, rad/s (wheels have no position limit, Sec. 2.3.3);
+        defaults to the robot's (``RobotModel.drive.wheel_velocity_limit``).
     """
 
     def __init__(
         self,
         robot: RobotModel,
         drive: DifferentialDrive | None = None,
-        wheel_velocity_limit: float = mobile_iiwa.WHEEL_VELOCITY_LIMIT,
+        wheel_velocity_limit: float | None = None,
     ) -> None:
         self.robot = robot
-        if drive is None and robot.spec.builtin == "mobile_iiwa":
-            p = mobile_iiwa.BASE_PARAMETERS
-            drive = DifferentialDrive(p.wheel_radius, p.half_track, p.mount_offset)
+        geometry = robot.drive
+        if drive is None and geometry is not None:
+            drive = DifferentialDrive(
+                geometry.wheel_radius,
+                geometry.half_track,
+                geometry.mount_offset,
+                geometry.wheel_links,
+            )
+        if wheel_velocity_limit is None:
+            if drive is not None and geometry is None:
+                raise ControlConfigError(
+                    "a differential drive given for a robot without one needs wheel_velocity_limit"
+                )
+            wheel_velocity_limit = geometry.wheel_velocity_limit if geometry is not None else 0.0
+        if drive is not None and not (
+            math.isfinite(wheel_velocity_limit) and wheel_velocity_limit > 0
+        ):
+            raise ControlConfigError(
+                f"the wheel velocity limit must be positive, got {wheel_velocity_limit}"
+            )
         if drive is not None and not robot.is_planar:
             raise ControlConfigError("a differential drive needs a robot with a planar base")
         self.drive = drive

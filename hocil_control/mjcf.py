@@ -11,23 +11,31 @@ Pinocchio's end-effector frame to rounding (the XML stores every number with
 
 Base kinds (see :class:`hocil_control.kinematics.ControlledRobot`)
 -----------------------------------------------------------------
-``differential`` (``mobile_iiwa``)
+``differential`` (``mobile_iiwa``, or a URDF robot with a ``differential`` base)
     The planning model's ``(base_x, base_y, base_yaw)`` joints are replaced by
-    a free joint on the chassis body ``base_link``, whose frame is the planning
+    a free joint on the chassis body (the URDF's root link, ``base_link`` of
+    ``mobile_iiwa``, ``base_footprint`` of TIAGo), whose frame is the planning
     point P_M on the floor (x forward, z up), so the planning coordinates
     ``(x_m, y_m, psi)`` are the chassis frame's position and heading. Two wheel
-    bodies hang from the chassis at the wheel frames of the URDF
-    (``(-d, +-b, r)`` from P_M, i.e. on the axle through P_0) with hinge joints
-    ``wheel_left``/``wheel_right`` about the chassis' +y axis, so a positive
-    wheel rate rolls the robot forward, as in
+    bodies hang from the chassis at the frames of the wheel links
+    (``DifferentialDrive.wheel_links``: ``(-d, +-b, r)`` from P_M, i.e. on the
+    axle through P_0) with hinge joints ``wheel_left``/``wheel_right`` about
+    the chassis' +y axis (expressed in the wheel frame, which a URDF may
+    rotate), so a positive wheel rate rolls the robot forward, as in
     :meth:`~hocil_control.kinematics.DifferentialDrive.wheel_map`. Each wheel
     keeps the planning cylinder (for obstacle and self contacts) and gets a
     *tyre*: a sphere of the wheel radius, colliding with the floor only, so
     that the wheel touches the floor in a single point under its axle (pure
-    rolling, no scrubbing of a line contact when turning). Two frictionless
-    spherical casters (``condim=1``, contacting the floor only) on the
-    chassis' axis of symmetry, ahead of and behind the axle, keep the chassis
-    level. The arm bodies have ``gravcomp="1"``; because MuJoCo applies that
+    rolling, no scrubbing of a line contact when turning). Chassis geometry
+    that reaches the floor (within :attr:`MjcfOptions.support_height`: the
+    URDF's own casters, TIAGo's four spheres) touches it through a
+    frictionless copy (``condim=1``, floor only; the geometry itself keeps
+    its obstacle and self contacts); a chassis without any gets generated
+    frictionless spherical casters (``mobile_iiwa``) on the chassis' axis of
+    symmetry, ahead of and behind the axle. Either keeps the chassis level.
+    Collision meshes in formats MuJoCo does not read (TIAGo's COLLADA files)
+    are written from the triangles Pinocchio loaded for planning. The arm
+    bodies have ``gravcomp="1"``; because MuJoCo applies that
     compensation as an external lift that would also carry the chassis, the
     executor cancels it on the free joint every step (see
     :class:`hocil_control.mujoco_executor.MujocoExecutor`), so the floor
@@ -80,6 +88,7 @@ from typing import Any, Protocol
 import numpy as np
 import pinocchio as pin
 
+from hocil.drive import GEOMETRY_TOLERANCE
 from hocil.errors import MjcfConversionError
 from hocil.world import Obstacle
 from hocil_control.kinematics import WHEEL_JOINTS, ControlledRobot, ControlState, DifferentialDrive
@@ -143,6 +152,11 @@ class MjcfOptions:
     caster_time_constant : float
         ``solref`` time constant of the caster contacts, s: softer than the
         tyres', a spring-loaded caster.
+    support_height : float
+        Chassis geometry of a differential drive whose lowest point is at most
+        this high above the floor at the start is one of the URDF's casters, m:
+        it gets a frictionless support geom like the generated casters, and
+        then no caster is generated.
     contact_time_constant : float
         ``solref`` time constant of every other contact, s (raised to two time
         steps if smaller, as MuJoCo requires).
@@ -177,6 +191,7 @@ class MjcfOptions:
         (-0.4, -0.25),
     )
     caster_time_constant: float = 0.01
+    support_height: float = 0.005
     contact_time_constant: float = 0.005
     contact_impedance: tuple[float, float, float] = (0.95, 0.99, 0.001)
     cone: str = "elliptic"
@@ -228,6 +243,10 @@ class MjcfOptions:
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"MjcfOptions.{name} must be positive and finite, got {value!r}")
+        if not (math.isfinite(self.support_height) and self.support_height >= 0):
+            raise ValueError(
+                f"MjcfOptions.support_height must be >= 0, got {self.support_height!r}"
+            )
         if not (math.isfinite(self.armature) and self.armature >= 0):
             raise ValueError(f"MjcfOptions.armature must be >= 0, got {self.armature!r}")
         if self.cone not in ("elliptic", "pyramidal"):
@@ -421,7 +440,13 @@ class _Assets:
         self.element = element
         self.names: dict[tuple[str, tuple[float, ...]], str] = {}
 
-    def mesh(self, path: Path, scale: np.ndarray, hint: str) -> str:
+    def mesh(self, path: Path, scale: np.ndarray, hint: str, loaded: object | None = None) -> str:
+        """The asset of mesh file ``path`` at ``scale``.
+
+        ``loaded`` is the coal BVH that Pinocchio loaded from the file
+        (vertices scaled): a format MuJoCo does not read (COLLADA, say) is
+        written from its triangles, which are the planning model's.
+        """
         key = (str(path), tuple(float(s) for s in scale))
         if key in self.names:
             return self.names[key]
@@ -430,6 +455,16 @@ class _Assets:
             raise MjcfConversionError(f"mesh file of '{hint}' not found: {path}")
         if path.suffix.lower() in _MUJOCO_MESH_SUFFIXES:
             _sub(self.element, "mesh", name=name, file=str(path), scale=_v(scale))
+        elif loaded is not None and getattr(loaded, "num_tris", 0) > 0:
+            bvh: Any = loaded
+            faces = [bvh.tri_indices(k) for k in range(bvh.num_tris)]
+            _sub(
+                self.element,
+                "mesh",
+                name=name,
+                vertex=_v(np.asarray(bvh.vertices(), dtype=float)),
+                face=" ".join(f"{t[0]} {t[1]} {t[2]}" for t in faces),
+            )
         else:
             # MuJoCo reads STL/OBJ/MSH only; other formats (e.g. COLLADA) go through trimesh.
             import trimesh
@@ -469,7 +504,8 @@ def _coal_geom_attrs(
     if kind.startswith(("BVHModel", "Convex")):
         if not mesh_path:
             raise MjcfConversionError(f"mesh geometry '{name}' has no mesh file")
-        mesh = assets.mesh(Path(mesh_path), np.asarray(mesh_scale, dtype=float), name)
+        loaded = geometry if kind.startswith("BVHModel") else None
+        mesh = assets.mesh(Path(mesh_path), np.asarray(mesh_scale, dtype=float), name, loaded)
         return {"type": "mesh", "mesh": mesh}
     raise MjcfConversionError(
         f"collision geometry '{name}' is a coal {kind}, which has no MuJoCo equivalent "
@@ -489,6 +525,20 @@ def _obstacle_attrs(ob: Obstacle, assets: _Assets) -> dict[str, str]:
         assert ob.mesh_file is not None
         return {"type": "mesh", "mesh": assets.mesh(Path(ob.mesh_file), ob.scale, ob.name)}
     raise MjcfConversionError(f"obstacle '{ob.name}' has unknown type '{ob.kind}'")
+
+
+def _lowest_point(geom: pin.GeometryObject, placement: pin.SE3) -> float:
+    """Lowest z of a collision geometry placed at ``placement``, m (its AABB's for a mesh)."""
+    shape = geom.geometry
+    if type(shape).__name__ == "Sphere":
+        return float(placement.translation[2]) - float(shape.radius)
+    shape.computeLocalAABB()
+    box = shape.aabb_local
+    lo, hi = np.asarray(box.min_, dtype=float), np.asarray(box.max_, dtype=float)
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    return float(np.min(corners @ np.asarray(placement.rotation)[2] + placement.translation[2]))
 
 
 def _obstacle_bottom(ob: Obstacle) -> float:
@@ -582,14 +632,17 @@ class _Builder:
                 f"initial configuration has shape {self.q0.shape}, expected ({self.model.nq},)"
             )
         self.ee_body = ""
+        # Controlled wheel name (the MuJoCo hinge) -> the wheel link's frame.
         self.wheel_frames: dict[str, int] = {}
         if self.kind == "differential":
-            for name in WHEEL_JOINTS:
-                if not self.model.existFrame(name):
+            assert robot.drive is not None
+            for name, link in zip(WHEEL_JOINTS, robot.drive.wheel_links, strict=True):
+                if not self.model.existFrame(link):
                     raise MjcfConversionError(
-                        f"a differential drive needs a link '{name}' in the URDF (the wheel)"
+                        f"a differential drive needs a link '{link}' in the URDF (the wheel)"
                     )
-                self.wheel_frames[name] = self.model.getFrameId(name)
+                self.wheel_frames[name] = self.model.getFrameId(link)
+        self.supports: list[int] = []
 
     # ------------------------------------------------------------ helpers
     def body_name(self, j: int) -> str:
@@ -605,11 +658,12 @@ class _Builder:
         g = self.geoms[gi]
         attrs = _coal_geom_attrs(g.geometry, g.meshPath, g.meshScale, g.name, self.assets)
         attrs.update(_pose_attrs(placement))
+        # Wheels and the URDF's own supports touch the floor through their support geoms.
         is_wheel = self.kind == "differential" and g.parentFrame in self.wheel_frames.values()
         conaffinity = _OBSTACLE_BIT
         if self.opt.self_collisions:
             conaffinity |= _ROBOT_BIT
-            if not is_wheel and self.kind == "differential":
+            if not is_wheel and gi not in self.supports and self.kind == "differential":
                 conaffinity |= _FLOOR_BIT
         _sub(
             body,
@@ -682,6 +736,11 @@ class _Builder:
                 **_pose_attrs(frame.placement),
             )
 
+    def wheel_axis(self, wname: str) -> np.ndarray:
+        """The chassis' +y axis in the frame of wheel ``wname``, shape (3,)."""
+        rotation = np.asarray(self.model.frames[self.wheel_frames[wname]].placement.rotation)
+        return rotation.T @ np.array([0.0, 1.0, 0.0])
+
     # ------------------------------------------------------- robot kinds
     def emit_differential(self, world: ET.Element) -> None:
         model = self.model
@@ -711,13 +770,43 @@ class _Builder:
             wheel_inertias[wname] = local
             inertia = inertia - frame.placement.act(local)
         _inertial(chassis, inertia)
-        for gi, g in enumerate(self.geoms):
-            if g.parentJoint == j_base and g.parentFrame not in self.wheel_frames.values():
-                self._geom_el(chassis, name, gi, g.placement, self.opt.chassis_rgba)
+        chassis_geoms = [
+            gi
+            for gi, g in enumerate(self.geoms)
+            if g.parentJoint == j_base and g.parentFrame not in self.wheel_frames.values()
+        ]
+        # The URDF's own casters (chassis geometry that reaches the floor) carry the
+        # chassis where it has them; otherwise generated ones do.
+        self.supports = [
+            gi
+            for gi in chassis_geoms
+            if _lowest_point(self.geoms[gi], self.geoms[gi].placement) <= self.opt.support_height
+        ]
+        for gi in chassis_geoms:
+            self._geom_el(chassis, name, gi, self.geoms[gi].placement, self.opt.chassis_rgba)
+        caster_solref = _v([max(self.opt.caster_time_constant, 2 * self.timestep), 1.0])
+        for gi in self.supports:
+            g = self.geoms[gi]
+            sname = f"{g.name}_support"
+            _sub(
+                chassis,
+                "geom",
+                name=sname,
+                contype="0",
+                conaffinity=str(_FLOOR_BIT),
+                condim="1",
+                priority="1",
+                solref=caster_solref,
+                rgba="0.1 0.1 0.1 1",
+                group="4",
+                **_coal_geom_attrs(g.geometry, g.meshPath, g.meshScale, sname, self.assets),
+                **_pose_attrs(g.placement),
+            )
+            self.support_geoms.append(sname)
         # Casters: frictionless spheres touching the floor, on the axis of symmetry.
         rc = self.opt.caster_radius
         x0 = -drive.mount_offset
-        for k, (cx, cy) in enumerate(self.opt.caster_positions):
+        for k, (cx, cy) in enumerate(() if self.supports else self.opt.caster_positions):
             cname = f"caster_{k}"
             _sub(
                 chassis,
@@ -730,7 +819,7 @@ class _Builder:
                 conaffinity=str(_FLOOR_BIT),
                 condim="1",
                 priority="1",
-                solref=_v([max(self.opt.caster_time_constant, 2 * self.timestep), 1.0]),
+                solref=caster_solref,
                 rgba="0.1 0.1 0.1 1",
                 group="2",
             )
@@ -740,13 +829,14 @@ class _Builder:
         for k, wname in enumerate(WHEEL_JOINTS):
             frame = model.frames[self.wheel_frames[wname]]
             expected = np.array([-d, b if k == 0 else -b, r])
-            if not np.allclose(frame.placement.translation, expected, atol=1e-9):
+            if not np.allclose(frame.placement.translation, expected, atol=GEOMETRY_TOLERANCE):
                 raise MjcfConversionError(
-                    f"wheel link '{wname}' is at {frame.placement.translation}, but the drive "
-                    f"parameters (r={r}, b={b}, d={d}) put it at {expected}"
+                    f"wheel link '{frame.name}' is at {frame.placement.translation}, but the "
+                    f"drive parameters (r={r}, b={b}, d={d}) put it at {expected}"
                 )
             wbody = _sub(chassis, "body", name=f"{wname}_link", **_pose_attrs(frame.placement))
-            _sub(wbody, "joint", name=wname, type="hinge", axis="0 1 0")
+            # The hinge turns about the chassis' y axis, whatever the wheel frame's orientation.
+            _sub(wbody, "joint", name=wname, type="hinge", axis=_v(self.wheel_axis(wname)))
             self.joint_order.append(wname)
             self.qpos.append(float(self.wheels0[k]) if self.wheels0.size else 0.0)
             _inertial(wbody, wheel_inertias[wname])
@@ -835,7 +925,8 @@ class _Builder:
                 prev = model.frames[frame.previousFrame]
                 if prev.type == pin.FrameType.FIXED_JOINT:
                     inertia = inertia + frame.placement.actInv(prev.placement.act(prev.inertia))
-                spin.append(float(np.asarray(inertia.inertia)[1, 1]))
+                axis = self.wheel_axis(wname)
+                spin.append(float(axis @ np.asarray(inertia.inertia) @ axis))
             m_eff = [Mw[0, 0] + spin[0], Mw[1, 1] + spin[1], *m_eff]
         elif self.kind == "holonomic":
             m_eff = list(np.diag(M)[:3]) + m_eff
@@ -856,6 +947,8 @@ class _Builder:
         names = [g.name for g in self.geoms] + [o.name for o in self.world.obstacles]
         reserved = {FLOOR_GEOM, *(f"caster_{k}" for k in range(len(self.opt.caster_positions)))}
         reserved |= {f"{w}_tyre" for w in WHEEL_JOINTS}
+        if self.kind == "differential":  # support geoms may be made for any chassis geometry
+            reserved |= {f"{g.name}_support" for g in self.geoms}
         clash = sorted({n for n in names if names.count(n) > 1 or n in reserved})
         if clash:
             raise MjcfConversionError(
