@@ -612,6 +612,14 @@ class RobotModel:
         multi = [
             (n, k) for n, k in info.joints.items() if k in ("continuous", "floating", "planar")
         ]
+        if multi and drive_spec is not None and multi[0][1] == "continuous":
+            raise RobotModelError(
+                f"base.wheel_joints: joint {plain(multi[0][0])} of {file} is continuous but "
+                "not one of the wheel_joints (other continuous joints are not supported)",
+                field="base.wheel_joints",
+                reason=f"joint {plain(multi[0][0])} of {file} is continuous but not one of the "
+                "wheel_joints (other continuous joints are not supported)",
+            )
         if multi:
             name, kind = multi[0]
             hint = (
