@@ -537,7 +537,9 @@ class RobotModel:
         :func:`check_urdf` / :func:`check_srdf` refuse, a mesh that cannot be
         loaded, a joint with more than one coordinate or without a positive
         velocity limit, no movable joint; a plain ``RobotModelError`` for an
-        unknown built-in name or base type or a missing end-effector frame.
+        unknown built-in name or base type or a missing end-effector frame,
+        and one whose ``field`` is ``base.<field>`` for a differential drive
+        the URDF does not fit (:func:`hocil.drive.drive_geometry`).
     """
 
     def __init__(self, spec: RobotSpec) -> None:
@@ -613,12 +615,12 @@ class RobotModel:
             (n, k) for n, k in info.joints.items() if k in ("continuous", "floating", "planar")
         ]
         if multi and drive_spec is not None and multi[0][1] == "continuous":
+            reason = (
+                f"joint {plain(multi[0][0])} of {file} is continuous but not one of the "
+                "wheel_joints (other continuous joints are not supported)"
+            )
             raise RobotModelError(
-                f"base.wheel_joints: joint {plain(multi[0][0])} of {file} is continuous but "
-                "not one of the wheel_joints (other continuous joints are not supported)",
-                field="base.wheel_joints",
-                reason=f"joint {plain(multi[0][0])} of {file} is continuous but not one of the "
-                "wheel_joints (other continuous joints are not supported)",
+                f"base.wheel_joints: {reason}", field="base.wheel_joints", reason=reason
             )
         if multi:
             name, kind = multi[0]
