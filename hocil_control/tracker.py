@@ -24,6 +24,7 @@ largest disagreement is recorded. The tracker is the main run's
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
@@ -261,13 +262,12 @@ class Tracker:
         """Preferred controlled velocities that follow a planned configuration trajectory.
 
         The end-effector task stays the constraint; this only steers the
-        redundancy (the ``c0`` term) towards the plan, which matters because
-        the planner certified *its* configurations, not whatever the task QP
-        would pick. The arm gets ``qd_ref + k (q_ref - q)``. For the
-        differential drive the point P_M is fully actuated (``J_m`` of
-        Eq. 2.95 is invertible for ``d != 0``), so the wheels get
-        ``J_m^{-1} (p_dot_ref + k (p_ref - p))``; the heading then follows the
-        path of P_M and cannot track a planned heading independently.
+        redundancy (the plan-following task of stage 2) towards the plan,
+        which matters because the planner certified *its* configurations, not
+        whatever the task QP would pick. The arm (and a holonomic base) gets
+        ``qd_ref + k (q_ref - q)`` with ``k = joint_feedback``. A differential
+        drive gets the wheel rates of :meth:`_drive_reference`, which tracks
+        the planned base *pose*, heading included.
 
         Parameters
         ----------
@@ -292,17 +292,59 @@ class Tracker:
             error[2] = (error[2] + np.pi) % (2.0 * np.pi) - np.pi
         qd = qd_ref + k * error
         if robot.base_kind == "differential":
-            assert robot.drive is not None
-            J_m = robot.drive.wheel_map(float(q[2]))
-            if robot.drive.mount_offset != 0.0:
-                wheels = np.linalg.solve(J_m[:2], qd[:2])
-            else:
-                wheels = np.linalg.lstsq(J_m, qd[:3], rcond=None)[0]
-            out = np.concatenate([wheels, qd[3:]])
+            out = np.concatenate([self._drive_reference(q, q_ref, qd_ref), qd[3:]])
         else:
             out = qd
         self.plan_saturation = float(np.max(np.abs(out) / robot.velocity_limit))
         return np.clip(out, -robot.velocity_limit, robot.velocity_limit)
+
+    def _drive_reference(self, q: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
+        """Wheel rates that track the planned pose of the axle midpoint P_0, shape (2,).
+
+        Not in the thesis (which tracks the end effector only). Steering the
+        mounting point P_M alone (``J_m^{-1}`` of Eq. 2.95) leaves the heading
+        as internal dynamics, unstable when the plan drives backwards: the
+        base then turns round (measured: 3.1 rad off the plan on
+        ``worlds/four_cubes.yaml``). Kanayama et al.'s tracking law (1990,
+        "A stable tracking control method for an autonomous mobile robot"),
+        with the heading term taken with ``|v_r|`` so that it also holds in
+        reverse and an extra heading gain for the turns in place:
+
+            e = R(-psi) (p_ref - p),  e_psi = psi_ref - psi,
+            v = v_r cos e_psi + k e_x,
+            omega = omega_r + v_r k_y e_y + (k_psi |v_r| + k) sin e_psi,
+
+        with ``V = (e_x^2 + e_y^2)/2 + (1 - cos e_psi)/k_y`` decreasing:
+        ``V_dot = -k e_x^2 - (k_psi |v_r| + k) sin^2 e_psi / k_y``.
+        ``k = joint_feedback``; ``k_y = (2 k / 1 m/s)^2`` and
+        ``k_psi = 2 sqrt(k_y)`` damp the lateral error critically at the
+        rate ``2 k |v_r| / (1 m/s)``.
+        """
+        drive = self.robot.drive
+        assert drive is not None
+        k = self.config.joint_feedback
+        k_y = (2.0 * k) ** 2
+        k_psi = 2.0 * math.sqrt(k_y)
+        d = drive.mount_offset
+        psi, psi_r = float(q[2]), float(q_ref[2])
+        heading, heading_r = (
+            np.array([math.cos(psi), math.sin(psi)]),
+            np.array([math.cos(psi_r), math.sin(psi_r)]),
+        )
+        p0 = q[:2] - d * heading
+        p0_r = q_ref[:2] - d * heading_r
+        omega_r = float(qd_ref[2])
+        # P_0's planned velocity: P_M's less the offset's rotation.
+        p0_dot_r = qd_ref[:2] - d * omega_r * np.array([-heading_r[1], heading_r[0]])
+        v_r = float(p0_dot_r @ heading_r)
+        gap = p0_r - p0
+        e_x = float(gap @ heading)
+        e_y = float(-gap[0] * heading[1] + gap[1] * heading[0])
+        e_psi = (psi_r - psi + math.pi) % (2.0 * math.pi) - math.pi
+        v = v_r * math.cos(e_psi) + k * e_x
+        omega = omega_r + v_r * k_y * e_y + (k_psi * abs(v_r) + k) * math.sin(e_psi)
+        r, b = drive.wheel_radius, drive.half_track
+        return np.array([(v - b * omega) / r, (v + b * omega) / r])
 
     def problem(
         self,
