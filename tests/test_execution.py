@@ -158,3 +158,36 @@ def test_reference_clock_slows_under_slack_and_recovers(tmp_path: Path) -> None:
         clock.sample()
         clock.advance(0.0)
     assert clock.tau > tau and clock.rate == pytest.approx(min(1.0, clock.rate_min + 0.1))
+
+
+def test_a_differential_drive_follows_a_reverse_drive_heading_and_all(tmp_path: Path) -> None:
+    """Steering P_M alone turns the base round in reverse; the pose law keeps the heading."""
+    path = tmp_path / "room.yaml"
+    body = "robot: mobile_iiwa\nbounds: {x: [-5, 5], y: [-5, 5]}\nobstacles: []\n"
+    path.write_text(body + "start: {joints: {}}\ngoal: {joints: {}}\n")
+    world = load_world(path)
+    robot = world.robot
+    q0 = robot.named_configurations["nominal"].copy()
+    q1 = q0.copy()
+    q1[0] -= 1.5  # 1.5 m straight back along the heading
+    t = sample_times(4.0, 1e-3)
+    s, s_dot, _ = minimum_jerk(np.clip(t / 3.5, 0.0, 1.0))
+    q = q0 + np.outer(s, q1 - q0)
+    qd = np.outer(s_dot / 3.5, q1 - q0)
+    position = np.array([robot.ee_position(qk) for qk in q])
+    velocity = np.array([robot.ee_jacobian(qk)[:3] @ v for qk, v in zip(q, qd, strict=True)])
+    trajectory = TaskTrajectory(t, position, velocity, q[0].copy(), q, qd, source="planner")
+    start = trajectory.initial_configuration.copy()
+    start[2] += 0.02  # a small heading error to recover from
+    trajectory = replace(trajectory, initial_configuration=start)
+    outcome = run_trajectory(
+        trajectory, ControlledRobot(robot), replace(REFERENCE, dampers=False), world
+    )
+    assert outcome.metrics["tracked"]
+    log = outcome.log
+    assert log.configuration_reference is not None
+    heading_error = np.abs(log.configuration[:, 2] - log.configuration_reference[:, 2])
+    assert heading_error[0] == pytest.approx(0.02)
+    assert heading_error.max() < 0.1  # it never turns round (steering P_M alone: pi)
+    assert heading_error[-1] < 1e-3  # and the initial error is gone
+    assert float(np.abs(log.configuration[-1] - q1).max()) < 2e-3
