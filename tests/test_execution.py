@@ -191,3 +191,19 @@ def test_a_differential_drive_follows_a_reverse_drive_heading_and_all(tmp_path: 
     assert heading_error.max() < 0.1  # it never turns round (steering P_M alone: pi)
     assert heading_error[-1] < 1e-3  # and the initial error is gone
     assert float(np.abs(log.configuration[-1] - q1).max()) < 2e-3
+
+
+HELD_OUT = sorted(
+    [
+        *(Path(__file__).resolve().parent.parent / "worlds" / "heldout").glob("*.yaml"),
+        *(Path(__file__).resolve().parent.parent / "benchmarks" / "tiago").glob("*.yaml"),
+    ]
+)
+
+
+@pytest.mark.parametrize("path", HELD_OUT, ids=[p.stem for p in HELD_OUT])
+def test_the_held_out_worlds_load_with_valid_start_configurations(path: Path) -> None:
+    world = load_world(path)
+    checker = CollisionChecker(world.robot, world.obstacles)
+    if world.start.configuration is not None:
+        assert checker.is_valid(np.asarray(world.start.configuration))
