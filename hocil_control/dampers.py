@@ -48,21 +48,29 @@ class DamperConfig:
     Attributes
     ----------
     influence : float
-        ``d_i``, m: pairs closer than this get a row. The planner certifies
-        its paths with a clearance of a few millimetres, so the dampers of a
-        plan that is followed engage only close to its tightest passages.
+        ``d_i``, m: pairs closer than this get a row.
     safety : float
         ``d_s``, m: the distance the dampers hold (below the planner's
-        default clearance of 2 mm, so they never fight a certified plan).
+        default clearance of 2 mm, so they do not fight a certified plan).
     gain : float
         ``xi``, m/s: approach speed allowed at ``d = d_i``.
+
+        ``d_i`` and ``xi`` are chosen so that a certified plan is not
+        deflected. The mobile iiwa's link-3 and link-5 capsules are 14.5 mm
+        apart whenever joint 4 is straight, and that distance has a kink there
+        (its gradient flips as joint 4 crosses 0). With ``d_i = 5 cm`` and
+        ``xi = 0.5 m/s`` the dampers allow it to close at only 0.14 m/s there,
+        and one plan of ``worlds/four_cubes.yaml`` (``--seed 17 --time 2``)
+        was pushed 0.087 rad off. With ``d_i = 3 cm`` and ``xi = 2 m/s`` the
+        allowance there is 0.95 m/s, and the deviation is 8.9e-4 rad, as with no
+        dampers at all. A pair 1 mm apart may still close at 34 mm/s.
     max_pairs : int
         Rows of the damper block (the nearest pairs).
     """
 
-    influence: float = 0.05
-    safety: float = 0.001
-    gain: float = 0.5
+    influence: float = 0.03
+    safety: float = 0.0005
+    gain: float = 2.0
     max_pairs: int = 8
 
     def __post_init__(self) -> None:

@@ -41,7 +41,7 @@ from hocil_control.checks import check_fields
 from hocil_control.dampers import DamperConfig, damper_rows
 from hocil_control.kinematics import ControlledRobot, ControlState
 from hocil_control.limits import merged_velocity_bounds
-from hocil_control.qp import QPSolver, QuadraticProgram, SolverResult
+from hocil_control.qp import QPSolver, QuadraticProgram, SolverResult, VelocityBounds
 from hocil_control.tracking_qp import QPOptions, TrackingProblem, TrackingQPBuilder, TrackingWeights
 
 log = logging.getLogger(__name__)
@@ -384,6 +384,9 @@ class Tracker:
         if joint_reference is not None:
             preferred = self.joint_velocity_reference(state, *joint_reference)
             weights = self._reference_weights
+            self.plan_saturation = max(
+                self.plan_saturation, _braking_ratio(joint_reference[1], robot, bounds)
+            )
         dampers = None
         damping = self.config.dampers
         if self.proximity is not None and damping is not None:
@@ -593,6 +596,28 @@ class Tracker:
                 f"direction (slack |w| = {np.linalg.norm(slack):.3g} m/s)",
                 time=t,
             )
+
+
+def _braking_ratio(qd_ref: np.ndarray, robot: ControlledRobot, bounds: VelocityBounds) -> float:
+    """Largest ratio of a planned joint velocity to its merged bound (Eq. 2.100).
+
+    Near a position limit the merged bound brakes a joint before the plan
+    does (``beta (q_max - q)``); a plan that runs up to the limit at speed is
+    then followed with a lag of its speed over ``beta``, unless the reference
+    clock slows (:mod:`hocil_control.time_scaling`). Only the joints with
+    position limits count: the wheels' speed is in
+    :meth:`Tracker.joint_velocity_reference`.
+    """
+    offset = robot.arm_offset
+    ff = np.asarray(qd_ref[offset:], dtype=float)
+    lower = bounds.lower[robot.n_base :]
+    upper = bounds.upper[robot.n_base :]
+    bound = np.where(ff > 0.0, upper, -lower)
+    moving = np.abs(ff) > 1e-6
+    if not moving.any():
+        return 0.0
+    room = np.maximum(bound[moving], 1e-9)
+    return float(np.max(np.abs(ff[moving]) / room))
 
 
 def _nonfinite_message(state: ControlState, position: np.ndarray, velocity: np.ndarray) -> str:
