@@ -785,6 +785,15 @@ class _Builder:
         for gi in chassis_geoms:
             self._geom_el(chassis, name, gi, self.geoms[gi].placement, self.opt.chassis_rgba)
         caster_solref = _v([max(self.opt.caster_time_constant, 2 * self.timestep), 1.0])
+        # Supports and casters touch only the floor, frictionless (condim 1).
+        support_contact = {
+            "contype": "0",
+            "conaffinity": str(_FLOOR_BIT),
+            "condim": "1",
+            "priority": "1",
+            "solref": caster_solref,
+            "rgba": "0.1 0.1 0.1 1",
+        }
         for gi in self.supports:
             g = self.geoms[gi]
             sname = f"{g.name}_support"
@@ -792,13 +801,8 @@ class _Builder:
                 chassis,
                 "geom",
                 name=sname,
-                contype="0",
-                conaffinity=str(_FLOOR_BIT),
-                condim="1",
-                priority="1",
-                solref=caster_solref,
-                rgba="0.1 0.1 0.1 1",
                 group="4",
+                **support_contact,
                 **_coal_geom_attrs(g.geometry, g.meshPath, g.meshScale, sname, self.assets),
                 **_pose_attrs(g.placement),
             )
@@ -815,13 +819,8 @@ class _Builder:
                 type="sphere",
                 size=_f(rc),
                 pos=_v([x0 + cx, cy, rc]),
-                contype="0",
-                conaffinity=str(_FLOOR_BIT),
-                condim="1",
-                priority="1",
-                solref=caster_solref,
-                rgba="0.1 0.1 0.1 1",
                 group="2",
+                **support_contact,
             )
             self.support_geoms.append(cname)
         # Wheels.

@@ -151,7 +151,7 @@ def run_learned(world_file: str, seed: int, source: str, config: RunConfig) -> d
             world, 5, 0.01, np.random.default_rng(seed), time_limit=config.time_limit, seed=seed
         )
         with tempfile.TemporaryDirectory() as folder:
-            files = tuple(str(save_demonstrations(Path(folder) / "demos.npz", demos)) for _ in [0])
+            files = (str(save_demonstrations(Path(folder) / "demos.npz", demos)),)
             cfg = replace(config, source=source, seed=seed, demos=files)
             outcome = run_world(world, cfg)
     except HocilError as exc:
