@@ -232,7 +232,9 @@ class MujocoExecutor:
     #: ``k1`` of Eq. (2.103), 1/s. The wheels and joints lag the command in the
     #: physics, and the error that leaves is about that lag over ``k1``: on
     #: ``worlds/heldout/iiwa_near_table.yaml`` the EE error max is 12.2 mm at
-    #: the thesis' 10 /s and 4.1 mm at 30 /s (``tools/bench_execution.py``).
+    #: the thesis' 10 /s and 4.1 mm at 30 /s for one plan; over 20 seeds the
+    #: median at 30 /s is 7 mm (``python tools/bench_execution.py --worlds
+    #: worlds/heldout/iiwa_near_table.yaml --executors mujoco --k1 10``, or 30).
     task_gain = 30.0
 
     def __init__(

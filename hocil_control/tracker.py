@@ -98,7 +98,9 @@ class TrackerConfig:
         references such as the thesis' curves. In MuJoCo the base lags its
         plan (the wheels' loops and the tyres): on
         ``worlds/heldout/iiwa_near_table.yaml`` the largest deviation from the
-        plan is 0.022 rad (the heading) at 5 /s and 0.006 rad at 20 /s.
+        plan is 0.022 rad (the heading) at 5 /s and 0.006 rad at 20 /s, one
+        plan (``python tools/bench_execution.py --worlds
+        worlds/heldout/iiwa_near_table.yaml --executors mujoco --joint-feedback 5``).
     base_reference_weight : float
         Weight of the base joints (wheels) relative to the arm's in ``W`` of
         Eq. (2.101) when following a joint-space reference. The planner

@@ -100,7 +100,8 @@ class TrackingWeights:
         ``worlds/default.yaml`` (kinematic executor, one plan) the largest
         deviation from the plan is 0.011 rad with ``c_plan = c0 = 0.5`` and
         6.7e-4 rad with 50 at a joint feedback of 5 /s; 2.0e-3 and 3.7e-4 rad
-        at 20 /s (the default).
+        at 20 /s (the default); ``python tools/bench_execution.py --worlds
+        worlds/default.yaml --ablation`` runs both weightings on the same plans.
     """
 
     c0: float = 0.5

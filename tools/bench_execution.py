@@ -51,6 +51,7 @@ from hocil.errors import HocilError
 from hocil.pipeline import RunConfig, demos_from_world, make_source, run_trajectory
 from hocil.world import load_world
 from hocil_control.kinematics import ControlledRobot
+from hocil_control.tracker import TrackerConfig
 from hocil_control.tracking_qp import TrackingWeights
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -221,8 +222,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ablation", action="store_true", help="also run the thesis' tracker")
     parser.add_argument("--learned", action="store_true", help="also run DMP and DS sources")
     parser.add_argument("--json", type=Path, help="write every run's figures here")
+    parser.add_argument(
+        "--k1", type=float, help="task feedback gain, 1/s (default: the executor's)"
+    )
+    parser.add_argument(
+        "--joint-feedback", type=float, help="plan-following feedback gain, 1/s (default 20)"
+    )
     args = parser.parse_args(argv)
-    config = RunConfig(solver=args.solver, time_limit=args.time)
+    tracker = TrackerConfig(k1=args.k1)
+    if args.joint_feedback is not None:
+        tracker = replace(tracker, joint_feedback=args.joint_feedback)
+    config = RunConfig(solver=args.solver, time_limit=args.time, tracker=tracker)
     rows: list[dict[str, Any]] = []
     learned: list[dict[str, Any]] = []
     wall = time.perf_counter()
