@@ -123,6 +123,9 @@ class DriveGeometry:
         URDF joints of the left and right wheel (fixed in the kinematic model).
     wheel_links : tuple of str
         Their child links (frames of the kinematic model).
+    wheel_effort_limit : float or None
+        The wheels' URDF ``<limit effort>`` (the smaller one), N m; None
+        without one. The MuJoCo model limits the wheel torques to it.
     linear_velocity, angular_velocity : float
         Base speed limits of planning, m/s and rad/s.
     linear_acceleration, angular_acceleration : float
@@ -135,6 +138,7 @@ class DriveGeometry:
     wheel_velocity_limit: float
     wheel_joints: tuple[str, str]
     wheel_links: tuple[str, str]
+    wheel_effort_limit: float | None = None
     linear_velocity: float = DEFAULT_LINEAR_VELOCITY
     angular_velocity: float = DEFAULT_ANGULAR_VELOCITY
     linear_acceleration: float = DEFAULT_LINEAR_ACCELERATION
@@ -158,12 +162,15 @@ class WheelJoint:
         Unit axis in the joint frame.
     velocity : float or None
         ``<limit velocity>``, rad/s.
+    effort : float or None
+        ``<limit effort>``, N m (the wheel motor's torque limit).
     """
 
     name: str
     child: str
     axis: np.ndarray
     velocity: float | None
+    effort: float | None = None
 
 
 def fix_wheel_joints(
@@ -227,6 +234,7 @@ def fix_wheel_joints(
         axis = np.array([float(v) for v in (xyz or "1 0 0").split()])  # URDF default: x
         limit = el.find("limit")
         velocity = float(limit.get("velocity", "0")) if limit is not None else 0.0
+        effort = float(limit.get("effort", "0")) if limit is not None else 0.0
         child = el.find("child")
         assert child is not None  # check_urdf requires it
         out.append(
@@ -235,6 +243,7 @@ def fix_wheel_joints(
                 str(child.get("link")),
                 axis / np.linalg.norm(axis),
                 velocity if velocity > 0 else None,
+                effort if 0 < effort < math.inf else None,
             )
         )
         el.set("type", "fixed")
@@ -383,6 +392,7 @@ def drive_geometry(
         limits = [w.velocity for w in wheels if w.velocity is not None]
         wheel_velocity = min(limits) if limits else DEFAULT_WHEEL_VELOCITY
     reach = DEFAULT_WHEEL_SHARE * radius * wheel_velocity
+    efforts = [w.effort for w in wheels if w.effort is not None]
     return DriveGeometry(
         wheel_radius=float(radius),
         half_track=b,
@@ -390,6 +400,7 @@ def drive_geometry(
         wheel_velocity_limit=float(wheel_velocity),
         wheel_joints=(wheels[0].name, wheels[1].name),
         wheel_links=(wheels[0].child, wheels[1].child),
+        wheel_effort_limit=min(efforts) if efforts else None,
         linear_velocity=_given(spec.linear_velocity, min(DEFAULT_LINEAR_VELOCITY, reach)),
         angular_velocity=_given(spec.angular_velocity, min(DEFAULT_ANGULAR_VELOCITY, reach / b)),
         linear_acceleration=_given(spec.linear_acceleration, DEFAULT_LINEAR_ACCELERATION),

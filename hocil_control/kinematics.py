@@ -95,12 +95,16 @@ class DifferentialDrive:
         r, b and d, m.
     wheel_links : tuple of str
         The links (frames of the planning model) of the left and right wheel.
+    wheel_effort_limit : float or None
+        Torque limit of each wheel motor, N m (the URDF's), None if unknown;
+        only the physics executor uses it.
     """
 
     wheel_radius: float
     half_track: float
     mount_offset: float
     wheel_links: tuple[str, str] = WHEEL_JOINTS
+    wheel_effort_limit: float | None = None
 
     def wheel_map(self, psi: float) -> np.ndarray:
         """``B(psi)``: wheel rates to ``(x_dot_m, y_dot_m, psi_dot)``, shape (3, 2).
@@ -183,6 +187,7 @@ class ControlledRobot:
                 geometry.half_track,
                 geometry.mount_offset,
                 geometry.wheel_links,
+                geometry.wheel_effort_limit,
             )
         if wheel_velocity_limit is None:
             if drive is not None and geometry is None:

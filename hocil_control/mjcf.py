@@ -67,13 +67,29 @@ Every controlled joint (``ControlledRobot.joint_names``, in that order) has a
 joint as ``kv = M_eff / tau`` with the effective inertia ``M_eff`` at the
 initial configuration (the diagonal of Pinocchio's joint-space inertia
 matrix; for a wheel, ``B^T M_base B`` of the rolling robot plus the wheel's
-spin inertia) and a velocity-loop time constant ``tau``
-(:attr:`MjcfOptions.velocity_time_constant`, 1 ms). With the
-``implicitfast`` integrator the damping-like actuator is integrated
-implicitly, so such stiff gains are stable at a 1 ms step; the tracking lag
-of a ramp-free step command is then about ``u tau`` in position (measured in
-``tests/test_mujoco.py``). Arm joints are force-limited by the URDF efforts
-(:attr:`MjcfOptions.effort_limits`); wheels are limited by traction only.
+spin inertia) and a velocity-loop time constant ``tau``: 1 ms for the arm
+(:attr:`MjcfOptions.velocity_time_constant`), 10 ms for the wheels
+(:attr:`MjcfOptions.wheel_time_constant`). With the ``implicitfast``
+integrator the damping-like actuator is integrated implicitly, so such stiff
+gains are stable at a 1 ms step; the tracking lag of a ramp-free step command
+is then about ``u tau`` in position (measured in ``tests/test_mujoco.py``).
+
+The wheels get the slower loop because the wheel joint speed is measured
+relative to the chassis: a 1 ms loop answers every pitch oscillation of the
+chassis on its tyres and casters with a wheel torque, whose reaction pitches
+the chassis again. On ``worlds/default.yaml`` (seed 0, ``max_iterations``
+4000) that loop made the tyres lose floor contact on 28 % of the steps of a
+braking phase and slip at about 7 cm/s, and the end effector lagged by up to
+6.8 mm; at 10 ms the tyres stay in contact, the wheel torque peaks at 9 N m
+instead of saturating, and the EE error max is 0.40 mm (5 ms: 0.93 mm,
+20 ms: 1.4 mm, the loop's own lag).
+
+Each wheel is torque-limited by the smaller of
+:attr:`MjcfOptions.wheel_torque_limit` and its URDF effort (TIAGo: 6 N m),
+and by traction. The arm's velocity loops stand for the joint controllers and
+are not force-limited: clamping such stiff loops makes the implicit
+integration diverge (the iiwa at half its speed limit from rest, with its
+URDF efforts as ``forcerange``: joints 1 and 3 run away within 0.4 s).
 """
 
 from __future__ import annotations
@@ -134,7 +150,11 @@ class MjcfOptions:
     Attributes
     ----------
     velocity_time_constant : float
-        Target time constant of every velocity loop, s: ``kv = M_eff / tau``.
+        Target time constant of the arm's (and a holonomic base's) velocity
+        loops, s: ``kv = M_eff / tau``.
+    wheel_time_constant : float
+        Target time constant of a differential drive's wheel velocity loops, s
+        (slower than the arm's; see the module docstring).
     kv : mapping of str to float
         Gains overriding the automatic ones, per controlled joint name,
         N m s/rad (N s/m for a slide).
@@ -144,7 +164,8 @@ class MjcfOptions:
     wheel_friction : float
         Tyre-floor sliding friction coefficient.
     wheel_torque_limit : float or None
-        Torque limit of each wheel actuator, N m (None: unlimited).
+        Torque limit of each wheel actuator, N m; a smaller effort in the
+        URDF wins (None: the URDF's effort where it gives one, else unlimited).
     caster_radius : float
         Radius of the caster spheres, m.
     caster_positions : tuple of (float, float)
@@ -179,6 +200,7 @@ class MjcfOptions:
     """
 
     velocity_time_constant: float = 1.0e-3
+    wheel_time_constant: float = 1.0e-2
     kv: Mapping[str, float] = field(default_factory=dict)
     armature: float = 0.0
     wheel_friction: float = 1.0
@@ -230,6 +252,7 @@ class MjcfOptions:
     def __post_init__(self) -> None:
         positive = {
             "velocity_time_constant": self.velocity_time_constant,
+            "wheel_time_constant": self.wheel_time_constant,
             "wheel_friction": self.wheel_friction,
             "caster_radius": self.caster_radius,
             "caster_time_constant": self.caster_time_constant,
@@ -930,6 +953,8 @@ class _Builder:
         elif self.kind == "holonomic":
             m_eff = list(np.diag(M)[:3]) + m_eff
         kv = np.array(m_eff) / tau
+        if self.kind == "differential":
+            kv[:2] = np.array(m_eff[:2]) / self.opt.wheel_time_constant
         for jname, value in self.opt.kv.items():
             if jname not in names:
                 raise MjcfConversionError(
@@ -939,6 +964,18 @@ class _Builder:
                 raise MjcfConversionError(f"kv of '{jname}' must be positive, got {value}")
             kv[names.index(jname)] = float(value)
         return kv
+
+    def wheel_torque_limit(self) -> float | None:
+        """Torque limit of each wheel actuator, N m, or None (unlimited).
+
+        The smaller of :attr:`MjcfOptions.wheel_torque_limit` and the wheels'
+        URDF effort (:attr:`~hocil_control.kinematics.DifferentialDrive.wheel_effort_limit`).
+        """
+        limits = [self.opt.wheel_torque_limit]
+        if self.robot.drive is not None:
+            limits.append(self.robot.drive.wheel_effort_limit)
+        given = [v for v in limits if v is not None]
+        return min(given) if given else None
 
     # --------------------------------------------------------------- build
     def check_names(self) -> None:
@@ -1063,8 +1100,9 @@ class _Builder:
             kv = self.gains()
             for i, jname in enumerate(robot.controlled_joints):
                 attrs = {"name": jname, "joint": jname, "kv": _f(kv[i])}
-                if self.kind == "differential" and i < 2 and opt.wheel_torque_limit is not None:
-                    attrs["forcerange"] = _v([-opt.wheel_torque_limit, opt.wheel_torque_limit])
+                limit = self.wheel_torque_limit() if self.kind == "differential" else None
+                if i < 2 and limit is not None:
+                    attrs["forcerange"] = _v([-limit, limit])
                 _sub(actuator, "velocity", **attrs)
             return actuator, kv
         for jname in robot.controlled_joints:

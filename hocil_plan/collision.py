@@ -307,6 +307,8 @@ class CollisionChecker:
             gm.addCollisionPair(pin.CollisionPair(i, j))
         #: The pairs of geom_model, as indices into its geometries.
         self._gm_pairs = pairs
+        self._pair_index: np.ndarray | None = None
+        self._gm_local_box: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 3)), np.zeros((0, 3)))
         self.geom_model = gm
         self.geom_data = pin.GeometryData(gm)
         self._set_margin(self.geom_data, self.margin)
@@ -574,13 +576,17 @@ class CollisionChecker:
             Nearest first; ``a`` is a robot body, ``b`` another robot body or
             an obstacle (``joint_b = -1``).
         """
-        d = self._gm_distances(q)
         objects = self.geom_model.geometryObjects
         found: list[ProximityPair] = []
-        for k in np.flatnonzero(d < influence).tolist():
-            i, j = self._gm_pairs[k]
-            result = self.geom_data.distanceResults[k]
-            found.append(self._pair(result, i, j, objects))
+        # Only the pairs whose world AABBs come within ``influence`` can be
+        # closer than it; the exact (GJK or BVH) query is paid for those alone,
+        # which is what makes the dampers affordable on mesh robots (TIAGo:
+        # 18 ms per control period for all pairs).
+        for k in self._pairs_within(q, influence).tolist():
+            result = pin.computeDistance(self.geom_model, self.geom_data, k)
+            if result.min_distance < influence:
+                i, j = self._gm_pairs[k]
+                found.append(self._pair(result, i, j, objects))
         if self.scene is not None:
             geometry, held = self.scene.near(*self._robot_boxes(), influence)
             for g, h in zip(geometry.tolist(), held.tolist(), strict=True):
@@ -598,6 +604,35 @@ class CollisionChecker:
                     found.append(self._pair(result, g, -1, objects, name))
         found.sort(key=lambda pair: pair.distance)
         return found
+
+    def _pairs_within(self, q: np.ndarray, pad: float) -> np.ndarray:
+        """Indices of the geom_model pairs whose world AABBs are within ``pad`` at ``q``.
+
+        Places every geometry at ``q`` (forward kinematics included). The gap
+        between two boxes is a lower bound of the distance between what they
+        hold, so no pair closer than ``pad`` is left out.
+        """
+        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, q)
+        if self._pair_index is None:
+            objects = self.geom_model.geometryObjects
+            lo, hi = [], []
+            for obj in objects:
+                obj.geometry.computeLocalAABB()
+                box = obj.geometry.aabb_local
+                lo.append(np.asarray(box.min_, dtype=float))
+                hi.append(np.asarray(box.max_, dtype=float))
+            low, high = np.array(lo).reshape(-1, 3), np.array(hi).reshape(-1, 3)
+            self._gm_local_box = (0.5 * (low + high), 0.5 * (high - low))
+            self._pair_index = np.array(self._gm_pairs, dtype=np.intp).reshape(-1, 2)
+        local_centre, local_half = self._gm_local_box
+        oMg = self.geom_data.oMg
+        rotation = np.array([m.rotation for m in oMg]).reshape(-1, 3, 3)
+        translation = np.array([m.translation for m in oMg]).reshape(-1, 3)
+        centre = np.einsum("gij,gj->gi", rotation, local_centre) + translation
+        half = np.einsum("gij,gj->gi", np.abs(rotation), local_half)
+        a, b = self._pair_index[:, 0], self._pair_index[:, 1]
+        gap = np.maximum(np.abs(centre[a] - centre[b]) - half[a] - half[b], 0.0)
+        return np.flatnonzero(np.einsum("pi,pi->p", gap, gap) < pad * pad)
 
     def _pair(
         self,

@@ -470,3 +470,38 @@ def test_min_clearance_along_is_the_smallest_clearance(
         assert each[k].distance == pytest.approx(found.distance, abs=1e-9)
     with pytest.raises(ValueError):
         checker.min_clearance_along(np.zeros((0, checker.model.nq)))
+
+
+# ------------------------------------------------------------ proximity
+@pytest.mark.parametrize(("name", "count"), [("four_cubes", 60), ("tabletop", 30)])
+def test_near_finds_exactly_the_pairs_within_the_influence_distance(
+    name: str, count: int, request: pytest.FixtureRequest
+) -> None:
+    """The AABB culling of ``near`` leaves out no pair that every pair's exact distance keeps."""
+    checker = world_checker(request, name)
+    rng = np.random.default_rng(7)
+    influence = 0.05
+    found_any = 0
+    for q in sample(checker, rng, count):
+        pin.computeDistances(checker.model, checker.data, checker.geom_model, checker.geom_data, q)
+        exact = {
+            k: r.min_distance
+            for k, r in enumerate(checker.geom_data.distanceResults)
+            if r.min_distance < influence
+        }
+        objects = checker.geom_model.geometryObjects
+        results = checker.geom_data.distanceResults
+        expected = {}
+        for k in exact:
+            i, j = checker._gm_pairs[k]
+            pair = checker._pair(results[k], i, j, objects)
+            expected[pair.names] = pair.distance
+        near = checker.near(q, influence)
+        got = {p.names: p.distance for p in near}
+        assert got.keys() == expected.keys()
+        for names, d in expected.items():
+            # EPA's penetration depths agree to its tolerance only.
+            assert got[names] == pytest.approx(d, abs=1e-5)
+        assert [p.distance for p in near] == sorted(p.distance for p in near)
+        found_any += len(near)
+    assert found_any > 0  # the samples do come close to something

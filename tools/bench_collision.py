@@ -75,6 +75,12 @@ def main() -> int:
             )
         )
     rows.append(("min_clearance (all pairs)", t_dist))
+    # The dampers' proximity query: pairs within 3 cm, AABB-culled, against
+    # every pair's exact distance (what it computed before the culling).
+    influence = 0.03
+    near_qs = qs[: max(200, args.samples // 5)]
+    t_near = _time_per_call(lambda q: single.near(q, influence), near_qs)
+    rows.append((f"near (pairs within {influence * 100:.0f} cm, AABB-culled)", t_near))
     valid = qs[ok][:100]
     segs = [(a, a + rng.uniform(-0.1, 0.1, size=a.size)) for a in valid]
     t0 = time.perf_counter()
