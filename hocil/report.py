@@ -188,6 +188,10 @@ class PlanReport(Report):
         Densely sampled ``|qd| / limit`` and ``|qdd| / limit``.
     timing_gridpoints, timing_dense_samples, timing_refinements : int
         TOPPRA gridpoints, dense-check samples and waypoint refinements.
+    timing_margin_m : float
+        Clearance the spline of the time parameterisation is held to, m: the
+        planner's ``clearance``, or half the clearance the certified path
+        itself keeps where that is less (the spline converges to the path).
     collision_checks_total : int
         Configurations checked by the whole run.
     """
@@ -234,6 +238,7 @@ class PlanReport(Report):
     timing_gridpoints: int | None = optional()
     timing_dense_samples: int | None = optional()
     timing_refinements: int | None = optional()
+    timing_margin_m: float | None = optional()
     collision_checks_total: int | None = optional()
 
 

@@ -283,3 +283,51 @@ def test_limits_from_robot_applies_scales_and_overrides() -> None:
     assert lim.planar_base
     # The robot's own limits are untouched.
     np.testing.assert_allclose(robot.limits.velocity, nominal.velocity)
+
+
+# ------------------------------------------- the spline of a path within the margin
+def test_a_path_inside_the_planner_margin_is_timed_against_its_own_clearance() -> None:
+    """An edge that passes within the planner's margin (but not into contact) still times.
+
+    The spline converges to the path, so it can never keep a margin the path
+    does not keep: it is held to half the path's own clearance there, and the
+    timed trajectory stays collision-free.
+    """
+    from pathlib import Path
+
+    from hocil.world import load_world
+    from hocil_plan.collision import CollisionChecker
+    from hocil_plan.pipeline import _PlanRun
+
+    world = load_world(Path(__file__).resolve().parent.parent / "worlds" / "tabletop.yaml")
+    run = _PlanRun(world, "bi2rrtstar", 1.0, 0)
+    margin = run.checker.margin
+    assert margin > 0
+    free = CollisionChecker(world.robot, world.obstacles, margin=0.0)
+    # Turning joint 2 from the start swings the hand into box_a (at about
+    # 0.7 rad); bisection finds a configuration 40-60 % of the margin from it.
+    a = np.asarray(world.start.configuration, dtype=float)
+    b = a.copy()
+    b[1] += 0.7
+    assert not free.is_valid(b)
+    near = None
+    for _ in range(60):
+        m = 0.5 * (a + b)
+        d = free.min_clearance(m).distance
+        if 0.4 * margin < d < 0.6 * margin:
+            near = m
+            break
+        a, b = (m, b) if d > 0.5 * margin else (a, m)
+    assert near is not None
+    a = np.asarray(world.start.configuration, dtype=float)
+    path = np.array([a, near])
+    assert not run.checker.check_batch(path[1:])[0]  # inside the margin
+    valid, held_to = run.spline_validity(path)
+    assert 0.0 < held_to <= 0.5 * free.min_clearance(near).distance + 1e-9
+    assert valid(path[1:])[0]
+    names = world.robot.joint_names
+    trajectory, _ = time_parameterize(path, run.limits, names, is_valid_batch=valid)
+    assert np.all(free.check_batch(trajectory.q))
+    # The planner's own margin cannot be kept at the path's end.
+    with pytest.raises(TimeParameterizationError, match="invalid"):
+        time_parameterize(path, run.limits, names, is_valid_batch=run.checker.check_batch)
