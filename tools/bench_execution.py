@@ -7,7 +7,7 @@ following, velocity dampers, time scaling). Per world and executor it prints:
 * plans found and runs tracked to the end;
 * executed runs collision-free (the executed configurations checked every
   20 ms with the planning collision model, margin 0) and, for MuJoCo, the
-  robot-obstacle contacts the physics reported;
+  robot-obstacle and self contacts the physics reported;
 * ``plan_deviation_max`` (rad or m): the largest ``|q - q_ref|`` of a run,
   as the maximum and the median over the seeds;
 * the end-effector error max (mm), the smallest reference-clock rate
@@ -86,7 +86,9 @@ def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
         "damper_nearest_distance_m",
         "slack_active_fraction",
     )
-    return {k: metrics.get(k) for k in keys}
+    summary = {k: metrics.get(k) for k in keys}
+    summary["self_contacts"] = metrics.get("mujoco_self_contacts")
+    return summary
 
 
 def run_planned(
@@ -173,7 +175,13 @@ def _table(rows: list[dict[str, Any]]) -> str:
     for (world, executor, variant), rs in groups.items():
         planned = [r for r in rs if r.get("planned")]
         dev = [_f(r["plan_deviation_max"]) for r in planned if r["plan_deviation_max"] is not None]
-        contacts = [r["robot_obstacle_contacts"] for r in planned]
+        # Robot-obstacle and self contacts of the physics (none in the kinematic executor).
+        contacts = [
+            None
+            if r["robot_obstacle_contacts"] is None
+            else r["robot_obstacle_contacts"] + (r.get("self_contacts") or 0)
+            for r in planned
+        ]
         contact_text = (
             "n/a" if all(c is None for c in contacts) else str(sum(c or 0 for c in contacts))
         )
