@@ -219,7 +219,12 @@ def _learned_table(rows: list[dict[str, Any]]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--worlds", nargs="+", default=DEFAULT_WORLDS)
+    parser.add_argument(
+        "--worlds", nargs="*", default=DEFAULT_WORLDS, help="planned worlds (none: --learned only)"
+    )
+    parser.add_argument(
+        "--learned-worlds", nargs="+", default=LEARNED_WORLDS, help="worlds of --learned"
+    )
     parser.add_argument("--seeds", type=int, default=20, help="seeded plans per world")
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument(
@@ -256,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
     if args.learned:
-        for world in LEARNED_WORLDS:
+        for world in args.learned_worlds:
             for seed in range(args.first_seed, args.first_seed + args.seeds):
                 for source in ("dmp", "ds"):
                     learned.append(run_learned(world, seed, source, config))
