@@ -298,6 +298,33 @@ def test_holonomic_base_tracks_world_velocities(tmp_path: Path) -> None:
     assert np.all(np.abs(state.q[:4] - expected.q[:4]) <= LAG_S * np.abs(u[:4]) + 1e-4)
 
 
+def test_wheel_loops_do_not_chatter_against_the_chassis(at_start: AtStart) -> None:
+    """A 1 m/s^2 ramp to 0.8 m/s and back needs about 4 N m per wheel, not the limit.
+
+    With a 1 ms wheel loop the torque chattered against the chassis' pitch and
+    hit the 15 N m limit on this ramp (the closed loop then lost the heading,
+    see hocil_control.mjcf); the 10 ms loop stays far below it, with both
+    tyres on the floor throughout.
+    """
+    _world, robot, _start, ex = at_start
+    m, d = ex.model, ex.data
+    tyres = {m.geom("wheel_left_tyre").id, m.geom("wheel_right_tyre").id}
+    assert robot.drive is not None
+    limit = float(m.actuator_forcerange[0, 1])
+    duration, peak, touching = 2.0, 0.0, 0
+    steps = round(duration / DT)
+    for k in range(steps):
+        t = (k + 1) * DT
+        speed = 0.8 * min(1.0, t / 0.8, max(0.0, (duration - t) / 0.8))
+        u = np.zeros(robot.n)
+        u[:2] = speed / robot.drive.wheel_radius
+        ex.apply(u, DT)
+        touching += len(tyres & set(d.contact.geom[: d.ncon].flat)) == 2
+        peak = max(peak, float(np.max(np.abs(d.actuator_force[:2]))))
+    assert touching == steps
+    assert peak < 0.6 * limit  # measured: 6.3 N m of 15 (1 ms loop: 15)
+
+
 def test_equal_wheel_speeds_drive_straight(at_start: AtStart) -> None:
     _world, robot, start, ex = at_start
     assert robot.drive is not None
