@@ -65,6 +65,9 @@ log = logging.getLogger(__name__)
 
 #: Resolution of the independent fine check of a planned path, m or rad.
 FINE_RESOLUTION = 0.005
+#: Halvings of the clearance a spline is held to before it is held to contact
+#: (:meth:`_PlanRun.spline_validity`).
+MARGIN_HALVINGS = 8
 
 #: Replans at half the motion resolution when a planned path fails its certificate.
 MAX_REPLANS = 2
@@ -408,14 +411,16 @@ class _PlanRun:
     ) -> tuple[Callable[[np.ndarray], np.ndarray], float]:
         """The validity the spline through ``followed`` (shape (N, n)) is held to, and its margin.
 
-        The planner's checker, with its ``clearance`` margin. The planner and
-        the certificate check the path's edges at a resolution and for contact,
-        so an edge can pass within the margin between checked states; the
-        refined spline converges to the path and can then never keep the
-        margin there (``worlds/heldout/panda_door.yaml``, seed 0: an edge
-        1.85 mm from a wall, with a 2 mm margin). Where the path, sampled at
-        5 mm/mrad, comes within the margin, the spline is held to half the
-        clearance the path keeps instead (:attr:`PlanReport.timing_margin_m`).
+        The planner's checker, with its ``clearance`` margin, when the path
+        provably keeps that margin (its certificate at ``tolerance = margin``).
+        The planner and the certificate of planning check the path's edges at
+        a resolution and for contact, so an edge can pass within the margin
+        between checked states; the refined spline converges to the path and
+        can then never keep the margin there (``worlds/heldout/panda_door.yaml``,
+        seed 0: an edge 1.85 mm from a wall, with a 2 mm margin). The spline is
+        then held to a clearance the path is certified to keep: half the
+        smallest clearance of the path sampled at 5 mm/mrad, halved again
+        until the certificate holds (:attr:`PlanReport.timing_margin_m`).
 
         Returns
         -------
@@ -424,20 +429,23 @@ class _PlanRun:
         margin : float
             The clearance it requires, m.
         """
-        margin = self.checker.margin
-        if margin <= 0.0 or len(followed) < 2:
-            return self.checker.check_batch, margin
+        checker = self.checker
+        margin = checker.margin
+        if margin <= 0.0 or len(followed) < 2 or checker.certify_path(followed, margin)[0]:
+            return checker.check_batch, margin
         samples = [followed[:1]]
         for a, b in itertools.pairwise(followed):
             steps = max(1, int(np.ceil(np.max(np.abs(b - a)) / FINE_RESOLUTION)))
             samples.append(a + np.linspace(0.0, 1.0, steps + 1)[1:, None] * (b - a))
-        dense = np.concatenate(samples)
-        inside = ~np.asarray(self.checker.check_batch(dense), dtype=bool)
-        if not inside.any():
-            return self.checker.check_batch, margin
-        nearest, _ = self.checker.min_clearance_along(dense[inside])
-        relaxed = max(0.0, 0.5 * nearest.distance)
-        log.warning(
+        nearest, _ = checker.min_clearance_along(np.concatenate(samples))
+        relaxed = max(0.0, 0.5 * min(nearest.distance, margin))
+        for _ in range(MARGIN_HALVINGS):
+            if checker.certify_path(followed, relaxed)[0]:
+                break
+            relaxed *= 0.5
+        else:
+            relaxed = 0.0  # the path's own certificate, at contact
+        log.info(
             "the planned path comes within %.3g mm of %s (margin %.3g mm); its spline is "
             "held to %.3g mm",
             1e3 * nearest.distance,
@@ -445,8 +453,8 @@ class _PlanRun:
             1e3 * margin,
             1e3 * relaxed,
         )
-        checker = CollisionChecker(self.world.robot, self.world.obstacles, margin=relaxed)
-        return checker.check_batch, relaxed
+        relaxed_checker = CollisionChecker(self.world.robot, self.world.obstacles, margin=relaxed)
+        return relaxed_checker.check_batch, relaxed
 
     def verify(self, trajectory: JointTrajectory, report: PlanReport) -> None:
         """Clearance along the trajectory and its certificate; the run is then solved."""

@@ -21,6 +21,11 @@ Pipeline
    The limits are therefore shrunk by a margin (0.99 to start with), the result
    is checked by dense sampling between the gridpoints, and the margin of a
    violated quantity is shrunk and TOPPRA re-run until the dense check passes.
+5. The samples of the timed trajectory are checked for validity. They fall
+   between the spline's validity samples of step 2, so one can be invalid
+   where the spline dips between two of them; the spline is then re-checked
+   (and refined) at a 4x finer resolution and re-timed, up to
+   :data:`SAMPLE_RECHECKS` times.
 
 The planar base speed bound is exact at the gridpoints: along the path
 ``xd = x'(s) sd``, so per-axis limits ``v_max |x'| / ||(x', y')||`` and
@@ -57,6 +62,11 @@ from hocil.trajectory import JointTrajectory
 from hocil.world import TimingSettings
 
 logger = logging.getLogger(__name__)
+
+#: Times a path is re-timed after a spline check at a 4x finer resolution when
+#: a time sample of its trajectory is invalid (``worlds/tabletop.yaml``: 1 seed
+#: in 20 at the default resolution).
+SAMPLE_RECHECKS = 2
 
 #: Initial fraction of the limits given to TOPPRA (the dense check may shrink it).
 INITIAL_MARGIN = 0.99
@@ -688,20 +698,29 @@ def time_parameterize(
             JointTrajectory(np.zeros(1), q0, zeros, zeros.copy(), names, 0.0),
             TimingReport(0.0, 0.0, 1, 0, 0),
         )
-    if is_valid_batch is None:
-        ss = _chord_parameters(wp)
-        path = _fit_spline(ss, wp)
-        refinements = 0
-    else:
-        wp, ss, path, refinements = _refine_until_valid(
-            wp, is_valid_batch, opts.max_refinements, opts.check_resolution
-        )
-    grid = _make_grid(ss, opts.gridpoints)
     base_speed = limits.base_linear_velocity if limits.planar_base else None
-    timed, report = _search_margins(path, grid, vel, acc, base_speed, opts.dense_factor)
-    report = replace(report, refinements=refinements)
-    t = _sample_times(timed.duration, opts.sample_period)
-    q, qd, qdd = timed(t)
+    resolution = opts.check_resolution
+    for attempt in range(SAMPLE_RECHECKS + 1):
+        if is_valid_batch is None:
+            ss = _chord_parameters(wp)
+            path = _fit_spline(ss, wp)
+            refinements = 0
+        else:
+            wp, ss, path, refinements = _refine_until_valid(
+                wp, is_valid_batch, opts.max_refinements, resolution
+            )
+        grid = _make_grid(ss, opts.gridpoints)
+        timed, report = _search_margins(path, grid, vel, acc, base_speed, opts.dense_factor)
+        report = replace(report, refinements=refinements)
+        t = _sample_times(timed.duration, opts.sample_period)
+        q, qd, qdd = timed(t)
+        # A time sample falls between two of the spline's validity samples; if
+        # it is invalid, the spline dips there between them: check the spline
+        # more densely and refine again.
+        if attempt == SAMPLE_RECHECKS or _samples_valid(is_valid_batch, q):
+            break
+        resolution *= 0.25
+        logger.debug("a timed sample is invalid: spline re-checked at resolution %g", resolution)
     _check_samples(is_valid_batch, t, q)
     logger.info(
         "time parameterisation: %.3f s, %d gridpoints, %d refinements, %d TOPPRA runs, "
@@ -770,6 +789,11 @@ def _search_margins(
         toppra_runs=runs,
     )
     return timed, report
+
+
+def _samples_valid(is_valid_batch: ValidityFunction | None, q: np.ndarray) -> bool:
+    """True if every sample ``q[i]`` (shape (K, n)) is valid (or there is no validity)."""
+    return is_valid_batch is None or bool(_check_validity(is_valid_batch, q).all())
 
 
 def _check_samples(is_valid_batch: ValidityFunction | None, t: np.ndarray, q: np.ndarray) -> None:
