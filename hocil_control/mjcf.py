@@ -80,9 +80,19 @@ chassis on its tyres and casters with a wheel torque, whose reaction pitches
 the chassis again. On ``worlds/default.yaml`` (seed 0, ``max_iterations``
 4000) that loop made the tyres lose floor contact on 28 % of the steps of a
 braking phase and slip at about 7 cm/s, and the end effector lagged by up to
-6.8 mm; at 10 ms the tyres stay in contact, the wheel torque peaks at 9 N m
-instead of saturating, and the EE error max is 0.40 mm (5 ms: 0.93 mm,
-20 ms: 1.4 mm, the loop's own lag).
+6.8 mm; at 10 ms the wheel torque peaks at 9 N m instead of saturating at
+15 N m, and the EE error max is 0.40 mm (5 ms: 0.93 mm, 20 ms: 1.4 mm, the
+loop's own lag).
+
+The chassis stands on six supports (two tyres, four casters), which MuJoCo's
+stiff contacts share out chaotically: the load jumps between diagonal pairs
+at sub-micrometre amplitudes. With tyres as soft as the other contacts
+(5 ms) a driving wheel then left the floor for whole milliseconds while the
+robot braked from 1 m/s (``worlds/heldout/iiwa_near_table.yaml``, seed 13:
+the tyres were on the floor in 94 % of the periods, the wheel torque
+saturated, the heading was lost and the EE error reached 26 mm); tyres at
+the stiffest time constant MuJoCo allows (two steps, 2 ms) keep them down
+(99 %, EE error max 0.74 mm; 1.5 mm on the default world above).
 
 Each wheel is torque-limited by the smaller of
 :attr:`MjcfOptions.wheel_torque_limit` and its URDF effort (TIAGo: 6 N m),
@@ -173,6 +183,11 @@ class MjcfOptions:
     caster_time_constant : float
         ``solref`` time constant of the caster contacts, s: softer than the
         tyres', a spring-loaded caster.
+    tyre_time_constant : float
+        ``solref`` time constant of the tyre contacts, s (raised to two time
+        steps if smaller): the stiffest MuJoCo allows, so that the chassis'
+        rattling on its six supports never lifts a driving wheel (see the
+        module docstring).
     support_height : float
         Chassis geometry of a differential drive whose lowest point is at most
         this high above the floor at the start is one of the URDF's casters, m:
@@ -213,6 +228,7 @@ class MjcfOptions:
         (-0.4, -0.25),
     )
     caster_time_constant: float = 0.01
+    tyre_time_constant: float = 0.002
     support_height: float = 0.005
     contact_time_constant: float = 0.005
     contact_impedance: tuple[float, float, float] = (0.95, 0.99, 0.001)
@@ -256,6 +272,7 @@ class MjcfOptions:
             "wheel_friction": self.wheel_friction,
             "caster_radius": self.caster_radius,
             "caster_time_constant": self.caster_time_constant,
+            "tyre_time_constant": self.tyre_time_constant,
             "contact_time_constant": self.contact_time_constant,
             "impratio": self.impratio,
             "solver_iterations": self.solver_iterations,
@@ -883,6 +900,7 @@ class _Builder:
                 condim="3",
                 priority="1",
                 friction=_v([self.opt.wheel_friction, 0.005, 0.0001]),
+                solref=_v([max(self.opt.tyre_time_constant, 2 * self.timestep), 1.0]),
                 rgba="0.1 0.1 0.1 0.3",
                 group="4",
             )

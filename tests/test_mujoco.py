@@ -322,7 +322,7 @@ def test_wheel_loops_do_not_chatter_against_the_chassis(at_start: AtStart) -> No
         touching += len(tyres & set(d.contact.geom[: d.ncon].flat)) == 2
         peak = max(peak, float(np.max(np.abs(d.actuator_force[:2]))))
     assert touching == steps
-    assert peak < 0.6 * limit  # measured: 6.3 N m of 15 (1 ms loop: 15)
+    assert peak < 0.6 * limit  # measured: 4.9 N m of 15 (1 ms loop: 15)
 
 
 def test_equal_wheel_speeds_drive_straight(at_start: AtStart) -> None:
@@ -344,7 +344,7 @@ def test_equal_wheel_speeds_drive_straight(at_start: AtStart) -> None:
         rolled = r * float(np.mean(state.wheels - start.wheels))
         # Rolling: the base moves by r times the wheel rotation, up to the creep
         # of MuJoCo's soft tyre friction while the wheels accelerate (measured:
-        # 1.7 % with the 10 ms wheel loop; a slip would be a multiple of it) ...
+        # 0.7 % with the 10 ms wheel loop; a slip would be a multiple of it) ...
         assert forward == pytest.approx(rolled, rel=0.025)
         # ... and the wheels follow the ramp (0.75 s at full speed).
         assert forward == pytest.approx(r * rate * 0.75, rel=0.02)
