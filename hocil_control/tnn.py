@@ -98,6 +98,18 @@ the ``2 / L`` limit of a gradient step and keeping the multiplier decay
 monotone. The norms are bounded by Gershgorin's theorem (row sums), which is
 cheap and safe.
 
+Compiled integration
+--------------------
+The network is integrated by the numba kernels of
+:mod:`hocil_control.tnn_kernel`, the one implementation of the scaling, the
+step rule, the Euler step (Eqs. 2.126–2.132 as above) and the residuals; this
+module holds the configuration, the state and the orchestration. An online
+period (:meth:`TNNSolver.step_online`, :meth:`TNNSolver.step_predicted`) is a
+single kernel call. The kernels are compiled on first use and cached on disk
+(see the kernel module for the cache directory); ``python
+tools/bench_control.py`` prints the first-call cost with an empty and with a
+filled cache.
+
 Convergence test
 ----------------
 On the random-QP suite of ``tests/test_tnn.py`` (>= 200 tracking QPs of
@@ -110,9 +122,9 @@ how the thesis uses it (Sec. 2.3.5).
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -191,11 +203,15 @@ class TNNConfig:
                 )
 
 
-@dataclass
 class TNNState:
-    """Neural states, in the unscaled units of the QP.
+    """Neural states, in the unscaled units of the QP, stored in one buffer.
 
-    Attributes
+    The fields are views of :attr:`buffer`, ``[x, y, nu, mu, mu_upper,
+    mu_lower]``, so the compiled kernels take a state as one array.
+    Assigning a field copies into the buffer (the size must stay the same);
+    writing into a field (``state.x[:] = ...``) writes the buffer.
+
+    Parameters
     ----------
     x : ndarray, shape (N,)
         Output layer, the decision vector.
@@ -207,40 +223,102 @@ class TNNState:
         Multipliers of ``G x <= h``.
     mu_upper, mu_lower : ndarray, shape (N,)
         Multipliers of ``x <= ub`` and ``lb <= x`` (zero for infinite bounds).
+
+    Attributes
+    ----------
+    buffer : ndarray, shape (4 N + M_eq + M_in,)
+    n, m_eq, m_in : int
+        N, M_eq and M_in.
     """
 
-    x: np.ndarray
-    y: np.ndarray
-    nu: np.ndarray
-    mu: np.ndarray
-    mu_upper: np.ndarray
-    mu_lower: np.ndarray
+    __slots__ = ("buffer", "m_eq", "m_in", "n")
+
+    def __init__(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        nu: np.ndarray,
+        mu: np.ndarray,
+        mu_upper: np.ndarray,
+        mu_lower: np.ndarray,
+    ) -> None:
+        parts = [np.asarray(v, dtype=float).reshape(-1) for v in (x, y, nu, mu, mu_upper, mu_lower)]
+        n = parts[0].shape[0]
+        if not parts[1].shape[0] == parts[4].shape[0] == parts[5].shape[0] == n:
+            raise SolverConfigError(
+                "TNNState: x, y, mu_upper and mu_lower must have the same size, got "
+                f"{[v.shape[0] for v in parts]}"
+            )
+        self.buffer = np.concatenate(parts)
+        self.n, self.m_eq, self.m_in = n, parts[2].shape[0], parts[3].shape[0]
+
+    @classmethod
+    def from_buffer(cls, buffer: np.ndarray, n: int, m_eq: int, m_in: int) -> TNNState:
+        """The state whose fields are views of ``buffer`` (not copied)."""
+        state = cls.__new__(cls)
+        state.buffer, state.n, state.m_eq, state.m_in = buffer, n, m_eq, m_in
+        return state
 
     @classmethod
     def zeros(cls, n: int, m_eq: int, m_in: int) -> TNNState:
         """The resting network: every neuron at zero."""
-        return cls(
-            np.zeros(n), np.zeros(n), np.zeros(m_eq), np.zeros(m_in), np.zeros(n), np.zeros(n)
-        )
+        return cls.from_buffer(np.zeros(4 * n + m_eq + m_in), n, m_eq, m_in)
 
     def copy(self) -> TNNState:
         """A deep copy."""
-        return TNNState(
-            self.x.copy(),
-            self.y.copy(),
-            self.nu.copy(),
-            self.mu.copy(),
-            self.mu_upper.copy(),
-            self.mu_lower.copy(),
-        )
+        return TNNState.from_buffer(self.buffer.copy(), self.n, self.m_eq, self.m_in)
 
     def fits(self, qp: QuadraticProgram) -> bool:
         """Whether the state has the sizes of ``qp``."""
+        return self.n == qp.q.shape[0] and self.m_eq == qp.A.shape[0] and self.m_in == qp.G.shape[0]
+
+    def _slice(self, field: int) -> slice:
+        n, k = self.n, 2 * self.n + self.m_eq
         return (
-            self.x.shape[0] == qp.n_variables
-            and self.nu.shape[0] == qp.A.shape[0]
-            and self.mu.shape[0] == qp.G.shape[0]
-        )
+            slice(0, n),
+            slice(n, 2 * n),
+            slice(2 * n, k),
+            slice(k, k + self.m_in),
+            slice(k + self.m_in, k + self.m_in + n),
+            slice(k + self.m_in + n, None),
+        )[field]
+
+    def _set(self, field: int, value: np.ndarray) -> None:
+        self.buffer[self._slice(field)] = value
+
+    x = property(
+        lambda self: self.buffer[: self.n],
+        lambda self, value: self._set(0, value),
+        doc="Output layer, shape (N,).",
+    )
+    y = property(
+        lambda self: self.buffer[self.n : 2 * self.n],
+        lambda self, value: self._set(1, value),
+        doc="Hidden direction layer, shape (N,).",
+    )
+    nu = property(
+        lambda self: self.buffer[2 * self.n : 2 * self.n + self.m_eq],
+        lambda self, value: self._set(2, value),
+        doc="Equality multipliers, shape (M_eq,).",
+    )
+    mu = property(
+        lambda self: self.buffer[self._slice(3)],
+        lambda self, value: self._set(3, value),
+        doc="Inequality multipliers, shape (M_in,).",
+    )
+    mu_upper = property(
+        lambda self: self.buffer[self._slice(4)],
+        lambda self, value: self._set(4, value),
+        doc="Upper-bound multipliers, shape (N,).",
+    )
+    mu_lower = property(
+        lambda self: self.buffer[self._slice(5)],
+        lambda self, value: self._set(5, value),
+        doc="Lower-bound multipliers, shape (N,).",
+    )
+
+    def __repr__(self) -> str:
+        return f"TNNState(n={self.n}, m_eq={self.m_eq}, m_in={self.m_in})"
 
 
 @dataclass
@@ -279,90 +357,123 @@ class TNNResult:
     extras: dict[str, float] = field(default_factory=dict)
 
 
+def _kernel() -> Any:
+    """The compiled kernels (:mod:`hocil_control.tnn_kernel`), imported on first use.
+
+    Importing numba takes about 0.5 s; a run that does not use the TNN skips it.
+    """
+    global _KERNEL
+    if _KERNEL is None:
+        from hocil_control import tnn_kernel
+
+        _KERNEL = tnn_kernel
+    return _KERNEL
+
+
+_KERNEL: Any = None
+
+
 class _Scaled:
     """The QP rescaled for integration (see "Conditioning"), rows stacked as ``C z <= d``.
 
     Rows are ordered: equalities (``m_eq``, no projection), inequalities
-    ``G`` (``m_in``), finite upper bounds, finite lower bounds.
+    ``G`` (``m_in``), finite upper bounds, finite lower bounds. Built by the
+    compiled :func:`~hocil_control.tnn_kernel.scale_problem`.
+
+    Attributes
+    ----------
+    scale : ndarray, shape (N,)
+        Jacobi scaling ``D``, ``x = D x~``.
+    M : ndarray, shape (N + M_eq + M_in, N)
+        ``[P~; A~; G~]``: the scaled Hessian and the unit-norm dense
+        constraint rows; the box rows are ``+-e_i`` (``upper_idx``, ``lower_idx``).
+    MT : ndarray, shape (N, N + M_eq + M_in)
+        Its transpose (contiguous).
+    q, lam_scaled : ndarray, shape (N,)
+        Scaled linear cost and proximal term ``lambda D^2``.
+    d, row_norm : ndarray, shape (m,)
+        Scaled right-hand sides and the row norms divided out.
+    upper_idx, lower_idx : ndarray of int
+        Variables with a finite upper / lower bound.
+    n, m_eq, m_in, m : int
+        Variables, equality, inequality and all rows.
+    rho, gain_y, gain_x : float
+        Penalty and the Euler gains ``dt / eps_y``, ``dt / eps_x``.
     """
 
     def __init__(self, qp: QuadraticProgram, config: TNNConfig) -> None:
-        n = qp.n_variables
-        diag = np.diag(qp.P).copy()
-        mean_diag = float(np.mean(diag)) if n else 1.0
-        self.lam = config.proximal * max(mean_diag, 1e-12)
-        self.scale = 1.0 / np.sqrt(np.maximum(diag, 0.0) + self.lam)  # D, shape (n,)
-        D = self.scale
-        self.P = qp.P * np.outer(D, D)
-        self.q = qp.q * D
-        self.lam_scaled = self.lam * D * D  # lambda I in scaled variables: diag(lambda D^2)
-        upper = np.isfinite(qp.ub)
-        lower = np.isfinite(qp.lb)
-        self.upper_idx = np.flatnonzero(upper)
-        self.lower_idx = np.flatnonzero(lower)
-        m_eq, m_in = qp.A.shape[0], qp.G.shape[0]
-        self.m_eq, self.m_in = m_eq, m_in
-        rows = [qp.A * D, qp.G * D]
-        rhs = [qp.b, qp.h]
-        eye = np.eye(n)
-        rows.append(eye[self.upper_idx] * D)
-        rhs.append(qp.ub[self.upper_idx])
-        rows.append(-eye[self.lower_idx] * D)
-        rhs.append(-qp.lb[self.lower_idx])
-        C = np.concatenate(rows) if rows else np.zeros((0, n))
-        d = np.concatenate(rhs)
-        norms = np.linalg.norm(C, axis=1)
-        norms[norms == 0] = 1.0
-        self.row_norm = norms
-        self.C = C / norms[:, None]
-        self.d = d / norms
-        self.m = self.C.shape[0]
-        # Equality rows are not projected; [.]^+ for all others.
-        self.floor = np.zeros(self.m)
-        self.floor[:m_eq] = -np.inf
-        self.rho = config.penalty
-        # Gershgorin bounds of the spectral norms (exact enough, no eigen-solve).
-        H = self.P + np.diag(self.lam_scaled)
-        gram = self.C.T @ self.C
-        primal = float(np.abs(H).sum(axis=1).max(initial=0.0)) + self.rho * float(
-            np.abs(gram).sum(axis=1).max(initial=0.0)
-        )
-        # The dual layer decays inactive multipliers by (1 - gain / rho) per
-        # step, so the gain must also stay below rho (see "Step rule").
-        self.gain_y = config.step_scale * min(1.0 / primal, self.rho)
-        self.gain_x = self.gain_y * config.eps_y / config.eps_x
-        self.M = np.concatenate([self.P, self.C])  # one matrix-vector product per step
+        self.kernel = kernel = _kernel()
+        (
+            self.scale, self.M, self.MT, self.q, self.lam_scaled, self.d, self.row_norm,
+            self.upper_idx, self.lower_idx, self.gain_y, self.gain_x,
+        ) = kernel.scale_problem(
+            qp.P, qp.q, qp.A, qp.b, qp.G, qp.h, qp.lb, qp.ub,
+            config.proximal, config.penalty, config.step_scale, config.eps_y / config.eps_x,
+        )  # fmt: skip
+        self.n = int(qp.q.shape[0])
+        self.m_eq, self.m_in = int(qp.A.shape[0]), int(qp.G.shape[0])
+        self.m = int(self.d.shape[0])
+        self.rho = float(config.penalty)
+
+    @property
+    def C(self) -> np.ndarray:
+        """The scaled constraint rows ``C~``, shape (m, N), box rows included (a new array)."""
+        n = self.n
+        box = np.eye(n)
+        return np.concatenate([self.M[n:], box[self.upper_idx], -box[self.lower_idx]])
 
     # ------------------------------------------------------------- state maps
     def to_scaled(self, state: TNNState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Scaled ``(x~, y~, dual~)``; the stacked dual follows the row order."""
-        D = self.scale
-        dual = np.concatenate(
-            [
-                state.nu,
-                state.mu,
-                state.mu_upper[self.upper_idx],
-                state.mu_lower[self.lower_idx],
-            ]
+        return self.kernel.pack_state(  # type: ignore[no-any-return]
+            self.scale, self.row_norm, self.upper_idx, self.lower_idx, self.m_eq, state.buffer
         )
-        # A row scaled by 1 / norm has its multiplier scaled by norm.
-        return state.x / D, state.y / D, dual * self.row_norm
 
-    def to_state(self, x: np.ndarray, y: np.ndarray, dual: np.ndarray, n: int) -> TNNState:
+    def to_state(self, x: np.ndarray, y: np.ndarray, dual: np.ndarray) -> TNNState:
         """The unscaled state of scaled ``(x~, y~, dual~)``."""
-        D = self.scale
-        dual = dual / self.row_norm
-        m_eq, m_in = self.m_eq, self.m_in
-        k = m_eq + m_in
-        mu_upper = np.zeros(n)
-        mu_lower = np.zeros(n)
-        mu_upper[self.upper_idx] = dual[k : k + self.upper_idx.size]
-        mu_lower[self.lower_idx] = dual[k + self.upper_idx.size :]
-        return TNNState(x * D, y * D, dual[:m_eq].copy(), dual[m_eq:k].copy(), mu_upper, mu_lower)
+        out = np.empty(4 * self.n + self.m_eq + self.m_in)
+        self.kernel.unpack_into(
+            self.scale, self.row_norm, self.upper_idx, self.lower_idx, self.m_eq, x, y, dual, out
+        )
+        return TNNState.from_buffer(out, self.n, self.m_eq, self.m_in)
+
+    # ------------------------------------------------------------- the network
+    def field_norm(self, x: np.ndarray, y: np.ndarray, dual: np.ndarray) -> float:
+        """Largest component of one Euler increment at the scaled ``(x, y, dual)``."""
+        return float(
+            self.kernel.field_norm(
+                self.M, self.MT, self.upper_idx, self.lower_idx, self.q, self.lam_scaled,
+                self.d, self.m_eq, self.rho, self.gain_y, self.gain_x, x, y, dual,
+            )
+        )  # fmt: skip
+
+    def euler(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        dual: np.ndarray,
+        steps: int,
+        tol: float | None = None,
+        check_every: int = 50,
+    ) -> tuple[int, bool, bool]:
+        """Explicit Euler in place on the scaled state (:func:`~hocil_control.tnn_kernel.euler`).
+
+        ``tol=None`` takes exactly ``steps`` steps. Returns ``(taken,
+        converged, finite)``.
+        """
+        taken, converged, finite = self.kernel.euler(
+            self.M, self.MT, self.upper_idx, self.lower_idx, self.q, self.lam_scaled,
+            self.d, self.m_eq, self.rho, self.gain_y, self.gain_x, x, y, dual,
+            int(steps), -1.0 if tol is None else float(tol), int(check_every),
+        )  # fmt: skip
+        return int(taken), bool(converged), bool(finite)
 
 
 class TNNSolver:
     """The TNN of Eqs. (2.126)–(2.132), integrated by explicit Euler.
+
+    The integration runs in the compiled kernels of
+    :mod:`hocil_control.tnn_kernel`.
 
     Parameters
     ----------
@@ -371,6 +482,8 @@ class TNNSolver:
 
     def __init__(self, config: TNNConfig | None = None) -> None:
         self.config = config or TNNConfig()
+        # online_period's arguments from the config, rebuilt if the config is replaced.
+        self._params: tuple[TNNConfig | None, tuple[Any, ...], tuple[Any, ...]] = (None, (), ())
 
     # ----------------------------------------------------------------- public
     def solve(
@@ -397,162 +510,133 @@ class TNNSolver:
         TNNResult
             ``converged`` is False if the step limit was reached first.
         """
+        start = time.perf_counter()
         tol = self.config.tolerance if tolerance is None else float(tolerance)
         limit = self.config.max_steps if max_steps is None else int(max_steps)
-        return self._integrate(qp, state, limit, tol)
+        _check_finite(qp)
+        state = self._start(qp, state)
+        s = _Scaled(qp, self.config)
+        x, y, dual = s.to_scaled(state)
+        taken, _, finite = s.euler(x, y, dual, limit, tol, self.config.check_every)
+        if not finite:
+            raise _diverged(qp, s.gain_y)
+        new_state = s.to_state(x, y, dual)
+        residual, kkt = s.kernel.qp_residuals(
+            qp.P, qp.q, qp.A, qp.b, qp.G, qp.h, qp.lb, qp.ub,
+            new_state.x, new_state.nu, new_state.mu, new_state.mu_upper - new_state.mu_lower,
+        )  # fmt: skip
+        return TNNResult(
+            x=new_state.x,
+            state=new_state,
+            converged=bool(kkt <= tol),
+            steps=taken,
+            residual=float(residual),
+            kkt_error=float(kkt),
+            step_gain=s.gain_y,
+            solve_time_s=time.perf_counter() - start,
+        )
 
     def step_online(
-        self, qp: QuadraticProgram, state: TNNState | None, *alternatives: TNNState
+        self,
+        qp: QuadraticProgram,
+        state: TNNState | None,
+        alternative: TNNState | None = None,
     ) -> TNNResult:
         """One control period: ``config.steps_per_period`` steps from ``state``.
 
-        ``alternatives`` are further candidate warm starts (e.g. a predicted
-        state); the network starts from the candidate whose vector field is
-        smallest (closest to equilibrium), see :meth:`field_norm`.
-        If the KKT residual is then above ``config.online_tolerance``, up to
-        ``config.online_extra_blocks`` further blocks of steps follow.
-        ``converged`` tells whether the KKT residual is within
-        ``config.tolerance``; the tracker compares residual and KKT error with
-        its own warning tolerance.
+        ``alternative`` is a further candidate warm start; the network starts
+        from it if its vector field is strictly smaller (closer to
+        equilibrium), see :meth:`field_norm`. If the KKT residual is then
+        above ``config.online_tolerance``, up to ``config.online_extra_blocks``
+        further blocks of steps follow. ``converged`` tells whether the KKT
+        residual is within ``config.tolerance``; the tracker compares residual
+        and KKT error with its own warning tolerance. The whole period is one
+        call of the compiled :func:`~hocil_control.tnn_kernel.online_period`.
         """
+        kernel = _kernel()
+        state = self._start(qp, state)
+        if alternative is not None and alternative.fits(qp):
+            return self._online(qp, state, alternative, kernel.BETTER_OF_TWO)
+        return self._online(qp, state, state, kernel.FROM_STATE)
+
+    def step_predicted(self, qp: QuadraticProgram, state: TNNState, older: TNNState) -> TNNResult:
+        """:meth:`step_online` from the better of ``state`` and its first-order prediction.
+
+        The prediction is ``2 state - older``
+        (:func:`hocil_control.tnn_stage.extrapolate`, the same compiled
+        function); the network starts from it unless ``state`` itself has a
+        strictly smaller vector field. Both must fit ``qp``.
+        """
+        if not (state.fits(qp) and older.fits(qp)):
+            self._start(qp, state)
+            self._start(qp, older)
+        return self._online(qp, state, older, _kernel().PREDICTED)
+
+    def _online(
+        self, qp: QuadraticProgram, state: TNNState, other: TNNState, mode: int
+    ) -> TNNResult:
+        start = time.perf_counter()
         config = self.config
-        result = self._integrate(qp, state, config.steps_per_period, None, alternatives)
-        for _ in range(config.online_extra_blocks):
-            if result.kkt_error <= config.online_tolerance:
-                break
-            more = self._integrate(qp, result.state, config.steps_per_period, None)
-            more.steps += result.steps
-            more.solve_time_s += result.solve_time_s
-            result = more
-        return result
+        if self._params[0] is not config:
+            self._params = (config, *_kernel_parameters(config))
+        out = np.empty(state.buffer.shape[0])
+        taken, residual, kkt, gain, status = _kernel().online_period(
+            qp.P, qp.q, qp.A, qp.b, qp.G, qp.h, qp.lb, qp.ub, *self._params[1],
+            state.buffer, other.buffer, mode, *self._params[2], out,
+        )  # fmt: skip
+        if status:
+            if status == _KERNEL.NONFINITE_DATA:
+                _check_finite(qp)  # names the block
+            raise _diverged(qp, gain)
+        new_state = TNNState.from_buffer(out, state.n, state.m_eq, state.m_in)
+        return TNNResult(
+            out[: state.n], new_state, kkt <= config.tolerance, taken, residual, kkt, gain,
+            time.perf_counter() - start,
+        )  # fmt: skip
 
     def field_norm(self, qp: QuadraticProgram, state: TNNState) -> float:
         """Infinity norm of the network's Euler increment at ``state`` (scaled units)."""
         s = _Scaled(qp, self.config)
-        return _field_norm(s, *s.to_scaled(state))
+        return s.field_norm(*s.to_scaled(state))
 
     # --------------------------------------------------------------- private
-    def _integrate(
-        self,
-        qp: QuadraticProgram,
-        state: TNNState | None,
-        steps: int,
-        tol: float | None,
-        alternatives: tuple[TNNState, ...] = (),
-    ) -> TNNResult:
-        start = time.perf_counter()
-        try:
-            qp.check_finite()
-        except NonFiniteInputError as exc:
-            raise SolverConfigError(f"TNN: {exc}") from exc
+    @staticmethod
+    def _start(qp: QuadraticProgram, state: TNNState | None) -> TNNState:
+        """``state``, or the resting network if None; raise if it does not fit ``qp``."""
         n = qp.n_variables
         if state is None:
-            state = TNNState.zeros(n, qp.A.shape[0], qp.G.shape[0])
-        elif not state.fits(qp):
+            return TNNState.zeros(n, qp.A.shape[0], qp.G.shape[0])
+        if not state.fits(qp):
             raise SolverConfigError(
                 f"TNN warm-start state has sizes (n={state.x.shape[0]}, m_eq={state.nu.shape[0]}, "
                 f"m_in={state.mu.shape[0]}) but the {qp.label or 'QP'} has "
                 f"(n={n}, m_eq={qp.A.shape[0]}, m_in={qp.G.shape[0]})"
             )
-        s = _Scaled(qp, self.config)
-        x, y, dual = s.to_scaled(state)
-        if alternatives:
-            best = _field_norm(s, x, y, dual)
-            for other in alternatives:
-                if not other.fits(qp):
-                    continue
-                candidate = s.to_scaled(other)
-                norm = _field_norm(s, *candidate)
-                if norm < best:
-                    best, (x, y, dual) = norm, candidate
-        x, y, dual, taken, converged = self._run(s, x, y, dual, steps, tol, self.config.check_every)
-        if not (np.isfinite(x).all() and np.isfinite(dual).all()):
-            raise SolverDivergedError(
-                f"TNN diverged on the {qp.label or 'QP'} (gain {s.gain_y:.3g}); "
-                "lower TNNConfig.step_scale"
-            )
-        new_state = s.to_state(x, y, dual, n)
-        x_out = new_state.x
-        kkt = qp.kkt_error(
-            x_out, new_state.nu, new_state.mu, new_state.mu_upper - new_state.mu_lower
-        )
-        residual = qp.violation(x_out)
-        if tol is not None:
-            converged = kkt <= tol
-        else:
-            converged = kkt <= self.config.tolerance
-        return TNNResult(
-            x=x_out,
-            state=new_state,
-            converged=bool(converged),
-            steps=taken,
-            residual=residual,
-            kkt_error=kkt,
-            step_gain=s.gain_y,
-            solve_time_s=time.perf_counter() - start,
-        )
-
-    @staticmethod
-    def _run(
-        s: _Scaled,
-        x: np.ndarray,
-        y: np.ndarray,
-        dual: np.ndarray,
-        steps: int,
-        tol: float | None,
-        check_every: int = 50,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
-        """Explicit Euler on the scaled network; every name is a local for speed."""
-        n = x.shape[0]
-        M, q, C_T, d = s.M, s.q, s.C.T, s.d
-        lam, floor, rho = s.lam_scaled, s.floor, s.rho
-        gy, gx = s.gain_y, s.gain_x
-        gd = gy / rho
-        maximum, dot = np.maximum, np.dot
-        taken = 0
-        converged = False
-        while taken < steps:
-            block = steps - taken if tol is None else min(check_every, steps - taken)
-            for _ in range(block):
-                z = x + y
-                Mz = dot(M, z)
-                shifted = maximum(dual + rho * (Mz[n:] - d), floor)  # [mu + rho g]^+, nu + rho h
-                # F_y (2.130) with H = P + lambda I: H y + grad f(x) = P z + q + lambda y.
-                y = y - gy * (Mz[:n] + q + lam * y + dot(C_T, shifted))
-                dual = dual + gd * (shifted - dual)  # F_mu (2.131), F_nu (2.132)
-                x = x + gx * y  # (2.126)
-            taken += block
-            if tol is not None:
-                z = x
-                Mz = dot(M, z)
-                violation = Mz[n:] - d
-                shifted = maximum(dual + rho * violation, floor)
-                stationarity = Mz[:n] + q + dot(C_T, dual)
-                primal = np.concatenate([np.abs(violation[: s.m_eq]), violation[s.m_eq :]])
-                worst = max(
-                    float(np.abs(stationarity).max(initial=0.0)),
-                    float(primal.max(initial=0.0)),
-                    float(np.abs(shifted - dual).max(initial=0.0)) / rho,
-                )
-                if not math.isfinite(worst):
-                    break
-                # Scaled residuals are within a factor of the row norms / D of the
-                # unscaled ones; the exact KKT test is done by the caller.
-                if worst <= 0.1 * tol:
-                    converged = True
-                    break
-        return x, y, dual, taken, converged
+        return state
 
 
-def _field_norm(s: _Scaled, x: np.ndarray, y: np.ndarray, dual: np.ndarray) -> float:
-    """Largest component of one Euler increment of the scaled network at ``(x, y, dual)``."""
-    n = x.shape[0]
-    Mz = s.M @ (x + y)
-    shifted = np.maximum(dual + s.rho * (Mz[n:] - s.d), s.floor)
-    dy = s.gain_y * (Mz[:n] + s.q + s.lam_scaled * y + s.C.T @ shifted)
-    d_dual = (s.gain_y / s.rho) * (shifted - dual)
-    return max(
-        float(np.abs(dy).max(initial=0.0)),
-        float(np.abs(d_dual).max(initial=0.0)),
-        s.gain_x * float(np.abs(y).max(initial=0.0)),
+def _kernel_parameters(config: TNNConfig) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """The arguments of :func:`~hocil_control.tnn_kernel.online_period` taken from ``config``."""
+    network = (
+        float(config.proximal), float(config.penalty), float(config.step_scale),
+        float(config.eps_y / config.eps_x),
+    )  # fmt: skip
+    blocks = (
+        int(config.steps_per_period), float(config.online_tolerance),
+        int(config.online_extra_blocks),
+    )  # fmt: skip
+    return network, blocks
+
+
+def _check_finite(qp: QuadraticProgram) -> None:
+    """Raise :class:`SolverConfigError` if the QP's data are not finite."""
+    try:
+        qp.check_finite()
+    except NonFiniteInputError as exc:
+        raise SolverConfigError(f"TNN: {exc}") from exc
+
+
+def _diverged(qp: QuadraticProgram, gain: float) -> SolverDivergedError:
+    return SolverDivergedError(
+        f"TNN diverged on the {qp.label or 'QP'} (gain {gain:.3g}); lower TNNConfig.step_scale"
     )

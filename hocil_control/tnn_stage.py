@@ -24,7 +24,8 @@ methods for time-varying optimisation. A plain prediction amplifies the error
 when the correction contracts weakly (it diverged with ``eps_x = 0.04``) and
 at kinks of the solution path, so it is safeguarded: the network starts from
 whichever of the predicted and the carried-over state has the smaller vector
-field (:meth:`~hocil_control.tnn.TNNSolver.step_online`).
+field (:meth:`~hocil_control.tnn.TNNSolver.step_predicted`, compiled with
+the period's steps).
 ``TNNStageSolver(predict=False)`` turns it off.
 
 When the tracking QP changes shape between periods (the slack engages and the
@@ -99,6 +100,7 @@ class TNNStageSolver:
         shape (N,), with zero multipliers) to ``settle_tolerance``.
         """
         current = self._states.get(key)
+        fits = current is not None and current.fits(qp)
         try:
             if current is None:
                 start = None
@@ -107,15 +109,15 @@ class TNNStageSolver:
                     start.x = np.array(initial, dtype=float)
                 result = self.network.solve(qp, start, tolerance=self.settle_tolerance)
             else:
-                start = carry_over(current, qp)
-                older = self._previous.get(key)
-                candidates: tuple[TNNState, ...] = (start,)
-                if self.predict and older is not None and older.fits(qp):
-                    candidates = (extrapolate(older, start), start)
-                result = self.network.step_online(qp, *candidates)
+                start = current if fits else carry_over(current, qp)
+                older = self._previous.get(key) if self.predict else None
+                if older is not None and older.fits(qp):
+                    result = self.network.step_predicted(qp, start, older)
+                else:
+                    result = self.network.step_online(qp, start)
         except SolverDivergedError as exc:
             raise SolverDivergedError(f"{key or qp.label} stage: {exc}") from exc
-        if current is not None and current.fits(qp):
+        if fits and current is not None:
             self._previous[key] = current
         else:
             self._previous.pop(key, None)
@@ -170,13 +172,10 @@ def extrapolate(older: TNNState, current: TNNState) -> TNNState:
     Signal Process. 64(17), 2016): the solution of the tracking QP moves
     smoothly with the robot, so extrapolating the network state leaves the
     fixed network steps only the second-order change to correct. Inequality
-    multipliers are kept non-negative.
+    multipliers are kept non-negative (compiled:
+    :func:`hocil_control.tnn_kernel.extrapolate`).
     """
-    return TNNState(
-        2.0 * current.x - older.x,
-        2.0 * current.y - older.y,
-        2.0 * current.nu - older.nu,
-        np.maximum(2.0 * current.mu - older.mu, 0.0),
-        np.maximum(2.0 * current.mu_upper - older.mu_upper, 0.0),
-        np.maximum(2.0 * current.mu_lower - older.mu_lower, 0.0),
-    )
+    from hocil_control.tnn_kernel import extrapolate as kernel
+
+    buffer = kernel(older.buffer, current.buffer, current.n, current.m_eq)
+    return TNNState.from_buffer(buffer, current.n, current.m_eq, current.m_in)

@@ -65,12 +65,10 @@ def slowest_mode(qp: QuadraticProgram, config: TNNConfig) -> float:
     n = x.shape[0]
 
     def step(v: np.ndarray) -> np.ndarray:
-        x, y, dual = v[:n], v[n : 2 * n], v[2 * n :]
-        Mz = scaled.M @ (x + y)
-        shifted = np.maximum(dual + scaled.rho * (Mz[n:] - scaled.d), scaled.floor)
-        y = y - scaled.gain_y * (Mz[:n] + scaled.q + scaled.lam_scaled * y + scaled.C.T @ shifted)
-        dual = dual + scaled.gain_y / scaled.rho * (shifted - dual)
-        return np.concatenate([x + scaled.gain_x * y, y, dual])
+        # One Euler step of the compiled network (hocil_control.tnn_kernel.euler).
+        x, y, dual = v[:n].copy(), v[n : 2 * n].copy(), v[2 * n :].copy()
+        scaled.euler(x, y, dual, 1)
+        return np.concatenate([x, y, dual])
 
     v0 = np.concatenate([x, y, dual])
     f0 = step(v0)
