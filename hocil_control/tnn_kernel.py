@@ -213,35 +213,44 @@ def scale_problem(
             total += P[i, i]
         mean_diag = total / n
     lam = proximal * max(mean_diag, 1e-12)
-    scale = np.empty(n)
-    lam_scaled = np.empty(n)
-    q_scaled = np.empty(n)
     n_up = 0
     n_lo = 0
     for i in range(n):
-        scale[i] = 1.0 / math.sqrt(max(P[i, i], 0.0) + lam)
-        lam_scaled[i] = lam * scale[i] * scale[i]
-        q_scaled[i] = q[i] * scale[i]
         if math.isfinite(ub[i]):
             n_up += 1
         if math.isfinite(lb[i]):
             n_lo += 1
-    upper_idx = np.empty(n_up, dtype=np.int64)
-    lower_idx = np.empty(n_lo, dtype=np.int64)
+    dense = m_eq + m_in
+    m = dense + n_up + n_lo
+    rows = n + dense
+    # One allocation for the floats and one for the indices (views of them
+    # are returned); an allocation costs about as much as a slack-stage step.
+    work = np.empty(5 * n + 2 * m + 2 * rows * n)
+    scale = work[:n]
+    lam_scaled = work[n : 2 * n]
+    q_scaled = work[2 * n : 3 * n]
+    boxes = work[3 * n : 4 * n]
+    gram_rows = work[4 * n : 5 * n]
+    d = work[5 * n : 5 * n + m]
+    row_norm = work[5 * n + m : 5 * n + 2 * m]
+    k = 5 * n + 2 * m
+    M = work[k : k + rows * n].reshape((rows, n))
+    MT = work[k + rows * n :].reshape((n, rows))
+    index = np.empty(n_up + n_lo, dtype=np.int64)
+    upper_idx = index[:n_up]
+    lower_idx = index[n_up:]
     k_up = 0
     k_lo = 0
     for i in range(n):
+        scale[i] = 1.0 / math.sqrt(max(P[i, i], 0.0) + lam)
+        lam_scaled[i] = lam * scale[i] * scale[i]
+        q_scaled[i] = q[i] * scale[i]
         if math.isfinite(ub[i]):
             upper_idx[k_up] = i
             k_up += 1
         if math.isfinite(lb[i]):
             lower_idx[k_lo] = i
             k_lo += 1
-    dense = m_eq + m_in
-    m = dense + n_up + n_lo
-    M = np.empty((n + dense, n))
-    d = np.empty(m)
-    row_norm = np.empty(m)
     for i in range(n):
         for j in range(n):
             M[i, j] = P[i, j] * scale[i] * scale[j]
@@ -271,14 +280,16 @@ def scale_problem(
     # C~^T C~ (symmetric: an entry above the diagonal counts for two rows; the
     # columns of the dense C~ are contiguous rows of MT; each box row adds 1
     # to its variable's diagonal entry).
-    MT = np.ascontiguousarray(M.T)
-    boxes = np.zeros(n)
+    for i in range(rows):
+        for j in range(n):
+            MT[j, i] = M[i, j]
+    boxes[:] = 0.0
+    gram_rows[:] = 0.0
     for k in range(n_up):
         boxes[upper_idx[k]] += 1.0
     for k in range(n_lo):
         boxes[lower_idx[k]] += 1.0
     hessian_bound = 0.0
-    gram_rows = np.zeros(n)
     for i in range(n):
         row = abs(M[i, i] + lam_scaled[i]) - abs(M[i, i])
         for j in range(n):
@@ -316,6 +327,27 @@ def pack_state(
     m_eq: int,
     state: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`pack_into` new arrays; returns ``(x_scaled, y_scaled, dual)``."""
+    n = scale.shape[0]
+    x_scaled = np.empty(n)
+    y_scaled = np.empty(n)
+    dual = np.empty(row_norm.shape[0])
+    pack_into(scale, row_norm, upper_idx, lower_idx, m_eq, state, x_scaled, y_scaled, dual)
+    return x_scaled, y_scaled, dual
+
+
+@_jit
+def pack_into(
+    scale: np.ndarray,
+    row_norm: np.ndarray,
+    upper_idx: np.ndarray,
+    lower_idx: np.ndarray,
+    m_eq: int,
+    state: np.ndarray,
+    x_scaled: np.ndarray,
+    y_scaled: np.ndarray,
+    dual: np.ndarray,
+) -> None:
     """Scaled network state ``(x~, y~, dual~)`` of a state in the QP's units.
 
     Parameters
@@ -329,23 +361,19 @@ def pack_state(
         :class:`~hocil_control.tnn.TNNState`), the QP's units (rad/s and
         the QP's multiplier units).
 
-    Returns
-    -------
     x_scaled, y_scaled : ndarray, shape (N,)
-        ``x / D``, ``y / D``.
+        Output: ``x / D``, ``y / D``.
     dual : ndarray, shape (m,)
-        Stacked multipliers (row order of :func:`scale_problem`) times the
-        row norms: a row scaled by ``1 / norm`` has its multiplier scaled by ``norm``.
+        Output: the stacked multipliers (row order of :func:`scale_problem`)
+        times the row norms (a row scaled by ``1 / norm`` has its multiplier
+        scaled by ``norm``).
     """
     n = scale.shape[0]
     n_up = upper_idx.shape[0]
     m_in = row_norm.shape[0] - m_eq - n_up - lower_idx.shape[0]
-    x_scaled = np.empty(n)
-    y_scaled = np.empty(n)
     for i in range(n):
         x_scaled[i] = state[i] / scale[i]
         y_scaled[i] = state[n + i] / scale[i]
-    dual = np.empty(row_norm.shape[0])
     k = 2 * n
     for r in range(m_eq + m_in):
         dual[r] = state[k + r] * row_norm[r]
@@ -356,7 +384,6 @@ def pack_state(
     base += n_up
     for j in range(lower_idx.shape[0]):
         dual[base + j] = state[k + n + lower_idx[j]] * row_norm[base + j]
-    return x_scaled, y_scaled, dual
 
 
 @_jit
@@ -911,12 +938,21 @@ def online_period(
     m = d.shape[0]
     m_eq = A.shape[0]
     m_in = G.shape[0]
-    Mz = np.empty(M.shape[0])
-    shifted = np.empty(m)
-    force = np.empty(n)
-    x, y, dual = pack_state(scale, row_norm, upper_idx, lower_idx, m_eq, state0)
+    rows = M.shape[0]
+    work = np.empty(rows + 8 * n + 4 * m)  # one allocation for every buffer
+    Mz = work[:rows]
+    force = work[rows : rows + n]
+    shifted = work[rows + n : rows + n + m]
+    k = rows + n + m
+    x, y, dual = work[k : k + n], work[k + n : k + 2 * n], work[k + 2 * n : k + 2 * n + m]
+    k += 2 * n + m
+    xa, ya, duala = work[k : k + n], work[k + n : k + 2 * n], work[k + 2 * n : k + 2 * n + m]
+    k += 2 * n + m
+    probe_x, probe_y = work[k : k + n], work[k + n : k + 2 * n]
+    probe_dual = work[k + 2 * n : k + 2 * n + m]
+    pack_into(scale, row_norm, upper_idx, lower_idx, m_eq, state0, x, y, dual)
     if mode != FROM_STATE:
-        xa, ya, duala = pack_state(scale, row_norm, upper_idx, lower_idx, m_eq, state1)
+        pack_into(scale, row_norm, upper_idx, lower_idx, m_eq, state1, xa, ya, duala)
         if mode == PREDICTED:
             # The prediction of the scaled state is that of the state (the maps
             # are diagonal and positive, and the scaled dual keeps the row
@@ -925,9 +961,6 @@ def online_period(
             predict(ya, y, n)
             predict(duala, dual, m_eq)
             x, y, dual, xa, ya, duala = xa, ya, duala, x, y, dual
-        probe_x = np.empty(n)
-        probe_y = np.empty(n)
-        probe_dual = np.empty(m)
         first = field_norm_into(M, MT, upper_idx, lower_idx, qs, lam, d, m_eq, penalty, gain_y,
                                 gain_x, x, y, dual, probe_x, probe_y, probe_dual, Mz, shifted,
                                 force)  # fmt: skip

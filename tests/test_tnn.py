@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -234,3 +236,215 @@ def test_nan_data_is_rejected() -> None:
     qp.q[0] = np.nan
     with pytest.raises(SolverConfigError, match="NaN"):
         TNNSolver().solve(qp)
+
+
+# ------------------------------------------------------------ compiled kernel
+def numpy_scaled(qp: QuadraticProgram, config: TNNConfig) -> dict[str, np.ndarray | float]:
+    """The scaled problem and the gains, written out in numpy (module docstring of tnn)."""
+    n = qp.n_variables
+    diag = np.diag(qp.P)
+    lam = config.proximal * max(float(np.mean(diag)), 1e-12)
+    D = 1.0 / np.sqrt(np.maximum(diag, 0.0) + lam)
+    upper, lower = np.flatnonzero(np.isfinite(qp.ub)), np.flatnonzero(np.isfinite(qp.lb))
+    eye = np.eye(n)
+    C = np.concatenate([qp.A * D, qp.G * D, eye[upper] * D, -eye[lower] * D])
+    d = np.concatenate([qp.b, qp.h, qp.ub[upper], -qp.lb[lower]])
+    norms = np.linalg.norm(C, axis=1)
+    norms[norms == 0] = 1.0
+    C, d = C / norms[:, None], d / norms
+    P = qp.P * np.outer(D, D)
+    H = P + np.diag(lam * D * D)
+    L = np.abs(H).sum(axis=1).max() + config.penalty * np.abs(C.T @ C).sum(axis=1).max()
+    gain_y = config.step_scale * min(1.0 / L, config.penalty)
+    return {
+        "D": D, "P": P, "q": qp.q * D, "lam": lam * D * D, "C": C, "d": d, "norms": norms,
+        "gain_y": gain_y, "gain_x": gain_y * config.eps_y / config.eps_x,
+    }  # fmt: skip
+
+
+def numpy_euler_step(
+    s: dict[str, np.ndarray | float], m_eq: int, rho: float, x: np.ndarray, y: np.ndarray,
+    dual: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """One Euler step of Eqs. (2.126)-(2.132) with the proximal SQP matrix, in numpy."""
+    P, q, lam, C, d = s["P"], s["q"], s["lam"], s["C"], s["d"]
+    gy, gx = float(s["gain_y"]), float(s["gain_x"])
+    z = x + y
+    shifted = dual + rho * (C @ z - d)
+    shifted[m_eq:] = np.maximum(shifted[m_eq:], 0.0)
+    y = y - gy * (P @ z + q + lam * y + C.T @ shifted)
+    dual = dual + gy / rho * (shifted - dual)
+    return x + gx * y, y, dual
+
+
+def kernel_test_qp(seed: int) -> QuadraticProgram:
+    """A stage-2 QP with equalities, inequalities, finite and infinite bounds."""
+    rng = np.random.default_rng(seed)
+    _, qp, _ = stage_qps(random_problem(rng, True), infinity_norm=True, band=None)
+    qp.ub[1] = np.inf  # one-sided and free variables: rows only for finite bounds
+    qp.lb[1] = qp.lb[2] = -np.inf
+    assert qp.A.shape[0] and qp.G.shape[0]
+    return qp
+
+
+def random_state(qp: QuadraticProgram, rng: np.random.Generator) -> TNNState:
+    """A state off the equilibrium, some multipliers active and some not."""
+    n, m_eq, m_in = qp.n_variables, qp.A.shape[0], qp.G.shape[0]
+    positive = np.abs
+    upper = positive(rng.normal(size=n)) * np.isfinite(qp.ub)  # no multiplier on an
+    lower = positive(rng.normal(size=n)) * np.isfinite(qp.lb)  # infinite bound
+    return TNNState(
+        rng.normal(size=n), rng.normal(size=n), rng.normal(size=m_eq),
+        positive(rng.normal(size=m_in)), upper, lower,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_scaling_and_euler_step_match_numpy(seed: int) -> None:
+    """The kernel's scaling, gains and one Euler step against plain numpy, to 1e-12."""
+    from hocil_control.tnn import _Scaled
+
+    qp = kernel_test_qp(seed)
+    config = TNNConfig()
+    reference = numpy_scaled(qp, config)
+    s = _Scaled(qp, config)
+    assert np.allclose(s.scale, reference["D"], rtol=1e-14, atol=0)
+    assert np.abs(s.C - reference["C"]).max() <= 1e-14
+    assert np.abs(s.d - reference["d"]).max() <= 1e-12
+    assert s.gain_y == pytest.approx(reference["gain_y"], rel=1e-13)
+    state = random_state(qp, np.random.default_rng(100 + seed))
+    x, y, dual = s.to_scaled(state)
+    # The stacked, scaled dual: multipliers times row norms, in row order.
+    finite = np.isfinite
+    stacked = np.concatenate(
+        [state.nu, state.mu, state.mu_upper[finite(qp.ub)], state.mu_lower[finite(qp.lb)]]
+    )
+    assert np.abs(dual - stacked * reference["norms"]).max() <= 1e-12
+    expected = numpy_euler_step(reference, qp.A.shape[0], config.penalty, x, y, dual)
+    taken, converged, is_finite = s.euler(x, y, dual, 1)
+    assert (taken, converged, is_finite) == (1, False, True)
+    for got, want in zip((x, y, dual), expected, strict=True):
+        assert np.abs(got - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
+    # and back to the QP's units
+    back = s.to_state(*s.to_scaled(state))
+    assert np.abs(back.buffer - state.buffer).max() <= 1e-12
+
+
+def test_compiled_residuals_match_the_quadratic_program() -> None:
+    """``qp_residuals`` is the twin of QuadraticProgram.violation and kkt_error."""
+    from hocil_control.tnn_kernel import qp_residuals
+
+    rng = np.random.default_rng(4)
+    for seed in range(5):
+        qp = kernel_test_qp(seed)
+        for _ in range(20):
+            state = random_state(qp, rng)
+            z_box = rng.normal(size=qp.n_variables)  # both signs
+            # Signed inequality multipliers exercise the dual-feasibility term.
+            z_in = rng.normal(size=qp.G.shape[0])
+            violation, kkt = qp_residuals(
+                qp.P, qp.q, qp.A, qp.b, qp.G, qp.h, qp.lb, qp.ub, state.x, state.nu, z_in, z_box
+            )
+            assert violation == pytest.approx(qp.violation(state.x), rel=1e-13, abs=1e-15)
+            assert kkt == pytest.approx(
+                qp.kkt_error(state.x, state.nu, z_in, z_box), rel=1e-13, abs=1e-15
+            )
+    nan_x = np.full(qp.n_variables, np.nan)
+    zeros = np.zeros
+    args = (qp.P, qp.q, qp.A, qp.b, qp.G, qp.h, qp.lb, qp.ub)
+    out = qp_residuals(*args, nan_x, zeros(qp.A.shape[0]), zeros(qp.G.shape[0]), nan_x)
+    assert np.isnan(out).all()
+
+
+def test_predicted_period_equals_the_period_from_the_extrapolated_state() -> None:
+    """``step_predicted`` (prediction inside the kernel) = ``step_online`` from ``extrapolate``."""
+    qp = kernel_test_qp(1)
+    rng = np.random.default_rng(9)
+    network = TNNSolver(TNNConfig(online_extra_blocks=0))
+    settled = network.solve(qp, tolerance=1e-10).state
+    older = settled.copy()
+    older.buffer += 1e-3 * rng.normal(size=older.buffer.shape)
+    older.mu = np.abs(older.mu)
+    inside = network.step_predicted(qp, settled, older)
+    outside = network.step_online(qp, extrapolate(older, settled), settled)
+    assert inside.steps == outside.steps == network.config.steps_per_period
+    assert np.abs(inside.state.buffer - outside.state.buffer).max() <= 1e-12
+    assert inside.kkt_error == pytest.approx(outside.kkt_error, rel=1e-9, abs=1e-15)
+
+
+def test_state_fields_are_views_of_one_buffer() -> None:
+    state = TNNState.zeros(3, 1, 2)
+    state.mu[:] = (1.0, 2.0)
+    state.x = np.array([1.0, 2.0, 3.0])
+    assert np.array_equal(state.buffer[:3], [1.0, 2.0, 3.0])
+    assert np.array_equal(state.buffer[7:9], [1.0, 2.0])
+    copy = state.copy()
+    copy.x[0] = 9.0
+    assert state.x[0] == 1.0
+    with pytest.raises(ValueError):
+        state.y = np.zeros(4)
+    with pytest.raises(SolverConfigError, match="same size"):
+        TNNState(np.zeros(3), np.zeros(2), np.zeros(0), np.zeros(0), np.zeros(3), np.zeros(3))
+
+
+# ------------------------------------------------------------- disk cache
+KERNEL_IMPORT = """
+import json
+from hocil_control import tnn_kernel
+print(json.dumps({"uncached": tnn_kernel._UNCACHED}))
+"""
+KERNEL_RUN = """
+import json, time
+import numpy as np
+start = time.perf_counter()
+from hocil_control import tnn_kernel
+from hocil_control.tnn import TNNSolver
+from hocil_control.qp import QuadraticProgram
+n = 3
+qp = QuadraticProgram(np.eye(n), -np.ones(n), np.ones((1, n)), np.ones(1), np.eye(n)[:1],
+                      np.zeros(1), -np.ones(n), np.ones(n))
+result = TNNSolver().solve(qp, tolerance=1e-9)
+TNNSolver().step_online(qp, result.state)
+hits = sum(sum(f.stats.cache_hits.values()) for f in (tnn_kernel.euler, tnn_kernel.online_period))
+print(json.dumps({"hits": hits, "converged": result.converged,
+                  "uncached": tnn_kernel._UNCACHED, "seconds": time.perf_counter() - start}))
+"""
+
+
+def run_kernel_process(env: dict[str, str], script: str = KERNEL_RUN) -> dict:  # type: ignore[type-arg]
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    full = {**os.environ, "PYTHONPATH": str(root), **env}
+    done = subprocess.run(
+        [sys.executable, "-W", "always", "-c", script],
+        env=full, capture_output=True, text=True, check=True, timeout=300,
+    )  # fmt: skip
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    report["stderr"] = done.stderr
+    return report  # type: ignore[no-any-return]
+
+
+def test_kernels_are_cached_in_numba_cache_dir(tmp_path: Path) -> None:
+    """NUMBA_CACHE_DIR takes the cache; a second process loads it instead of compiling."""
+    env = {"NUMBA_CACHE_DIR": str(tmp_path)}
+    cold = run_kernel_process(env)
+    assert cold["converged"] and cold["hits"] == 0 and not cold["uncached"]
+    assert list(tmp_path.rglob("tnn_kernel.euler*.nbi"))
+    warm = run_kernel_process(env)
+    assert warm["converged"] and warm["hits"] >= 2
+    assert warm["seconds"] < cold["seconds"]
+
+
+def test_without_a_writable_cache_dir_the_kernels_compile_uncached() -> None:
+    """No cache location (as with a read-only package and home): a warning, not an ImportError."""
+    # The IPython locator alone finds nothing outside IPython: numba then
+    # refuses cache=True, as when no directory is writable.
+    env = {"NUMBA_CACHE_LOCATOR_CLASSES": "IPythonCacheLocator"}
+    report = run_kernel_process(env, KERNEL_IMPORT)
+    assert "euler" in report["uncached"] and "online_period" in report["uncached"]
+    assert "without a disk cache" in report["stderr"]
