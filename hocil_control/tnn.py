@@ -72,8 +72,16 @@ continuous-time network. We keep ``eps_y = 0.006`` and use
 network only a fixed number of steps per period: on the circle
 (``hocil run --source circle --duration 8 --check-solver [--tnn-eps-x 0.04]``)
 the agreement with daqp after the 5 s warm-up is 4e-7 rad/s with 0.012 and
-1.7e-4 rad/s with 0.04 at 60 steps per period; 0.04 needs about 200 steps
-(``--tnn-steps 200``) to meet the 1e-4 target. ``lambda`` (``proximal``) and
+1.7e-4 rad/s with 0.04 at 60 steps per period. With the compiled network
+(``python tools/bench_control.py --curves circle figure8 --duration 8
+--tnn-eps-x 0.04 --tnn-steps K``), 0.04 meets the 1e-4 target on the
+circle and the '8' from ``K = 150`` (2.9e-6 and 4.8e-5 rad/s; 1.1e-4 at
+``K = 100``), for a control step of 1.12 times the reference solver's
+(0.012 at 60 steps: about 1.0 times). On the default world neither setting
+meets it in every period (``hocil run worlds/default.yaml --check-solver``:
+23 % of the periods above 1e-4 rad/s at the defaults, as with the numpy
+network; 8 % with 0.04 at 150 steps, 0.7 % with 0.012 at 200 steps), so the
+defaults stay. ``lambda`` (``proximal``) and
 ``rho`` (``penalty``) were chosen on the slowest mode of the linearised Euler
 map of a circle QP (``python tools/tnn_spectrum.py --proximal 0.1 3``:
 892 steps at ``lambda = 0.1``, 231 at the default ``lambda = 3``,
