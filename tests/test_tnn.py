@@ -233,9 +233,12 @@ def test_state_of_the_wrong_size_is_rejected() -> None:
 
 def test_nan_data_is_rejected() -> None:
     qp = TrackingQPBuilder().tracking_stage(time_varying_problem(0.0))
+    settled = TNNSolver().solve(qp).state
     qp.q[0] = np.nan
     with pytest.raises(SolverConfigError, match="NaN"):
         TNNSolver().solve(qp)
+    with pytest.raises(SolverConfigError, match="q contains NaN"):  # the compiled period
+        TNNSolver().step_online(qp, settled)
 
 
 # ------------------------------------------------------------ compiled kernel
