@@ -307,8 +307,7 @@ class CollisionChecker:
             gm.addCollisionPair(pin.CollisionPair(i, j))
         #: The pairs of geom_model, as indices into its geometries.
         self._gm_pairs = pairs
-        self._pair_index: np.ndarray | None = None
-        self._gm_local_box: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 3)), np.zeros((0, 3)))
+        self._pair_index = np.array(pairs, dtype=np.intp).reshape(-1, 2)
         self.geom_model = gm
         self.geom_data = pin.GeometryData(gm)
         self._set_margin(self.geom_data, self.margin)
@@ -320,6 +319,8 @@ class CollisionChecker:
         self._lower = robot.limits.lower
         self._upper = robot.limits.upper
         self.displacement_bounds = self._motion_bound_matrix()
+        # Local AABBs (centre, half extents) of every geometry of geom_model, robot first.
+        self._local_center, self._local_half = _local_boxes(gm)
         # Per pair: the robot geometry (or geometries) whose motion bound applies;
         # -1 for an obstacle, which does not move.
         self._pair_first = np.array([i for i, _ in pairs], dtype=int)
@@ -349,9 +350,6 @@ class CollisionChecker:
         objs = self.geom_model.geometryObjects
         self._robot_geometries = [objs[g].geometry for g in range(n_robot)]
         boxes = [g.aabb_local for g in self._robot_geometries]  # computed by _motion_bound_matrix
-        lo = np.array([np.asarray(b.min_) for b in boxes]).reshape(-1, 3)
-        hi = np.array([np.asarray(b.max_) for b in boxes]).reshape(-1, 3)
-        self._local_center, self._local_half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         # The robot's collision objects, placed by the broadphase on every check, in a tree of
         # their own that the scene's tree is queried with. Pinocchio deactivates degenerate ones.
         collision_objects = self._broadphase.getCollisionObjects()
@@ -613,23 +611,7 @@ class CollisionChecker:
         hold, so no pair closer than ``pad`` is left out.
         """
         pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, q)
-        if self._pair_index is None:
-            objects = self.geom_model.geometryObjects
-            lo, hi = [], []
-            for obj in objects:
-                obj.geometry.computeLocalAABB()
-                box = obj.geometry.aabb_local
-                lo.append(np.asarray(box.min_, dtype=float))
-                hi.append(np.asarray(box.max_, dtype=float))
-            low, high = np.array(lo).reshape(-1, 3), np.array(hi).reshape(-1, 3)
-            self._gm_local_box = (0.5 * (low + high), 0.5 * (high - low))
-            self._pair_index = np.array(self._gm_pairs, dtype=np.intp).reshape(-1, 2)
-        local_centre, local_half = self._gm_local_box
-        oMg = self.geom_data.oMg
-        rotation = np.array([m.rotation for m in oMg]).reshape(-1, 3, 3)
-        translation = np.array([m.translation for m in oMg]).reshape(-1, 3)
-        centre = np.einsum("gij,gj->gi", rotation, local_centre) + translation
-        half = np.einsum("gij,gj->gi", np.abs(rotation), local_half)
+        centre, half = self._world_boxes(self.geom_data.oMg, len(self._local_center))
         a, b = self._pair_index[:, 0], self._pair_index[:, 1]
         gap = np.maximum(np.abs(centre[a] - centre[b]) - half[a] - half[b], 0.0)
         return np.flatnonzero(np.einsum("pi,pi->p", gap, gap) < pad * pad)
@@ -721,13 +703,20 @@ class CollisionChecker:
     # ------------------------------------------------------ large-scene queries
     def _robot_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         """World AABBs of the robot's geometries as placed in geom_data, shape (G, 3) each."""
-        oMg = self.geom_data.oMg
-        n_robot = self.n_robot_geoms
-        rotation = np.array([oMg[g].rotation for g in range(n_robot)]).reshape(-1, 3, 3)
-        translation = np.array([oMg[g].translation for g in range(n_robot)]).reshape(-1, 3)
-        centre = np.einsum("gij,gj->gi", rotation, self._local_center) + translation
-        half = np.einsum("gij,gj->gi", np.abs(rotation), self._local_half)
+        centre, half = self._world_boxes(self.geom_data.oMg, self.n_robot_geoms)
         return centre - half, centre + half
+
+    def _world_boxes(self, oMg: Any, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """World AABBs (centre, half extents) of the first ``count`` geometries placed at ``oMg``.
+
+        The robot's geometries come first in geom_model, so ``n_robot_geoms``
+        gives the robot's boxes. Shape (count, 3) each, m.
+        """
+        rotation = np.array([oMg[g].rotation for g in range(count)]).reshape(-1, 3, 3)
+        translation = np.array([oMg[g].translation for g in range(count)]).reshape(-1, 3)
+        centre = np.einsum("gij,gj->gi", rotation, self._local_center[:count]) + translation
+        half = np.einsum("gij,gj->gi", np.abs(rotation), self._local_half[:count])
+        return centre, half
 
     def _scene_distances(self, geometry: np.ndarray, held: np.ndarray) -> np.ndarray:
         """Distances between robot geometries and scene obstacles (pairwise arrays), m."""
@@ -1004,11 +993,7 @@ def scene_is_free(
         return True
     req = coal.CollisionRequest()
     req.security_margin = checker.margin if margin is None else float(margin)
-    n_robot = checker.n_robot_geoms
-    rotation = np.array([oMg[g].rotation for g in range(n_robot)]).reshape(-1, 3, 3)
-    translation = np.array([oMg[g].translation for g in range(n_robot)]).reshape(-1, 3)
-    centre = np.einsum("gij,gj->gi", rotation, checker._local_center) + translation
-    half = np.einsum("gij,gj->gi", np.abs(rotation), checker._local_half)
+    centre, half = checker._world_boxes(oMg, checker.n_robot_geoms)
     g, held = scene.near(centre - half, centre + half, max(req.security_margin, 0.0))
     objs = checker.geom_model.geometryObjects
     for a, k in zip(g.tolist(), held.tolist(), strict=True):
@@ -1018,6 +1003,18 @@ def scene_is_free(
         ):
             return False
     return True
+
+
+def _local_boxes(geom_model: pin.GeometryModel) -> tuple[np.ndarray, np.ndarray]:
+    """Local AABB centres and half extents of every geometry of ``geom_model``, shape (G, 3)."""
+    lo, hi = [], []
+    for obj in geom_model.geometryObjects:
+        obj.geometry.computeLocalAABB()
+        box = obj.geometry.aabb_local
+        lo.append(np.asarray(box.min_, dtype=float))
+        hi.append(np.asarray(box.max_, dtype=float))
+    low, high = np.array(lo).reshape(-1, 3), np.array(hi).reshape(-1, 3)
+    return 0.5 * (low + high), 0.5 * (high - low)
 
 
 def pairwise_is_valid(
