@@ -700,15 +700,16 @@ def time_parameterize(
         )
     base_speed = limits.base_linear_velocity if limits.planar_base else None
     resolution = opts.check_resolution
+    refinements = 0
     for attempt in range(SAMPLE_RECHECKS + 1):
         if is_valid_batch is None:
             ss = _chord_parameters(wp)
             path = _fit_spline(ss, wp)
-            refinements = 0
         else:
-            wp, ss, path, refinements = _refine_until_valid(
+            wp, ss, path, more = _refine_until_valid(
                 wp, is_valid_batch, opts.max_refinements, resolution
             )
+            refinements += more
         grid = _make_grid(ss, opts.gridpoints)
         timed, report = _search_margins(path, grid, vel, acc, base_speed, opts.dense_factor)
         report = replace(report, refinements=refinements)
@@ -717,11 +718,12 @@ def time_parameterize(
         # A time sample falls between two of the spline's validity samples; if
         # it is invalid, the spline dips there between them: check the spline
         # more densely and refine again.
-        if attempt == SAMPLE_RECHECKS or _samples_valid(is_valid_batch, q):
+        if _first_invalid(is_valid_batch, q) < 0:
             break
+        if attempt == SAMPLE_RECHECKS:
+            _check_samples(is_valid_batch, t, q)  # raises
         resolution *= 0.25
         logger.debug("a timed sample is invalid: spline re-checked at resolution %g", resolution)
-    _check_samples(is_valid_batch, t, q)
     logger.info(
         "time parameterisation: %.3f s, %d gridpoints, %d refinements, %d TOPPRA runs, "
         "ratios v=%.4f a=%.4f",
@@ -791,18 +793,18 @@ def _search_margins(
     return timed, report
 
 
-def _samples_valid(is_valid_batch: ValidityFunction | None, q: np.ndarray) -> bool:
-    """True if every sample ``q[i]`` (shape (K, n)) is valid (or there is no validity)."""
-    return is_valid_batch is None or bool(_check_validity(is_valid_batch, q).all())
+def _first_invalid(is_valid_batch: ValidityFunction | None, q: np.ndarray) -> int:
+    """Index of the first invalid sample ``q[i]`` (shape (K, n)), or -1 (also without validity)."""
+    if is_valid_batch is None:
+        return -1
+    ok = _check_validity(is_valid_batch, q)
+    return -1 if ok.all() else int(np.argmin(ok))
 
 
 def _check_samples(is_valid_batch: ValidityFunction | None, t: np.ndarray, q: np.ndarray) -> None:
     """Raise if a sample ``q[i]`` (at ``t[i]``, s) of a timed trajectory is invalid."""
-    if is_valid_batch is None:
-        return
-    ok = _check_validity(is_valid_batch, q)
-    if not ok.all():
-        i = int(np.argmin(ok))
+    i = _first_invalid(is_valid_batch, q)
+    if i >= 0:
         raise TimeParameterizationError(
             f"the timed trajectory is invalid at t={t[i]:.4g} s (sample {i} of {len(t)})"
         )
