@@ -77,22 +77,20 @@ is then about ``u tau`` in position (measured in ``tests/test_mujoco.py``).
 The wheels get the slower loop because the wheel joint speed is measured
 relative to the chassis: a 1 ms loop answers every pitch oscillation of the
 chassis on its tyres and casters with a wheel torque, whose reaction pitches
-the chassis again. On ``worlds/default.yaml`` (seed 0, ``max_iterations``
-4000) that loop made the tyres lose floor contact on 28 % of the steps of a
-braking phase and slip at about 7 cm/s, and the end effector lagged by up to
-6.8 mm; at 10 ms the wheel torque peaks at 9 N m instead of saturating at
-15 N m, and the EE error max is 0.40 mm (5 ms: 0.93 mm, 20 ms: 1.4 mm, the
-loop's own lag).
-
-The chassis stands on six supports (two tyres, four casters), which MuJoCo's
-stiff contacts share out chaotically: the load jumps between diagonal pairs
-at sub-micrometre amplitudes. With tyres as soft as the other contacts
-(5 ms) a driving wheel then left the floor for whole milliseconds while the
-robot braked from 1 m/s (``worlds/heldout/iiwa_near_table.yaml``, seed 13:
-the tyres were on the floor in 94 % of the periods, the wheel torque
-saturated, the heading was lost and the EE error reached 26 mm); tyres at
-the stiffest time constant MuJoCo allows (two steps, 2 ms) keep them down
-(99 %, EE error max 0.74 mm; 1.5 mm on the default world above).
+the chassis again. The torque then saturates, a tyre slips or leaves the
+floor while the robot brakes, and the heading stops following the wheels.
+The tyres get the stiffest contacts MuJoCo allows (two time steps) because
+the chassis stands on six supports (two tyres, four casters), among which
+MuJoCo's stiff contacts share the load out chaotically; with tyres as soft
+as the other contacts (5 ms) a driving wheel left the floor for whole
+milliseconds while braking from 1 m/s. Over 20 plans of the default world
+(``python tools/bench_execution.py --worlds worlds/default.yaml --executors
+mujoco``) the EE error max and median were 12.8 and 6.9 mm with the 1 ms
+wheel loops (commit a43073a) and are 3.5 and 0.53 mm now; one plan of
+``worlds/heldout/iiwa_near_table.yaml`` (``--first-seed 13 --seeds 1``)
+reached 26 mm with 10 ms wheel loops and 5 ms tyres (commit 21fc762) and
+0.74 mm now. ``tests/test_mujoco.py`` checks that a 1 m/s^2 ramp does not
+saturate the wheel torque (it did with the 1 ms loop).
 
 Each wheel is torque-limited by the smaller of
 :attr:`MjcfOptions.wheel_torque_limit` and its URDF effort (TIAGo: 6 N m),
@@ -824,7 +822,7 @@ class _Builder:
         ]
         for gi in chassis_geoms:
             self._geom_el(chassis, name, gi, self.geoms[gi].placement, self.opt.chassis_rgba)
-        caster_solref = _v([max(self.opt.caster_time_constant, 2 * self.timestep), 1.0])
+        caster_solref = self.solref(self.opt.caster_time_constant)
         # Supports and casters touch only the floor, frictionless (condim 1).
         support_contact = {
             "contype": "0",
@@ -900,7 +898,7 @@ class _Builder:
                 condim="3",
                 priority="1",
                 friction=_v([self.opt.wheel_friction, 0.005, 0.0001]),
-                solref=_v([max(self.opt.tyre_time_constant, 2 * self.timestep), 1.0]),
+                solref=self.solref(self.opt.tyre_time_constant),
                 rgba="0.1 0.1 0.1 0.3",
                 group="4",
             )
@@ -983,6 +981,14 @@ class _Builder:
             kv[names.index(jname)] = float(value)
         return kv
 
+    def solref(self, time_constant: float) -> str:
+        """A critically damped contact ``solref`` of ``time_constant`` s, raised to two steps.
+
+        MuJoCo needs a contact's time constant to be at least twice the time
+        step for the constraint to be stable.
+        """
+        return _v([max(time_constant, 2.0 * self.timestep), 1.0])
+
     def wheel_torque_limit(self) -> float | None:
         """Torque limit of each wheel actuator, N m, or None (unlimited).
 
@@ -1040,9 +1046,12 @@ class _Builder:
         _sub(option, "flag", autoreset="disable")
         default = _sub(root, "default")
         if not opt.mujoco_solver_defaults:
-            tc = max(opt.contact_time_constant, 2.0 * self.timestep)
             _sub(
-                default, "geom", solref=_v([tc, 1.0]), solimp=_v(opt.contact_impedance), margin="0"
+                default,
+                "geom",
+                solref=self.solref(opt.contact_time_constant),
+                solimp=_v(opt.contact_impedance),
+                margin="0",
             )
         visual = _sub(root, "visual")
         _sub(visual, "headlight", ambient="0.4 0.4 0.4", diffuse="0.6 0.6 0.6")

@@ -230,11 +230,12 @@ class MujocoExecutor:
 
     name = "mujoco"
     #: ``k1`` of Eq. (2.103), 1/s. The wheels and joints lag the command in the
-    #: physics, and the error that leaves is about that lag over ``k1``. On
-    #: ``worlds/default.yaml`` (seed 0, planner ``max_iterations`` 4000) the EE
-    #: error max is 0.67 mm at the thesis' 10 /s and 0.39 mm at 30 /s; the
-    #: plan deviation 0.0032 and 0.0011 (``python tools/bench_execution.py
-    #: --executors mujoco --k1 10``, or 30, for the figures over seeds).
+    #: physics, and the error that leaves is about that lag over ``k1``. On one
+    #: plan of ``worlds/heldout/iiwa_near_table.yaml`` the EE error max is
+    #: 1.41 mm at the thesis' 10 /s and 0.74 mm at 30 /s, the plan deviation
+    #: 0.0019 and 0.00082 (``python tools/bench_execution.py --worlds
+    #: worlds/heldout/iiwa_near_table.yaml --first-seed 13 --seeds 1
+    #: --executors mujoco --k1 10``, or 30).
     task_gain = 30.0
 
     def __init__(
