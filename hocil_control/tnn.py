@@ -211,6 +211,15 @@ class TNNConfig:
                 )
 
 
+def _buffer_field(field: int, doc: str) -> property:
+    """A :class:`TNNState` field: a view of its part of the buffer; setting it copies in."""
+    return property(
+        lambda self: self.buffer[self._slice(field)],
+        lambda self, value: self._set(field, value),
+        doc=doc,
+    )
+
+
 class TNNState:
     """Neural states, in the unscaled units of the QP, stored in one buffer.
 
@@ -281,49 +290,21 @@ class TNNState:
         return self.n == qp.q.shape[0] and self.m_eq == qp.A.shape[0] and self.m_in == qp.G.shape[0]
 
     def _slice(self, field: int) -> slice:
-        n, k = self.n, 2 * self.n + self.m_eq
-        return (
-            slice(0, n),
-            slice(n, 2 * n),
-            slice(2 * n, k),
-            slice(k, k + self.m_in),
-            slice(k + self.m_in, k + self.m_in + n),
-            slice(k + self.m_in + n, None),
-        )[field]
+        """Where field ``field`` (0-5: x, y, nu, mu, mu_upper, mu_lower) sits in the buffer."""
+        n, m_eq, m_in = self.n, self.m_eq, self.m_in
+        starts = (0, n, 2 * n, 2 * n + m_eq, 2 * n + m_eq + m_in, 3 * n + m_eq + m_in)
+        stop = starts[field + 1] if field < 5 else None
+        return slice(starts[field], stop)
 
     def _set(self, field: int, value: np.ndarray) -> None:
         self.buffer[self._slice(field)] = value
 
-    x = property(
-        lambda self: self.buffer[: self.n],
-        lambda self, value: self._set(0, value),
-        doc="Output layer, shape (N,).",
-    )
-    y = property(
-        lambda self: self.buffer[self.n : 2 * self.n],
-        lambda self, value: self._set(1, value),
-        doc="Hidden direction layer, shape (N,).",
-    )
-    nu = property(
-        lambda self: self.buffer[2 * self.n : 2 * self.n + self.m_eq],
-        lambda self, value: self._set(2, value),
-        doc="Equality multipliers, shape (M_eq,).",
-    )
-    mu = property(
-        lambda self: self.buffer[self._slice(3)],
-        lambda self, value: self._set(3, value),
-        doc="Inequality multipliers, shape (M_in,).",
-    )
-    mu_upper = property(
-        lambda self: self.buffer[self._slice(4)],
-        lambda self, value: self._set(4, value),
-        doc="Upper-bound multipliers, shape (N,).",
-    )
-    mu_lower = property(
-        lambda self: self.buffer[self._slice(5)],
-        lambda self, value: self._set(5, value),
-        doc="Lower-bound multipliers, shape (N,).",
-    )
+    x = _buffer_field(0, "Output layer, shape (N,).")
+    y = _buffer_field(1, "Hidden direction layer, shape (N,).")
+    nu = _buffer_field(2, "Equality multipliers, shape (M_eq,).")
+    mu = _buffer_field(3, "Inequality multipliers, shape (M_in,).")
+    mu_upper = _buffer_field(4, "Upper-bound multipliers, shape (N,).")
+    mu_lower = _buffer_field(5, "Lower-bound multipliers, shape (N,).")
 
     def __repr__(self) -> str:
         return f"TNNState(n={self.n}, m_eq={self.m_eq}, m_in={self.m_in})"
